@@ -1,0 +1,1 @@
+"""The ``seatforce`` command line."""

@@ -1,0 +1,111 @@
+"""``seatforce``: the command line (FORMATS.md, "Commands").
+
+A user's mistake gets one line on stderr naming the file, row or key and the
+problem, exit status 2, and no output file.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..io.errors import TrialError
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, as for a bad file
+        self.exit(2, f"seatforce: error: {message}\n")
+
+
+def _say(msg: str) -> None:
+    print(f"seatforce: {msg}", file=sys.stderr)
+
+
+def _identify(args) -> int:
+    from ..io.outputs import write_forces
+    from ..io.trial import load_trial
+    from ..pipeline import identify
+    trial = load_trial(args.trial)
+    for w in trial.config.warnings:
+        _say(f"warning: {w}")
+    ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands)
+    write_forces(args.output, ident, bands=not args.no_bands)
+    rep = ident.report
+    _say(f"{rep['trial']}: {rep['frames']} frames from {rep['source']}, --method {ident.method} "
+         f"--smoother {ident.smoother} ({rep['solve']}); {rep['seat']}")
+    _say(f"missing samples: {rep['missing_angle_samples']} kinematic, {rep['missing_force_samples']} "
+         f"of {rep['force_samples']} force" + (f"; {rep['frames_without_force']} frames without a force sample"
+                                               if rep.get("frames_without_force") else ""))
+    if rep.get("unsolved_frames"):
+        _say(f"warning: {rep['unsolved_frames']} frames could not be solved (empty rows)")
+    if "F_aN_rmse_vs_measured" in rep:
+        _say(f"G1 validation: estimated F_aN vs measured, RMSE {rep['F_aN_rmse_vs_measured']:.1f} N")
+    for w in rep.get("warnings", []):
+        if w not in trial.config.warnings:
+            _say(f"warning: {w}")
+    _say(f"wrote {args.output}")
+    if args.plot:
+        from ..plot import plot_forces
+        plot_forces(ident, args.plot)
+        _say(f"wrote {args.plot}")
+    return 0
+
+
+def _simulate(args) -> int:
+    from ..sim.simulate import SimOptions, simulate, write_trial
+    opts = SimOptions(kind=args.kind, duration=args.duration, fps=args.fps, seed=args.seed,
+                      gaps=args.gaps, outliers=args.outliers, one_angle=args.one_angle,
+                      markers=args.markers)
+    sim = simulate(opts)
+    write_trial(sim, args.output)
+    _say(f"wrote trial {args.output} ({args.kind}, {sim.truth['time'].size} frames)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="seatforce", description="Forces of a seated person's body on the chair.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    q = sub.add_parser("identify", help="identify forces and torques of a trial")
+    q.add_argument("trial", help="trial directory (holds trial.toml)")
+    q.add_argument("-o", "--output", required=True, help="forces.csv to write")
+    q.add_argument("--method", choices=("qp", "exact"), default="exact",
+                   help="exact: the paper's G1/G2 solve")
+    q.add_argument("--smoother", choices=("kalman", "poly4"), default="poly4",
+                   help="poly4: the paper's 4th-order polynomial fits")
+    q.add_argument("--no-bands", action="store_true", help="leave out the _lo/_hi band columns")
+    q.add_argument("--plot", metavar="FILE.png", help="also draw the forces")
+    q.set_defaults(func=_identify)
+
+    s = sub.add_parser("simulate", help="write a synthetic trial with known truth")
+    s.add_argument("output", help="trial directory to create")
+    s.add_argument("--kind", default="thrust", choices=("push", "thrust", "rocking", "liftoff", "long"))
+    s.add_argument("--duration", type=float, default=None)
+    s.add_argument("--fps", type=float, default=60.0)
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--gaps", type=int, default=0, help="number of gaps of several frames")
+    s.add_argument("--outliers", type=int, default=0, help="number of tracking glitches")
+    s.add_argument("--one-angle", action="store_true", help="write only theta2")
+    s.add_argument("--markers", action="store_true", help="write markers.csv instead of angles.csv")
+    s.set_defaults(func=_simulate)
+    return p
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except TrialError as exc:
+        print(f"seatforce: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("seatforce: interrupted", file=sys.stderr)
+        return 130
+
+
+def entry() -> None:  # pragma: no cover
+    sys.exit(main())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

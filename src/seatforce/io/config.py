@@ -1,0 +1,300 @@
+"""trial.toml: parsing and validation (FORMATS.md, "trial.toml").
+
+Required: ``format = "seatforce-trial/1"``, ``[chair]`` (all keys but
+``mu_sd``), ``[seat_contact]``, and body parameters from ``[subject]`` or
+``[segments]`` (a segment in ``[segments]`` overrides the regression; without
+``[subject]`` all three are needed).  Unknown keys are reported as warnings,
+never silently used.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..model.anthropometry import body_from_subject
+from ..model.body import Body, Chair, Segment
+from .errors import TrialError
+
+FORMAT = "seatforce-trial/1"
+
+_CHAIR_KEYS = ("D1_m", "D2_m", "L_alpha_m", "L_beta_m", "L_gamma_m", "seat_back_deg",
+               "footrest_deg", "mu_B", "mu_C")
+_SEGMENT_KEYS = ("mass_kg", "length_m", "com_m", "inertia_kgm2")
+_SECTIONS = {
+    "format": None, "name": None, "subject": ("mass_kg", "height_m", "sex"),
+    "segments": ("shank", "thigh", "torso"), "chair": _CHAIR_KEYS + ("mu_sd",),
+    "seat_contact": ("mode",), "noise": ("angle_sd_deg", "marker_sd_m", "force_sd_N"),
+    "forceplate": ("rate_hz", "gain_N_per_count", "offset_counts", "dbc"),
+    "camera": ("homography", "led_roi"), "data": ("angles", "markers", "footrest", "forceplate", "video"),
+    "markers": None,
+}
+
+
+@dataclass(frozen=True)
+class Noise:
+    """Sensor noise figures (1 sigma), None where trial.toml does not fix them."""
+
+    angle_sd: float | None = None      # rad
+    marker_sd: float | None = None     # m
+    force_sd: float | None = None      # N
+
+
+@dataclass(frozen=True)
+class ForcePlate:
+    rate_hz: float
+    gain_N_per_count: float
+    offset_counts: float
+    dbc: str | None = None
+
+
+@dataclass(frozen=True)
+class Camera:
+    homography: tuple[tuple[float, float, float], ...]
+    led_roi: tuple[int, int, int, int]
+
+
+@dataclass(frozen=True)
+class MarkerSpec:
+    name: str
+    hsv_lo: tuple[int, int, int]
+    hsv_hi: tuple[int, int, int]
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """A validated trial.toml."""
+
+    path: str
+    name: str
+    body: Body
+    chair: Chair
+    seat_contact: str                   # "on" | "off" | "auto"
+    noise: Noise
+    forceplate: ForcePlate | None
+    camera: Camera | None
+    files: dict[str, str]
+    markers: tuple[MarkerSpec, ...]
+    body_from: str                      # "segments" | "subject" | "subject+segments"
+    warnings: tuple[str, ...] = field(default=())
+
+
+def load_config(path) -> TrialConfig:
+    """Read and validate a trial.toml; raises TrialError."""
+    path = Path(path)
+    if not path.is_file():
+        raise TrialError(path, "no such file")
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise TrialError(path, "not a UTF-8 text file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise TrialError(path, f"not valid TOML: {exc}") from None
+    return parse_config(raw, str(path))
+
+
+class _Reader:
+    def __init__(self, where: str):
+        self.where = where
+        self.warnings: list[str] = []
+
+    def fail(self, key: str, problem: str):
+        raise TrialError(f"{self.where}: {key}", problem)
+
+    def table(self, raw: dict, name: str, *, required: bool):
+        if name not in raw:
+            if required:
+                raise TrialError(self.where, f"missing section [{name}]")
+            return None
+        t = raw[name]
+        if not isinstance(t, dict):
+            self.fail(name, "must be a table")
+        return t
+
+    def number(self, t: dict, section: str, key: str, *, required=True, positive=False,
+               nonneg=False, lo=None, hi=None, default=None):
+        label = f"[{section}] {key}"
+        if key not in t:
+            if required:
+                raise TrialError(self.where, f"missing key {key} in [{section}]")
+            return default
+        v = t[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.fail(label, f"must be a number, got {v!r}")
+        v = float(v)
+        if not math.isfinite(v):
+            self.fail(label, f"must be finite, got {v}")
+        if positive and v <= 0:
+            self.fail(label, f"must be > 0, got {v:g}")
+        if nonneg and v < 0:
+            self.fail(label, f"must be >= 0, got {v:g}")
+        if lo is not None and v <= lo or hi is not None and v >= hi:
+            self.fail(label, f"must be between {lo:g} and {hi:g} (exclusive), got {v:g}")
+        return v
+
+    def unknown(self, t: dict, section: str, known):
+        for k in t:
+            if k not in known:
+                self.warnings.append(f"{self.where}: [{section}] unknown key {k!r} ignored")
+
+
+def _segment(r: _Reader, t, name: str) -> Segment:
+    label = f"segments.{name}"
+    if not isinstance(t, dict):
+        r.fail(f"[segments] {name}", "must be a table {mass_kg, length_m, com_m, inertia_kgm2}")
+    r.unknown(t, label, _SEGMENT_KEYS)
+    m = r.number(t, label, "mass_kg", positive=True)
+    L = r.number(t, label, "length_m", positive=True)
+    c = r.number(t, label, "com_m", positive=True)
+    inertia = r.number(t, label, "inertia_kgm2", positive=True)
+    if c >= L:
+        r.fail(f"[{label}] com_m", f"the centre of mass ({c:g} m) must lie within the segment (length {L:g} m)")
+    return Segment(m, L, c, inertia)
+
+
+def _int_triplet(r: _Reader, v, label: str, hi: int):
+    if (not isinstance(v, list) or len(v) != 3
+            or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
+        r.fail(label, f"must be three numbers, got {v!r}")
+    if any(x < 0 or x > hi_ for x, hi_ in zip(v, (179, 255, 255))):
+        r.fail(label, f"out of OpenCV's HSV range (H 0-179, S and V 0-255): {v!r}")
+    return tuple(int(x) for x in v)
+
+
+def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
+    """Validate a parsed trial.toml (a dict as tomllib returns it)."""
+    r = _Reader(where)
+    for k in raw:
+        if k not in _SECTIONS:
+            r.warnings.append(f"{where}: unknown key or section {k!r} ignored")
+    if "format" not in raw:
+        raise TrialError(where, f'missing key format (expected "{FORMAT}")')
+    if raw["format"] != FORMAT:
+        r.fail("format", f'expected "{FORMAT}", got {raw["format"]!r}')
+    name = raw.get("name", Path(where).parent.name)
+    if not isinstance(name, str):
+        r.fail("name", "must be a string")
+
+    # body
+    subject = r.table(raw, "subject", required=False)
+    segments = r.table(raw, "segments", required=False)
+    if subject is None and segments is None:
+        raise TrialError(where, "missing section [segments] (or [subject] to derive it)")
+    base = None
+    if subject is not None:
+        r.unknown(subject, "subject", _SECTIONS["subject"])
+        mass = r.number(subject, "subject", "mass_kg", positive=True)
+        height = r.number(subject, "subject", "height_m", positive=True)
+        if "sex" not in subject:
+            raise TrialError(where, "missing key sex in [subject]")
+        sex = subject["sex"]
+        if sex not in ("male", "female"):
+            r.fail("[subject] sex", f'must be "male" or "female", got {sex!r}')
+        base = body_from_subject(mass, height, sex)
+    segs = {}
+    if segments is not None:
+        r.unknown(segments, "segments", _SECTIONS["segments"])
+        for nm in ("shank", "thigh", "torso"):
+            if nm in segments:
+                segs[nm] = _segment(r, segments[nm], nm)
+            elif base is None:
+                raise TrialError(where, f"missing key {nm} in [segments]")
+    if base is None:
+        body, body_from = Body(segs["shank"], segs["thigh"], segs["torso"]), "segments"
+    else:
+        body = Body(segs.get("shank", base.shank), segs.get("thigh", base.thigh),
+                    segs.get("torso", base.torso))
+        body_from = "subject+segments" if segs else "subject"
+
+    # chair
+    ch = r.table(raw, "chair", required=True)
+    r.unknown(ch, "chair", _SECTIONS["chair"])
+    D1 = r.number(ch, "chair", "D1_m", nonneg=True)
+    D2 = r.number(ch, "chair", "D2_m", nonneg=True)
+    La = r.number(ch, "chair", "L_alpha_m", positive=True)
+    Lb = r.number(ch, "chair", "L_beta_m", positive=True)
+    Lg = r.number(ch, "chair", "L_gamma_m", positive=True)
+    back = r.number(ch, "chair", "seat_back_deg", lo=0, hi=180)
+    foot = r.number(ch, "chair", "footrest_deg", lo=-90, hi=90)
+    mu_B = r.number(ch, "chair", "mu_B", nonneg=True)
+    mu_C = r.number(ch, "chair", "mu_C", nonneg=True)
+    mu_sd = r.number(ch, "chair", "mu_sd", required=False, nonneg=True, default=0.0)
+    if D2 >= La:
+        r.fail("[chair] D2_m", f"must be smaller than L_alpha_m ({La:g} m): the ankle would sit above the seat edge")
+    chair = Chair(D1, D2, La, Lb, Lg, math.radians(back), math.radians(foot), mu_B, mu_C, mu_sd)
+
+    sc = r.table(raw, "seat_contact", required=True)
+    r.unknown(sc, "seat_contact", ("mode",))
+    if "mode" not in sc:
+        raise TrialError(where, "missing key mode in [seat_contact]")
+    mode = sc["mode"]
+    if mode not in ("on", "off", "auto"):
+        r.fail("[seat_contact] mode", f'must be "on", "off" or "auto", got {mode!r}')
+
+    noise_t = r.table(raw, "noise", required=False) or {}
+    r.unknown(noise_t, "noise", _SECTIONS["noise"])
+    asd = r.number(noise_t, "noise", "angle_sd_deg", required=False, positive=True)
+    noise = Noise(None if asd is None else math.radians(asd),
+                  r.number(noise_t, "noise", "marker_sd_m", required=False, positive=True),
+                  r.number(noise_t, "noise", "force_sd_N", required=False, positive=True))
+
+    fp = None
+    fp_t = r.table(raw, "forceplate", required=False)
+    if fp_t is not None:
+        r.unknown(fp_t, "forceplate", _SECTIONS["forceplate"])
+        dbc = fp_t.get("dbc")
+        if dbc is not None and not isinstance(dbc, str):
+            r.fail("[forceplate] dbc", "must be a file name")
+        fp = ForcePlate(r.number(fp_t, "forceplate", "rate_hz", positive=True),
+                        r.number(fp_t, "forceplate", "gain_N_per_count", lo=None),
+                        r.number(fp_t, "forceplate", "offset_counts"), dbc)
+        if fp.gain_N_per_count == 0:
+            r.fail("[forceplate] gain_N_per_count", "must not be zero")
+
+    cam = None
+    cam_t = r.table(raw, "camera", required=False)
+    if cam_t is not None:
+        r.unknown(cam_t, "camera", _SECTIONS["camera"])
+        Hm = cam_t.get("homography")
+        if Hm is None:
+            raise TrialError(where, "missing key homography in [camera]")
+        if (not isinstance(Hm, list) or len(Hm) != 3
+                or any(not isinstance(row, list) or len(row) != 3 for row in Hm)
+                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
+                       for row in Hm for x in row)):
+            r.fail("[camera] homography", "must be a 3 x 3 array of numbers")
+        roi = cam_t.get("led_roi")
+        if roi is None:
+            raise TrialError(where, "missing key led_roi in [camera]")
+        if (not isinstance(roi, list) or len(roi) != 4
+                or any(isinstance(x, bool) or not isinstance(x, int) for x in roi)
+                or roi[0] < 0 or roi[1] < 0 or roi[2] <= 0 or roi[3] <= 0):
+            r.fail("[camera] led_roi", f"must be [x, y, width, height] in whole pixels, got {roi!r}")
+        cam = Camera(tuple(tuple(float(x) for x in row) for row in Hm), tuple(roi))
+
+    data_t = r.table(raw, "data", required=False) or {}
+    r.unknown(data_t, "data", _SECTIONS["data"])
+    files = {"angles": "angles.csv", "markers": "markers.csv", "footrest": "footrest.csv",
+             "forceplate": "forceplate.log", "video": None}
+    for k, v in data_t.items():
+        if k in files:
+            if not isinstance(v, str) or not v:
+                r.fail(f"[data] {k}", "must be a file name")
+            files[k] = v
+
+    markers = []
+    mk_t = r.table(raw, "markers", required=False) or {}
+    for mname, spec in mk_t.items():
+        if not isinstance(spec, dict):
+            r.fail(f"[markers] {mname}", "must be a table {hsv_lo, hsv_hi}")
+        for key in ("hsv_lo", "hsv_hi"):
+            if key not in spec:
+                raise TrialError(where, f"missing key {key} in [markers.{mname}]")
+        lo = _int_triplet(r, spec["hsv_lo"], f"[markers.{mname}] hsv_lo", 179)
+        hi = _int_triplet(r, spec["hsv_hi"], f"[markers.{mname}] hsv_hi", 179)
+        markers.append(MarkerSpec(mname, lo, hi))
+
+    return TrialConfig(where, name, body, chair, mode, noise, fp, cam, files, tuple(markers),
+                       body_from, tuple(r.warnings))

@@ -1,0 +1,137 @@
+"""CSV files of FORMATS.md: comma-separated, a header row, '.' decimal point,
+one row per sample, time strictly increasing; an empty field or ``nan`` is a
+missing sample."""
+from __future__ import annotations
+
+import csv
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+
+from .errors import TrialError
+
+
+@dataclass(frozen=True)
+class Table:
+    """A validated CSV file: ``columns[name]`` is a float array (NaN = missing)."""
+
+    path: str
+    columns: dict[str, np.ndarray]
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.columns["time"]
+
+    def __len__(self) -> int:
+        return len(self.columns["time"])
+
+    def has(self, name: str) -> bool:
+        return name in self.columns
+
+
+def _number(text: str):
+    s = text.strip()
+    if s == "" or s.lower() == "nan":
+        return math.nan
+    v = float(s)   # ValueError for text
+    if math.isinf(v):
+        raise ValueError(s)
+    return v
+
+
+def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] = (),
+               what: str = "") -> Table:
+    """Read and validate one CSV file.
+
+    Parameters
+    ----------
+    allowed : predicate on a column name (besides ``time``).
+    required : columns that must be present besides ``time``.
+    what : a description of the allowed columns for the error message.
+    """
+    path = Path(path)
+    where = str(path)
+    if not path.is_file():
+        raise TrialError(where, "no such file")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError:
+        raise TrialError(where, "not a UTF-8 text file") from None
+    rows = list(csv.reader(text.splitlines()))
+    while rows and not any(f.strip() for f in rows[-1]):
+        rows.pop()
+    if not rows:
+        raise TrialError(where, "empty file (expected a header row and data rows)")
+    header = [h.strip() for h in rows[0]]
+    if "time" not in header:
+        raise TrialError(f"{where}: row 1", f"header has no 'time' column: {','.join(header)}")
+    seen = set()
+    for h in header:
+        if h in seen:
+            raise TrialError(f"{where}: row 1", f"column {h!r} appears twice")
+        seen.add(h)
+        if h != "time" and not allowed(h):
+            raise TrialError(f"{where}: row 1", f"unknown column {h!r}" + (f" (expected {what})" if what else ""))
+    for need in required:
+        if need not in header:
+            raise TrialError(f"{where}: row 1", f"missing column {need!r}")
+    data = rows[1:]
+    if not data:
+        raise TrialError(where, "no data rows after the header")
+    out = np.empty((len(data), len(header)))
+    for r, row in enumerate(data):
+        line = r + 2
+        if len(row) != len(header):
+            if not any(f.strip() for f in row):
+                raise TrialError(f"{where}: row {line}", "empty row")
+            raise TrialError(f"{where}: row {line}", f"has {len(row)} fields, the header has {len(header)}")
+        for c, field in enumerate(row):
+            try:
+                out[r, c] = _number(field)
+            except ValueError:
+                raise TrialError(f"{where}: row {line}, column {header[c]}",
+                                 f"not a number: {field.strip()!r}") from None
+    cols = {h: out[:, i].copy() for i, h in enumerate(header)}
+    t = cols["time"]
+    bad = np.flatnonzero(np.isnan(t))
+    if bad.size:
+        raise TrialError(f"{where}: row {bad[0] + 2}, column time", "missing time")
+    dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0)
+    if bad.size:
+        i = bad[0] + 1
+        raise TrialError(f"{where}: row {i + 2}, column time",
+                         f"time not strictly increasing ({t[i]:g} after {t[i - 1]:g})")
+    return Table(where, cols)
+
+
+def _fmt(v: float) -> str:
+    return "" if not np.isfinite(v) else f"{v:.10g}"
+
+
+def write_table(path, columns: dict[str, np.ndarray]) -> None:
+    """Write a CSV atomically (a temporary file renamed into place): a failure
+    never leaves a partial output.  NaN becomes an empty field."""
+    path = Path(path)
+    names = list(columns)
+    n = len(next(iter(columns.values())))
+    arrays = [np.asarray(columns[k], float) for k in names]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            fh.write(",".join(names) + "\n")
+            for i in range(n):
+                fh.write(",".join(_fmt(a[i]) for a in arrays) + "\n")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise

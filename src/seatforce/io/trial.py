@@ -1,0 +1,104 @@
+"""A trial directory (FORMATS.md, "A trial: a directory")."""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from .config import TrialConfig, load_config
+from .csvfiles import Table, read_table
+from .errors import TrialError
+
+ANGLE_COLUMNS = ("theta1", "theta2", "theta3")
+BODY_MARKERS = ("knee", "hip", "shoulder")
+_MARKER_COL = re.compile(r"^(?P<name>[A-Za-z][A-Za-z0-9]*)_(?P<axis>[xyuv])$")
+VIDEO_NAMES = ("video.avi", "video.mp4", "video.mkv", "video.mov")
+
+
+@dataclass(frozen=True)
+class Trial:
+    """A validated trial: its configuration and whichever data files it has."""
+
+    directory: str
+    config: TrialConfig
+    angles: Table | None
+    markers: Table | None
+    footrest: Table | None
+    video: str | None
+    forceplate_log: str | None
+
+    @property
+    def kinematic_source(self) -> str:
+        return "angles" if self.angles is not None else "markers" if self.markers is not None else "video"
+
+    @property
+    def name(self) -> str:
+        return self.config.name
+
+
+def read_angles(path) -> Table:
+    t = read_table(path, allowed=lambda h: h in ANGLE_COLUMNS, what="theta1, theta2, theta3")
+    if not any(t.has(c) for c in ANGLE_COLUMNS):
+        raise TrialError(f"{path}: row 1", "no angle column (theta1, theta2 or theta3)")
+    return t
+
+
+def read_markers(path) -> Table:
+    t = read_table(path, allowed=lambda h: _MARKER_COL.match(h) is not None,
+                   what="<marker>_x, <marker>_y (and _u, _v pixel columns)")
+    names = {}
+    for h in t.columns:
+        m = _MARKER_COL.match(h)
+        if m:
+            names.setdefault(m["name"], set()).add(m["axis"])
+    for nm, axes in names.items():
+        for a, b in (("x", "y"), ("u", "v")):
+            if (a in axes) != (b in axes):
+                missing = b if a in axes else a
+                raise TrialError(f"{path}: row 1", f"marker {nm!r} has no column {nm}_{missing}")
+    for nm in BODY_MARKERS:
+        if not (t.has(f"{nm}_x") and t.has(f"{nm}_y")):
+            raise TrialError(f"{path}: row 1", f"missing columns {nm}_x,{nm}_y")
+    return t
+
+
+def read_footrest(path) -> Table:
+    return read_table(path, allowed=lambda h: h == "F_aN", required=("F_aN",), what="F_aN")
+
+
+def load_trial(directory) -> Trial:
+    """Read and validate a trial directory; raises TrialError."""
+    d = Path(directory)
+    if not d.exists():
+        raise TrialError(d, "no such trial directory")
+    if not d.is_dir():
+        raise TrialError(d, "not a directory (a trial is a directory holding trial.toml)")
+    cfg = load_config(d / "trial.toml")
+    files = cfg.files
+
+    def present(key):
+        p = d / files[key]
+        return p if p.exists() else None
+
+    angles = markers = footrest = None
+    if (p := present("angles")) is not None:
+        angles = read_angles(p)
+    elif (p := present("markers")) is not None:
+        markers = read_markers(p)
+    if (p := present("footrest")) is not None:
+        footrest = read_footrest(p)
+    video = None
+    if files.get("video"):
+        vp = d / files["video"]
+        if not vp.exists():
+            raise TrialError(f"{cfg.path}: [data] video", f"no such file {vp}")
+        video = str(vp)
+    else:
+        for nm in VIDEO_NAMES:
+            if (d / nm).exists():
+                video = str(d / nm)
+                break
+    log = present("forceplate")
+    if angles is None and markers is None and video is None:
+        raise TrialError(d, f"no kinematics: none of {files['angles']}, {files['markers']} or a video")
+    return Trial(str(d), cfg, angles, markers, footrest, video, None if log is None else str(log))

@@ -1,0 +1,230 @@
+"""Closed-chain kinematics of the seated model (seed 000, eq. (3) and Appendix 1).
+
+All functions are vectorised over samples: angle arrays have shape (n, 3) with
+columns theta1 (shank), theta2 (thigh), theta3 (torso), absolute from +x,
+counter-clockwise (MODEL.md section 1).
+
+Closure (MODEL.md): K = A + L1 u1, theta2 = atan2(-K_y, -K_x) (the thigh rests
+on B), H = K + L2 u2, theta3 = atan2(C_y - H_y, C_x - H_x) (the torso rests on
+C).  With the seat contact on there is one degree of freedom, q = (theta1,);
+with it off there are two, q = (theta1, theta2).
+
+Rates and accelerations of a direction angle theta = atan2(P_y, P_x) follow
+from P, dP, ddP exactly: dtheta = (P x dP)/|P|^2 and
+ddtheta = (P x ddP)/|P|^2 - 2 (P . dP)(P x dP)/|P|^4, which is the paper's
+Appendix 1 written without its division by X_2 (singular at vertical links).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .body import Body, Chair
+
+
+def _u(theta):
+    return np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+
+
+def _uperp(theta):
+    return np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
+
+
+def _cross(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def _dot(a, b):
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+
+
+def _direction(P, dP, ddP):
+    """Angle of vector P and its first two time derivatives."""
+    r2 = _dot(P, P)
+    c1 = _cross(P, dP)
+    th = np.arctan2(P[..., 1], P[..., 0])
+    dth = c1 / r2
+    ddth = _cross(P, ddP) / r2 - 2.0 * _dot(P, dP) * c1 / r2**2
+    return th, dth, ddth
+
+
+def _point(base, dbase, ddbase, theta, dtheta, ddtheta, length):
+    """Position, velocity, acceleration of base + length * u(theta)."""
+    u, up = _u(theta), _uperp(theta)
+    p = base + length * u
+    v = dbase + length * dtheta[..., None] * up
+    a = ddbase + length * (ddtheta[..., None] * up - (dtheta**2)[..., None] * u)
+    return p, v, a
+
+
+class ChainState(NamedTuple):
+    """Kinematics of the whole chain at n samples.
+
+    theta, dtheta, ddtheta : (n, 3) segment angles, rates, accelerations.
+    com_pos, com_vel, com_acc : (n, 3, 2) centre-of-mass positions, velocities,
+        accelerations of shank, thigh, torso (m, m/s, m/s^2).
+    knee, hip : (n, 2) joint positions K and H.
+    s_B, s_C : (n,) moment-arm distances: knee to B along u2, hip to C along u3.
+    ds_B, ds_C : (n,) slip speeds d s_B/dt, d s_C/dt (m/s).
+    gap_B, gap_C : (n,) signed distance of B (C) from the thigh (torso) line,
+        positive when the edge is below the segment's line: zero in contact.
+    """
+
+    theta: np.ndarray
+    dtheta: np.ndarray
+    ddtheta: np.ndarray
+    com_pos: np.ndarray
+    com_vel: np.ndarray
+    com_acc: np.ndarray
+    knee: np.ndarray
+    hip: np.ndarray
+    s_B: np.ndarray
+    s_C: np.ndarray
+    ds_B: np.ndarray
+    ds_C: np.ndarray
+    gap_B: np.ndarray
+    gap_C: np.ndarray
+
+
+def chain_state(q, dq, ddq, body: Body, chair: Chair, *, seat_on: bool = True,
+                close_torso: bool = True) -> ChainState:
+    """Full kinematics from the independent coordinates.
+
+    Parameters
+    ----------
+    q, dq, ddq : array (n, k)
+        Independent angles with rates and accelerations: k = 1 (theta1) with the
+        seat contact on, k = 2 (theta1, theta2) with it off.  With
+        ``close_torso=False`` and k = 3, all three angles are taken as given
+        (the paper's "case 1": three measured angles).
+    seat_on : bool
+        Whether the thigh rests on B (closes theta2 from theta1).
+    """
+    q, dq, ddq = (np.atleast_2d(np.asarray(a, float)) for a in (q, dq, ddq))
+    n = q.shape[0]
+    A = np.broadcast_to(chair.A, (n, 2))
+    C = np.broadcast_to(chair.C, (n, 2))
+    zero = np.zeros((n, 2))
+    L, lc = body.L, body.l
+    th = np.empty((n, 3)); dth = np.empty((n, 3)); ddth = np.empty((n, 3))
+    th[:, 0], dth[:, 0], ddth[:, 0] = q[:, 0], dq[:, 0], ddq[:, 0]
+    K, dK, ddK = _point(A, zero, zero, th[:, 0], dth[:, 0], ddth[:, 0], L[0])
+    if q.shape[1] >= 2:
+        th[:, 1], dth[:, 1], ddth[:, 1] = q[:, 1], dq[:, 1], ddq[:, 1]
+    elif seat_on:
+        th[:, 1], dth[:, 1], ddth[:, 1] = _direction(-K, -dK, -ddK)
+    else:
+        raise ValueError("with the seat contact off theta2 is independent: q needs 2 columns")
+    H, dH, ddH = _point(K, dK, ddK, th[:, 1], dth[:, 1], ddth[:, 1], L[1])
+    if q.shape[1] >= 3 and not close_torso:
+        th[:, 2], dth[:, 2], ddth[:, 2] = q[:, 2], dq[:, 2], ddq[:, 2]
+    else:
+        th[:, 2], dth[:, 2], ddth[:, 2] = _direction(C - H, -dH, -ddH)
+
+    G1 = _point(A, zero, zero, th[:, 0], dth[:, 0], ddth[:, 0], lc[0])
+    G2 = _point(K, dK, ddK, th[:, 1], dth[:, 1], ddth[:, 1], lc[1])
+    G3 = _point(H, dH, ddH, th[:, 2], dth[:, 2], ddth[:, 2], lc[2])
+    u2, u3 = _u(th[:, 1]), _u(th[:, 2])
+    up2, up3 = _uperp(th[:, 1]), _uperp(th[:, 2])
+    s_B = _dot(-K, u2)
+    s_C = _dot(C - H, u3)
+    # d/dt of (B - K).u2 and (C - H).u3; the second term vanishes in contact
+    ds_B = _dot(-dK, u2) + _dot(-K, up2) * dth[:, 1]
+    ds_C = _dot(-dH, u3) + _dot(C - H, up3) * dth[:, 2]
+    gap_B = -_dot(-K, up2)
+    gap_C = -_dot(C - H, up3)
+    return ChainState(th, dth, ddth,
+                      np.stack([G1[0], G2[0], G3[0]], 1), np.stack([G1[1], G2[1], G3[1]], 1),
+                      np.stack([G1[2], G2[2], G3[2]], 1), K, H, s_B, s_C, ds_B, ds_C,
+                      gap_B, gap_C)
+
+
+def dependent_angles(q, body: Body, chair: Chair, *, seat_on: bool = True):
+    """All three angles and their Jacobian with respect to q.
+
+    Returns
+    -------
+    theta : (n, 3)
+    J : (n, 3, k) with J[:, i, j] = d theta_i / d q_j
+    """
+    q = np.atleast_2d(np.asarray(q, float))
+    n, k = q.shape
+    zeros = np.zeros_like(q)
+    J = np.empty((n, 3, k))
+    for j in range(k):
+        e = np.zeros_like(q); e[:, j] = 1.0
+        st = chain_state(q, e, zeros, body, chair, seat_on=seat_on)
+        J[:, :, j] = st.dtheta
+    return st.theta, J
+
+
+def second_derivative_1dof(theta1, body: Body, chair: Chair):
+    """d theta_i/d theta1 and d^2 theta_i/d theta1^2 of the closed chain, each (n, 3)."""
+    theta1 = np.asarray(theta1, float).reshape(-1, 1)
+    st = chain_state(theta1, np.ones_like(theta1), np.zeros_like(theta1), body, chair)
+    return st.dtheta, st.ddtheta
+
+
+def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
+                           grid: int = 721, iters: int = 30):
+    """theta1 of the closed chain (seat contact on) from one measured angle.
+
+    Parameters
+    ----------
+    theta_meas : (n,) measured theta_{index+1} (rad).
+    index : 0, 1 or 2.
+
+    Returns
+    -------
+    theta1 : (n,), NaN where no closed configuration has that angle.
+
+    Newton's method on theta_index(theta1) - theta_meas, started from the
+    nearest point of a grid of physically meaningful shank angles (0..pi,
+    where the chain closes with B between knee and hip and C on the torso).
+    """
+    theta_meas = np.asarray(theta_meas, float)
+    if index == 0:
+        return theta_meas.copy()
+    g = np.linspace(0.05, np.pi - 0.05, grid)
+    gth, _ = dependent_angles(g[:, None], body, chair)
+    ok = valid_closure(chain_state(g[:, None], np.zeros((grid, 1)), np.zeros((grid, 1)),
+                                   body, chair), body)
+    out = np.full(theta_meas.shape, np.nan)
+    finite = np.isfinite(theta_meas)
+    if not ok.any() or not finite.any():
+        return out
+    gv, gt = g[ok], gth[ok, index]
+    tm = theta_meas[finite]
+    x = gv[np.argmin(np.abs(gt[None, :] - tm[:, None]), axis=1)]
+    for _ in range(iters):
+        th, J = dependent_angles(x[:, None], body, chair)
+        step = (th[:, index] - tm) / J[:, index, 0]
+        x = x - np.clip(step, -0.2, 0.2)
+        if np.all(np.abs(step) < 1e-13):
+            break
+    th, _ = dependent_angles(x[:, None], body, chair)
+    x[np.abs(th[:, index] - tm) > 1e-8] = np.nan
+    out[finite] = x
+    return out
+
+
+def valid_closure(state: ChainState, body: Body, *, seat_on: bool = True) -> np.ndarray:
+    """Whether each sample is a physically closed chain: B between knee and hip
+    (0 < s_B < L2, when the seat contact is on) and C on the torso (0 < s_C <= L3)."""
+    ok = (state.s_C > 0) & (state.s_C <= body.L[2])
+    if seat_on:
+        ok &= (state.s_B > 0) & (state.s_B < body.L[1])
+    return ok & np.all(np.isfinite(state.theta), axis=1)
+
+
+def closure_gaps(theta, body: Body, chair: Chair):
+    """Distances of B and C from the thigh and torso lines for given angles.
+
+    Used with three measured angles (which need not close exactly) and to detect
+    the thigh lifting off the seat edge.  Returns gap_B, gap_C, s_B, s_C, each (n,).
+    """
+    theta = np.atleast_2d(theta)
+    st = chain_state(theta, np.zeros_like(theta), np.zeros_like(theta), body, chair,
+                     close_torso=False)
+    return st.gap_B, st.gap_C, st.s_B, st.s_C

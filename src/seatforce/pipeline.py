@@ -1,0 +1,217 @@
+"""Identify a trial: measurements -> kinematics -> forces.
+
+Ties the rooms together (io, kinematics, model, estimation) but neither prints
+nor plots: what the command line reports comes back in ``report``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .io.errors import TrialError
+from .io.trial import ANGLE_COLUMNS, Trial
+from .kinematics.assemble import chain_from_angles
+from .kinematics.measure import angles_from_markers
+from .kinematics.poly import poly_derivatives
+from .estimation.exact import solve_exact
+from .estimation.measurements import frame_means
+from .model.chain import ChainState
+from .model.dynamics import equations_of_motion, friction_ratio_paper
+
+METHODS = ("qp", "exact")
+SMOOTHERS = ("kalman", "poly4")
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """Raw measurements of a trial on a common clock (time zero = force start).
+
+    t : (n,) kinematic sample times (s); angles : (n, 3) measured angles (rad),
+    NaN = missing; available : which angle columns exist; t_force, force :
+    footrest samples (s, N), NaN = missing, or None.
+    """
+
+    t: np.ndarray
+    angles: np.ndarray
+    available: tuple[bool, bool, bool]
+    source: str
+    t_force: np.ndarray | None
+    force: np.ndarray | None
+    markers: dict[str, np.ndarray] | None = None
+
+
+@dataclass(frozen=True)
+class Identification:
+    """Result of identifying a trial.
+
+    time : (n,) output rows; x : (n, 12) the twelve quantities (seatforce.QUANTITIES);
+    lo, hi : (n, 12) central 95 % bands, or None; state : ChainState of the
+    smoothed kinematics; F_aN_measured : (n,) frame means of the footrest force
+    (NaN where none); seat_on : (n,) bool; report : facts for the user.
+    """
+
+    time: np.ndarray
+    x: np.ndarray
+    lo: np.ndarray | None
+    hi: np.ndarray | None
+    state: ChainState
+    F_aN_measured: np.ndarray
+    seat_on: np.ndarray
+    method: str
+    smoother: str
+    report: dict = field(default_factory=dict)
+
+
+def measurements(trial: Trial) -> Measurements:
+    """Gather kinematics and force of a trial (angles.csv, else markers.csv, else video)."""
+    cfg = trial.config
+    markers = None
+    if trial.angles is not None:
+        tab = trial.angles
+        t = tab.time
+        ang = np.full((len(tab), 3), np.nan)
+        avail = []
+        for k, c in enumerate(ANGLE_COLUMNS):
+            avail.append(tab.has(c))
+            if tab.has(c):
+                ang[:, k] = tab.columns[c]
+        source = "angles"
+    elif trial.markers is not None:
+        tab = trial.markers
+        t = tab.time
+        pts = {nm: np.stack([tab.columns[f"{nm}_x"], tab.columns[f"{nm}_y"]], 1)
+               for nm in ("knee", "hip", "shoulder")}
+        ang = angles_from_markers(pts["knee"], pts["hip"], pts["shoulder"], cfg.chair)
+        avail = [True, True, True]
+        source = "markers"
+        markers = pts
+    else:
+        raise TrialError(trial.directory, "kinematics from video need `seatforce track` (not available in this version)")
+    if trial.footrest is not None:
+        tf, f = trial.footrest.time, trial.footrest.columns["F_aN"]
+    elif trial.forceplate_log is not None:
+        raise TrialError(trial.forceplate_log, "decoding a CAN log needs `seatforce forceplate` (not available in this version)")
+    else:
+        tf = f = None
+    return Measurements(t, ang, tuple(avail), source, tf, f, markers)
+
+
+def output_rows(meas: Measurements) -> np.ndarray:
+    """Rows of forces.csv: kinematic samples from time zero to the end of the force recording."""
+    keep = meas.t >= 0
+    if meas.t_force is not None:
+        keep &= meas.t <= meas.t_force[-1] + 1e-9
+    return np.flatnonzero(keep)
+
+
+HEAD_TOP_FACTOR = 1.6
+"""The top of the head is about 1.6 torso (hip-shoulder) lengths from the hip
+(de Leva 1996: MSHO-MIDH 515 mm, C7 88 mm above, head 243 mm): the seat-back
+edge must touch the torso between the hip and there."""
+
+
+def _check_closure(state: ChainState, trial: Trial, t, seat_on) -> None:
+    L2, L3 = trial.config.body.L[1], trial.config.body.L[2]
+    where = f"{trial.config.path}: geometry"
+    bad = ~np.isfinite(state.theta).all(1)
+    if bad.any():
+        i = np.flatnonzero(bad)[0]
+        raise TrialError(where, f"the chain cannot close at t = {t[i]:.4g} s: no posture of the "
+                         f"segments and chair fits the measured angle")
+    checks = (("the seat edge B", "thigh", state.s_B, L2, seat_on),
+              ("the seat-back edge C", "torso", state.s_C, HEAD_TOP_FACTOR * L3, np.ones_like(seat_on)))
+    for edge, seg, s, top, on in checks:
+        out = on & ((s <= 0) | (s > top))
+        if out.any():
+            i = np.flatnonzero(out)[0]
+            raise TrialError(where, f"the chain cannot close at t = {t[i]:.4g} s: {edge} lies "
+                             f"{s[i]:.3f} m along the {seg} from its lower joint, outside 0..{top:.3f} m")
+
+
+def seat_contact(trial: Trial, meas: Measurements, rows) -> tuple[bool, str]:
+    """Seat contact for the exact method: from trial.toml, or decided from the
+    data ("auto") by the thigh's clearance above the seat edge."""
+    mode = trial.config.seat_contact
+    if mode != "auto":
+        return mode == "on", f"seat contact {mode} (trial.toml)"
+    if not all(meas.available):
+        return True, "seat contact auto: one measured angle cannot show lift-off; taken as on"
+    from .model.chain import closure_gaps
+    gap, _, _, _ = closure_gaps(meas.angles[rows], trial.config.body, trial.config.chair)
+    med = float(np.nanmedian(gap))
+    on = med < 0.01
+    return on, f"seat contact auto: median thigh clearance above B {med * 1000:.1f} mm -> {'on' if on else 'off'}"
+
+
+def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", bands: bool = True,
+             use_all_angles: bool = True) -> Identification:
+    """Identify the forces of a trial.
+
+    Parameters
+    ----------
+    method : "exact" (the paper's G1/G2 solve) or "qp" (constrained estimate).
+    smoother : "poly4" (the paper's polynomial fits) or "kalman".
+    use_all_angles : with three measured angles, use them all (the paper's
+        case 1); False drives the closed chain from one (case 2).
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}")
+    if smoother not in SMOOTHERS:
+        raise ValueError(f"unknown smoother {smoother!r}")
+    if method != "exact" or smoother != "poly4":
+        raise TrialError("seatforce identify", f"--method {method} --smoother {smoother} is not "
+                         "available in this version (use --method exact --smoother poly4)")
+    cfg = trial.config
+    meas = measurements(trial)
+    rows = output_rows(meas)
+    if rows.size < 6:
+        raise TrialError(trial.directory, f"only {rows.size} kinematic samples between time zero and "
+                         "the end of the force recording")
+    t = meas.t[rows]
+    on, seat_note = seat_contact(trial, meas, rows)
+    if not on and not (meas.available[0] and meas.available[1]):
+        raise TrialError(cfg.path, "seat contact off needs theta1 and theta2 (or markers): "
+                         "the angles file has only " + ",".join(
+                             c for c, a in zip(ANGLE_COLUMNS, meas.available) if a))
+    sm = np.full((rows.size, 3, 3), np.nan)   # [row, angle, derivative order]
+    missing_angles = 0
+    for k in range(3):
+        if meas.available[k]:
+            y = meas.angles[rows, k]
+            missing_angles += int(np.isnan(y).sum())
+            try:
+                sm[:, k, 0], sm[:, k, 1], sm[:, k, 2] = poly_derivatives(t, y, t)
+            except ValueError as exc:
+                raise TrialError(f"{trial.directory}: {ANGLE_COLUMNS[k]}", str(exc)) from None
+    state = chain_from_angles(sm[:, :, 0], sm[:, :, 1], sm[:, :, 2], meas.available,
+                              cfg.body, cfg.chair, seat_on=on, use_all=use_all_angles)
+    _check_closure(state, trial, t, np.full(rows.size, on))
+
+    if meas.force is not None:
+        F_meas, count, _ = frame_means(t, meas.t_force, meas.force)
+        lost_force = int(np.isnan(meas.force).sum())
+    else:
+        F_meas, count, lost_force = np.full(rows.size, np.nan), np.zeros(rows.size), 0
+    if on and meas.force is None:
+        raise TrialError(trial.directory, "seat contact on needs the footrest force (footrest.csv "
+                         "or forceplate.log) for the paper's G2 solve")
+    M, rhs = equations_of_motion(state, cfg.body, cfg.chair)
+    c_B, c_C = friction_ratio_paper(rows.size, cfg.chair)
+    res = solve_exact(M, rhs, c_B=c_B, c_C=c_C, F_aN=F_meas, seat_on=on)
+    report = {
+        "trial": cfg.name, "frames": int(rows.size), "source": meas.source,
+        "solve": res.method, "seat": seat_note,
+        "missing_angle_samples": missing_angles,
+        "force_samples": 0 if meas.force is None else int(meas.force.size),
+        "missing_force_samples": lost_force,
+        "frames_without_force": int((count == 0).sum()) if meas.force is not None else None,
+        "unsolved_frames": int(np.isnan(res.x).any(1).sum()),
+        "warnings": list(cfg.warnings),
+    }
+    if not on and meas.force is not None:
+        ok = np.isfinite(F_meas) & np.isfinite(res.x[:, 0])
+        if ok.any():
+            report["F_aN_rmse_vs_measured"] = float(np.sqrt(np.mean((res.x[ok, 0] - F_meas[ok]) ** 2)))
+    return Identification(t, res.x, None, None, state, F_meas, np.full(rows.size, on),
+                          method, smoother, report)

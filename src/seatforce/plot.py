@@ -1,0 +1,51 @@
+"""Figures a person can look at.  Uses matplotlib's Agg backend (headless)."""
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from . import QUANTITIES  # noqa: E402
+
+_PANELS = (
+    ("Footrest", ("F_aN", "F_aT"), "N"),
+    ("Seat and back contacts", ("F_BN", "F_BT", "F_CN", "F_CT"), "N"),
+    ("Joint forces", ("F_kx", "F_ky", "F_hx", "F_hy"), "N"),
+    ("Joint torques", ("tau_k", "tau_h"), "N m"),
+)
+
+
+def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = None) -> None:
+    """Forces and torques against time, with their 95 % bands where given,
+    the measured footrest force, and optionally the truth (dashed)."""
+    fig, axes = plt.subplots(len(_PANELS) + 1, 1, figsize=(9, 13), sharex=True)
+    t = ident.time
+    idx = {q: i for i, q in enumerate(QUANTITIES)}
+    for ax, (name, qs, unit) in zip(axes, _PANELS):
+        for q in qs:
+            k = idx[q]
+            (line,) = ax.plot(t, ident.x[:, k], lw=1.4, label=q)
+            if ident.lo is not None:
+                ax.fill_between(t, ident.lo[:, k], ident.hi[:, k], color=line.get_color(), alpha=0.2, lw=0)
+            if truth is not None and q in truth:
+                ax.plot(t, truth[q], ls="--", lw=1, color=line.get_color())
+        if name == "Footrest" and np.isfinite(ident.F_aN_measured).any():
+            ax.plot(t, ident.F_aN_measured, lw=0.6, color="0.5", label="F_aN measured")
+        ax.axhline(0, color="0.8", lw=0.6)
+        ax.set_ylabel(unit)
+        ax.set_title(name, fontsize=10, loc="left")
+        ax.legend(fontsize=8, ncol=5, loc="upper right")
+    ax = axes[-1]
+    for k in range(3):
+        ax.plot(t, np.degrees(ident.state.theta[:, k]), label=f"theta{k + 1}")
+    ax.set_ylabel("deg"); ax.set_xlabel("time (s)")
+    ax.set_title("Smoothed segment angles", fontsize=10, loc="left")
+    ax.legend(fontsize=8, ncol=3, loc="upper right")
+    band = " with 95 % bands" if ident.lo is not None else ""
+    fig.suptitle(title or f"{ident.report.get('trial', '')}: --method {ident.method} "
+                 f"--smoother {ident.smoother}{band}", fontsize=11)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
