@@ -16,7 +16,7 @@ from .kinematics.measure import angles_from_markers
 from .kinematics.poly import poly_derivatives
 from .estimation.exact import solve_exact
 from .estimation.measurements import frame_means
-from .model.chain import ChainState
+from .model.chain import HEAD_TOP_FACTOR, ChainState
 from .model.dynamics import equations_of_motion, friction_ratio_paper
 
 METHODS = ("qp", "exact")
@@ -103,12 +103,6 @@ def output_rows(meas: Measurements) -> np.ndarray:
     if meas.t_force is not None:
         keep &= meas.t <= meas.t_force[-1] + 1e-9
     return np.flatnonzero(keep)
-
-
-HEAD_TOP_FACTOR = 1.6
-"""The top of the head is about 1.6 torso (hip-shoulder) lengths from the hip
-(de Leva 1996: MSHO-MIDH 515 mm, C7 88 mm above, head 243 mm): the seat-back
-edge must touch the torso between the hip and there."""
 
 
 def _check_closure(state: ChainState, trial: Trial, t, seat_on) -> None:

@@ -128,6 +128,9 @@ def write_table(path, columns: dict[str, np.ndarray]) -> None:
             fh.write(",".join(names) + "\n")
             for i in range(n):
                 fh.write(",".join(_fmt(a[i]) for a in arrays) + "\n")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes it private; an output is an ordinary file
         os.replace(tmp, path)
     except BaseException:
         try:

@@ -166,53 +166,91 @@ def second_derivative_1dof(theta1, body: Body, chair: Chair):
     return st.dtheta, st.ddtheta
 
 
+THETA1_REFERENCE = np.radians(80.0)
+"""A typical seated shank angle: where one measured angle has two closed
+postures (theta3 has an extremum), the first sample takes the one nearer this,
+and later samples the one nearer their predecessor."""
+
+
 def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
-                           grid: int = 721, iters: int = 30):
+                           grid: int = 1441, iters: int = 40, tol: float = np.radians(2.0)):
     """theta1 of the closed chain (seat contact on) from one measured angle.
 
     Parameters
     ----------
-    theta_meas : (n,) measured theta_{index+1} (rad).
+    theta_meas : (n,) measured theta_{index+1} (rad), a time series.
     index : 0, 1 or 2.
+    tol : a measured angle up to this far beyond what any closed posture
+        reaches (noise past an extremum of theta_j(theta1)) gets the nearest
+        posture; further away it gets NaN.
 
     Returns
     -------
-    theta1 : (n,), NaN where no closed configuration has that angle.
+    theta1 : (n,), NaN where no closed configuration has (nearly) that angle.
 
-    Newton's method on theta_index(theta1) - theta_meas, started from the
-    nearest point of a grid of physically meaningful shank angles (0..pi,
-    where the chain closes with B between knee and hip and C on the torso).
+    All preimages are bracketed on a grid of shank angles where the chain
+    closes physically (B between knee and hip, C on the torso); the branch is
+    kept continuous in time (the first sample takes the one nearest
+    THETA1_REFERENCE), and each root is polished by Newton's method.
     """
     theta_meas = np.asarray(theta_meas, float)
     if index == 0:
         return theta_meas.copy()
     g = np.linspace(0.05, np.pi - 0.05, grid)
-    gth, _ = dependent_angles(g[:, None], body, chair)
-    ok = valid_closure(chain_state(g[:, None], np.zeros((grid, 1)), np.zeros((grid, 1)),
-                                   body, chair), body)
+    st = chain_state(g[:, None], np.ones((grid, 1)), np.zeros((grid, 1)), body, chair)
+    ok = valid_closure(st, body)
+    gt = np.where(ok, st.theta[:, index], np.nan)
     out = np.full(theta_meas.shape, np.nan)
-    finite = np.isfinite(theta_meas)
-    if not ok.any() or not finite.any():
+    pair = ok[:-1] & ok[1:]
+    # local extrema of theta_j(theta1) on the valid grid: candidates when the
+    # measured angle lies (by noise) just beyond what the chain reaches
+    interior = np.flatnonzero(ok[1:-1] & ok[:-2] & ok[2:]) + 1
+    ext = interior[(gt[interior] - gt[interior - 1]) * (gt[interior + 1] - gt[interior]) <= 0]
+    ends = np.flatnonzero(ok)[[0, -1]] if ok.any() else np.array([], int)
+    special = np.concatenate([ext, ends])
+    prev = THETA1_REFERENCE
+    for i, tm in enumerate(theta_meas):
+        if not np.isfinite(tm):
+            continue
+        f = gt - tm
+        cross = np.flatnonzero(pair & (np.sign(f[:-1]) != np.sign(f[1:])))
+        f0, f1 = f[cross], f[cross + 1]
+        roots = g[cross] + (g[cross + 1] - g[cross]) * f0 / (f0 - f1)
+        near = special[np.abs(f[special]) < tol]
+        cand = np.concatenate([roots, g[near]])
+        if cand.size == 0:
+            continue
+        out[i] = prev = cand[np.argmin(np.abs(cand - prev))]
+    good = np.isfinite(out)
+    if not good.any():
         return out
-    gv, gt = g[ok], gth[ok, index]
-    tm = theta_meas[finite]
-    x = gv[np.argmin(np.abs(gt[None, :] - tm[:, None]), axis=1)]
+    x, tm = out[good], theta_meas[good]
     for _ in range(iters):
         th, J = dependent_angles(x[:, None], body, chair)
-        step = (th[:, index] - tm) / J[:, index, 0]
-        x = x - np.clip(step, -0.2, 0.2)
-        if np.all(np.abs(step) < 1e-13):
+        r = th[:, index] - tm
+        Jj = J[:, index, 0]
+        # Gauss-Newton on r^2: at an extremum (J -> 0) it stops at the nearest posture
+        step = r * Jj / (Jj**2 + 1e-12)
+        x = x - np.clip(step, -0.05, 0.05)
+        if np.all(np.abs(step) < 1e-14):
             break
     th, _ = dependent_angles(x[:, None], body, chair)
-    x[np.abs(th[:, index] - tm) > 1e-8] = np.nan
-    out[finite] = x
+    x[~(np.abs(th[:, index] - tm) <= tol)] = np.nan
+    out[good] = x
     return out
+
+
+HEAD_TOP_FACTOR = 1.6
+"""The top of the head is about 1.6 torso (hip-shoulder) lengths from the hip
+(de Leva 1996: MSHO-MIDH 515 mm, C7 88 mm above, head 243 mm): the seat-back
+edge must touch the torso between the hip and there."""
 
 
 def valid_closure(state: ChainState, body: Body, *, seat_on: bool = True) -> np.ndarray:
     """Whether each sample is a physically closed chain: B between knee and hip
-    (0 < s_B < L2, when the seat contact is on) and C on the torso (0 < s_C <= L3)."""
-    ok = (state.s_C > 0) & (state.s_C <= body.L[2])
+    (0 < s_B < L2, when the seat contact is on) and C on the torso between the
+    hip and the top of the head (0 < s_C <= HEAD_TOP_FACTOR L3)."""
+    ok = (state.s_C > 0) & (state.s_C <= HEAD_TOP_FACTOR * body.L[2])
     if seat_on:
         ok &= (state.s_B > 0) & (state.s_B < body.L[1])
     return ok & np.all(np.isfinite(state.theta), axis=1)
