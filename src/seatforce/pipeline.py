@@ -181,6 +181,15 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
     state = chain_from_angles(sm[:, :, 0], sm[:, :, 1], sm[:, :, 2], meas.available,
                               cfg.body, cfg.chair, seat_on=on, use_all=use_all_angles)
     _check_closure(state, trial, t, np.full(rows.size, on))
+    notes = []
+    if on and not (use_all_angles and all(meas.available)):
+        # one angle drove the chain: say where it lay beyond every closed posture
+        from .kinematics.assemble import CASE2_PREFERENCE
+        j = next(k for k in CASE2_PREFERENCE if meas.available[k])
+        off = np.abs(state.theta[:, j] - sm[:, j, 0])
+        if (off > np.radians(0.05)).any():
+            notes.append(f"{int((off > np.radians(0.05)).sum())} frames: the smoothed {ANGLE_COLUMNS[j]} lies "
+                         f"up to {np.degrees(off.max()):.2f} deg beyond every closed posture; the nearest is used")
 
     if meas.force is not None:
         F_meas, count, _ = frame_means(t, meas.t_force, meas.force)
@@ -201,7 +210,7 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
         "missing_force_samples": lost_force,
         "frames_without_force": int((count == 0).sum()) if meas.force is not None else None,
         "unsolved_frames": int(np.isnan(res.x).any(1).sum()),
-        "warnings": list(cfg.warnings),
+        "warnings": list(cfg.warnings) + notes,
     }
     if not on and meas.force is not None:
         ok = np.isfinite(F_meas) & np.isfinite(res.x[:, 0])

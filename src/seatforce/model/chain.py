@@ -173,7 +173,7 @@ and later samples the one nearer their predecessor."""
 
 
 def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
-                           grid: int = 1441, iters: int = 40, tol: float = np.radians(2.0)):
+                           grid: int = 1441, iters: int = 40, tol: float = np.inf):
     """theta1 of the closed chain (seat contact on) from one measured angle.
 
     Parameters
@@ -182,7 +182,8 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
     index : 0, 1 or 2.
     tol : a measured angle up to this far beyond what any closed posture
         reaches (noise past an extremum of theta_j(theta1)) gets the nearest
-        posture; further away it gets NaN.
+        posture; further away it gets NaN.  The default takes the nearest
+        posture always: the caller reports how far it was.
 
     Returns
     -------
@@ -216,7 +217,7 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
         cross = np.flatnonzero(pair & (np.sign(f[:-1]) != np.sign(f[1:])))
         f0, f1 = f[cross], f[cross + 1]
         roots = g[cross] + (g[cross + 1] - g[cross]) * f0 / (f0 - f1)
-        near = special[np.abs(f[special]) < tol]
+        near = special[np.abs(f[special]) < tol] if np.isfinite(tol) else special
         cand = np.concatenate([roots, g[near]])
         if cand.size == 0:
             continue
