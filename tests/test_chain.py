@@ -73,4 +73,4 @@ def test_case2_derivatives_from_theta2_equal_those_from_theta1():
 
 
 def test_impossible_angle_gives_nan():
-    assert np.isnan(independent_from_angle(np.array([2.5]), 1, BODY, CHAIR)[0])
+    assert np.isnan(independent_from_angle(np.array([2.5]), 1, BODY, CHAIR, tol=np.radians(2))[0])
