@@ -11,7 +11,10 @@ import numpy as np
 
 from .io.errors import TrialError
 from .io.trial import ANGLE_COLUMNS, Trial
-from .kinematics.assemble import chain_from_angles
+from .kinematics.assemble import CASE2_PREFERENCE, chain_from_angles
+from .kinematics.derived import chain_with_covariance
+from .kinematics.kalman import smooth_chain
+from .kinematics.measurement import AngleMeasurement, MarkerMeasurement
 from .kinematics.measure import angles_from_markers
 from .kinematics.poly import poly_derivatives
 from .estimation.exact import solve_exact
@@ -138,6 +141,67 @@ def seat_contact(trial: Trial, meas: Measurements, rows) -> tuple[bool, str]:
     return on, f"seat contact auto: median thigh clearance above B {med * 1000:.1f} mm -> {'on' if on else 'off'}"
 
 
+def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, seat_on: bool,
+                      use_all_angles: bool = True):
+    """Smoothed kinematics of the chain at the output rows.
+
+    Returns
+    -------
+    state : ChainState at the rows; cov : (n, 9, 9) covariance of
+    (theta, dtheta, ddtheta) or None (poly4 gives none); notes : warnings;
+    report : what the smoother chose and counted.
+    """
+    cfg = trial.config
+    t = meas.t[rows]
+    notes = []
+    if smoother == "poly4":
+        sm = np.full((rows.size, 3, 3), np.nan)   # [row, angle, derivative order]
+        missing = 0
+        for k in range(3):
+            if meas.available[k]:
+                y = meas.angles[rows, k]
+                missing += int(np.isnan(y).sum())
+                try:
+                    sm[:, k, 0], sm[:, k, 1], sm[:, k, 2] = poly_derivatives(t, y, t)
+                except ValueError as exc:
+                    raise TrialError(f"{trial.directory}: {ANGLE_COLUMNS[k]}", str(exc)) from None
+        state = chain_from_angles(sm[:, :, 0], sm[:, :, 1], sm[:, :, 2], meas.available,
+                                  cfg.body, cfg.chair, seat_on=seat_on, use_all=use_all_angles)
+        if seat_on and not (use_all_angles and all(meas.available)):
+            # one angle drove the chain: say where it lay beyond every closed posture
+            j = next(k for k in CASE2_PREFERENCE if meas.available[k])
+            off = np.abs(state.theta[:, j] - sm[:, j, 0])
+            if (off > np.radians(0.05)).any():
+                notes.append(f"{int((off > np.radians(0.05)).sum())} frames: the smoothed {ANGLE_COLUMNS[j]} "
+                             f"lies up to {np.degrees(off.max()):.2f} deg beyond every closed posture; "
+                             "the nearest is used")
+        return state, None, notes, {"smoother": "poly4", "missing": missing}
+    # Kalman smoother on every kinematic sample (before time zero too), through the chain
+    if meas.source == "markers":
+        model = MarkerMeasurement(cfg.body, cfg.chair, seat_on=seat_on)
+        y = np.concatenate([meas.markers[nm] for nm in ("knee", "hip", "shoulder")], 1)
+        sd = cfg.noise.marker_sd
+        unit, scale = "mm", 1e3
+    else:
+        cols = tuple(k for k in range(3) if meas.available[k])
+        model = AngleMeasurement(cols, cfg.body, cfg.chair, seat_on=seat_on)
+        y = meas.angles[:, cols]
+        sd = cfg.noise.angle_sd
+        unit, scale = "deg", np.degrees(1.0)
+    try:
+        est = smooth_chain(meas.t, y, model, meas_sd=sd)
+    except ValueError as exc:
+        raise TrialError(trial.directory, f"cannot smooth the kinematics: {exc}") from None
+    state, cov = chain_with_covariance(est, rows, cfg.body, cfg.chair, seat_on=seat_on)
+    missing = int(est.missing[rows].any(1).sum())
+    rejected = int(est.rejected[rows].sum())
+    report = {"smoother": "kalman", "missing": missing, "rejected_glitches": rejected,
+              "q_c": [float(v) for v in est.q_c], "meas_sd": est.meas_sd * scale, "meas_sd_unit": unit,
+              "meas_sd_from": "trial.toml" if est.meas_sd_fixed else "maximum likelihood",
+              "order": est.order, "measured": model.names}
+    return state, cov, notes, report
+
+
 def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", bands: bool = True,
              use_all_angles: bool = True) -> Identification:
     """Identify the forces of a trial.
@@ -153,9 +217,9 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
         raise ValueError(f"unknown method {method!r}")
     if smoother not in SMOOTHERS:
         raise ValueError(f"unknown smoother {smoother!r}")
-    if method != "exact" or smoother != "poly4":
-        raise TrialError("seatforce identify", f"--method {method} --smoother {smoother} is not "
-                         "available in this version (use --method exact --smoother poly4)")
+    if method != "exact":
+        raise TrialError("seatforce identify", f"--method {method} is not available in this version "
+                         "(use --method exact)")
     cfg = trial.config
     meas = measurements(trial)
     rows = output_rows(meas)
@@ -168,28 +232,9 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
         raise TrialError(cfg.path, "seat contact off needs theta1 and theta2 (or markers): "
                          "the angles file has only " + ",".join(
                              c for c, a in zip(ANGLE_COLUMNS, meas.available) if a))
-    sm = np.full((rows.size, 3, 3), np.nan)   # [row, angle, derivative order]
-    missing_angles = 0
-    for k in range(3):
-        if meas.available[k]:
-            y = meas.angles[rows, k]
-            missing_angles += int(np.isnan(y).sum())
-            try:
-                sm[:, k, 0], sm[:, k, 1], sm[:, k, 2] = poly_derivatives(t, y, t)
-            except ValueError as exc:
-                raise TrialError(f"{trial.directory}: {ANGLE_COLUMNS[k]}", str(exc)) from None
-    state = chain_from_angles(sm[:, :, 0], sm[:, :, 1], sm[:, :, 2], meas.available,
-                              cfg.body, cfg.chair, seat_on=on, use_all=use_all_angles)
+    state, kin_cov, notes, kin_report = smooth_kinematics(trial, meas, rows, smoother=smoother, seat_on=on,
+                                                           use_all_angles=use_all_angles)
     _check_closure(state, trial, t, np.full(rows.size, on))
-    notes = []
-    if on and not (use_all_angles and all(meas.available)):
-        # one angle drove the chain: say where it lay beyond every closed posture
-        from .kinematics.assemble import CASE2_PREFERENCE
-        j = next(k for k in CASE2_PREFERENCE if meas.available[k])
-        off = np.abs(state.theta[:, j] - sm[:, j, 0])
-        if (off > np.radians(0.05)).any():
-            notes.append(f"{int((off > np.radians(0.05)).sum())} frames: the smoothed {ANGLE_COLUMNS[j]} lies "
-                         f"up to {np.degrees(off.max()):.2f} deg beyond every closed posture; the nearest is used")
 
     if meas.force is not None:
         F_meas, count, _ = frame_means(t, meas.t_force, meas.force)
@@ -205,7 +250,8 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
     report = {
         "trial": cfg.name, "frames": int(rows.size), "source": meas.source,
         "solve": res.method, "seat": seat_note,
-        "missing_angle_samples": missing_angles,
+        "missing_angle_samples": kin_report["missing"],
+        "kinematics": kin_report,
         "force_samples": 0 if meas.force is None else int(meas.force.size),
         "missing_force_samples": lost_force,
         "frames_without_force": int((count == 0).sum()) if meas.force is not None else None,

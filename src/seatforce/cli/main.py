@@ -36,6 +36,12 @@ def _identify(args) -> int:
     _say(f"missing samples: {rep['missing_angle_samples']} kinematic, {rep['missing_force_samples']} "
          f"of {rep['force_samples']} force" + (f"; {rep['frames_without_force']} frames without a force sample"
                                                if rep.get("frames_without_force") else ""))
+    kin = rep.get("kinematics", {})
+    if kin.get("smoother") == "kalman":
+        _say(f"kalman smoother: measured {','.join(kin['measured'])}; noise sd {kin['meas_sd']:.3g} "
+             f"{kin['meas_sd_unit']} ({kin['meas_sd_from']}); process density "
+             + ", ".join(f"{v:.3g}" for v in kin["q_c"]) + " (maximum likelihood); "
+             f"{kin['rejected_glitches']} samples rejected as tracking glitches")
     if rep.get("unsolved_frames"):
         _say(f"warning: {rep['unsolved_frames']} frames could not be solved (empty rows)")
     if "F_aN_rmse_vs_measured" in rep:
@@ -70,8 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("-o", "--output", required=True, help="forces.csv to write")
     q.add_argument("--method", choices=("qp", "exact"), default="exact",
                    help="exact: the paper's G1/G2 solve")
-    q.add_argument("--smoother", choices=("kalman", "poly4"), default="poly4",
-                   help="poly4: the paper's 4th-order polynomial fits")
+    q.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman",
+                   help="kalman (default): RTS smoother through the closed chain; "
+                        "poly4: the paper's 4th-order polynomial fits")
     q.add_argument("--no-bands", action="store_true", help="leave out the _lo/_hi band columns")
     q.add_argument("--plot", metavar="FILE.png", help="also draw the forces")
     q.set_defaults(func=_identify)

@@ -1,0 +1,74 @@
+"""Measurement models of the smoother: what the camera sees as a function of
+the chain's independent coordinates q (theta1; with the seat contact off
+theta1 and theta2)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model.body import Body, Chair
+from ..model.chain import dependent_angles
+
+
+@dataclass(frozen=True)
+class AngleMeasurement:
+    """Measured segment angles (any subset of theta1..3) through the closed chain.
+
+    Angle residuals are wrapped to (-pi, pi].
+    """
+
+    columns: tuple[int, ...]
+    body: Body
+    chair: Chair
+    seat_on: bool = True
+
+    @property
+    def dof(self) -> int:
+        return 1 if self.seat_on else 2
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(f"theta{k + 1}" for k in self.columns)
+
+    def __call__(self, q):
+        """h(q): (n, m) and its Jacobian (n, m, d)."""
+        th, J = dependent_angles(q, self.body, self.chair, seat_on=self.seat_on)
+        return th[:, self.columns], J[:, self.columns, :]
+
+    def residual(self, y, hq):
+        return np.angle(np.exp(1j * (y - hq)))
+
+
+@dataclass(frozen=True)
+class MarkerMeasurement:
+    """Knee, hip and shoulder positions in the chair frame (m):
+    K = A + L1 u1, H = K + L2 u2, S = H + L3 u3 (FORMATS.md: theta from markers)."""
+
+    body: Body
+    chair: Chair
+    seat_on: bool = True
+
+    @property
+    def dof(self) -> int:
+        return 1 if self.seat_on else 2
+
+    names = ("knee_x", "knee_y", "hip_x", "hip_y", "shoulder_x", "shoulder_y")
+    columns = (0, 1, 2)
+
+    def __call__(self, q):
+        th, J = dependent_angles(q, self.body, self.chair, seat_on=self.seat_on)
+        L = self.body.L
+        u = np.stack([np.cos(th), np.sin(th)], -1)          # (n, 3, 2)
+        up = np.stack([-np.sin(th), np.cos(th)], -1)
+        K = self.chair.A + L[0] * u[:, 0]
+        H = K + L[1] * u[:, 1]
+        S = H + L[2] * u[:, 2]
+        # d(point)/dq = sum_i L_i up_i dtheta_i/dq
+        dK = L[0] * up[:, 0, :, None] * J[:, None, 0, :]
+        dH = dK + L[1] * up[:, 1, :, None] * J[:, None, 1, :]
+        dS = dH + L[2] * up[:, 2, :, None] * J[:, None, 2, :]
+        return np.concatenate([K, H, S], 1), np.concatenate([dK, dH, dS], 1)
+
+    def residual(self, y, hq):
+        return y - hq
