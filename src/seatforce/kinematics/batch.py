@@ -45,6 +45,18 @@ def _to_banded(D, O):
     return ab
 
 
+def _banded_matvec(ab, x):
+    """y = A x for a symmetric A in upper banded storage ab[u + i - j, j] = A[i, j]."""
+    u = ab.shape[0] - 1
+    N = x.size
+    y = ab[u] * x
+    for k in range(1, u + 1):
+        band = ab[u - k, k:]          # A[j - k, j] for j = k..N-1
+        y[:N - k] += band * x[k:]     # upper part: row j-k, column j
+        y[k:] += band * x[:N - k]     # its mirror
+    return y
+
+
 def batch_smooth(F, Q, H, W, y, m0, P0, *, Qi=None, logdet_Q=None) -> BatchResult:
     """MAP trajectory and exact log-likelihood of the linear model.
 
@@ -71,7 +83,11 @@ def batch_smooth(F, Q, H, W, y, m0, P0, *, Qi=None, logdet_Q=None) -> BatchResul
     O = -FtQi
     ab = _to_banded(D, O)
     c = cholesky_banded(ab, lower=False)
-    x = cho_solve_banded((c, False), eta.ravel()).reshape(n, s)
+    b = eta.ravel()
+    x = cho_solve_banded((c, False), b)
+    for _ in range(2):   # iterative refinement: the white-snap model is stiff (cond ~ 1e11)
+        x = x + cho_solve_banded((c, False), b - _banded_matvec(ab, x))
+    x = x.reshape(n, s)
     # objective and likelihood
     r0 = x[0] - m0
     w = x[1:] - np.einsum("nij,nj->ni", F, x[:-1])

@@ -195,7 +195,9 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
             new = res.mean[:, pb.pos]
             step = np.max(np.abs(new - zq_))
             zq_ = new
-            if step < 1e-7:     # rad: far below any noise; the solve's own floor is ~1e-9
+            # converged far below the noise: the normal equations of the stiff
+            # white-snap model carry ~1e-5 rad of rounding (the final pass is RTS)
+            if step < 2e-3 * sd_:
                 break
         return zq_, res
 
