@@ -55,3 +55,19 @@ def nrmse(x, truth, time_truth, time_est):
 
 def negative_normals(x):
     return int(np.sum(x[:, [0, 6, 8]] < -1e-6))
+
+
+def coverage(lo, hi, truth, time_truth, time_est):
+    """Pooled fraction of (frame, quantity) with the truth inside [lo, hi], and the
+    mean band width over the truth's range; quantities with range < 1 left out."""
+    idx = np.searchsorted(time_truth, time_est - 1e-9)
+    inside, width = [], []
+    for k, q in enumerate(QUANTITIES):
+        rng = np.ptp(truth[q])
+        if rng < 1.0:
+            continue
+        tr = truth[q][idx]
+        ok = np.isfinite(lo[:, k]) & np.isfinite(hi[:, k])
+        inside.append((tr >= lo[:, k] - 1e-9) & (tr <= hi[:, k] + 1e-9) & ok)
+        width.append(np.where(ok, hi[:, k] - lo[:, k], np.nan) / rng)
+    return float(np.mean(np.concatenate(inside))), float(np.nanmean(np.concatenate(width)))

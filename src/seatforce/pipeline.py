@@ -10,8 +10,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .io.errors import TrialError
+from .estimation.qp import BOUND_NAMES
+
+
+class EstimationError(RuntimeError):
+    """The estimator could not give a trustworthy answer (not a user's input error)."""
 from .io.trial import ANGLE_COLUMNS, Trial
 from .kinematics.assemble import CASE2_PREFERENCE, chain_from_angles
+from .kinematics.baselines import butterworth_derivatives, spline_derivatives
 from .kinematics.derived import chain_with_covariance
 from .kinematics.kalman import smooth_chain
 from .kinematics.measurement import AngleMeasurement, MarkerMeasurement
@@ -154,7 +160,15 @@ def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, 
     cfg = trial.config
     t = meas.t[rows]
     notes = []
-    if smoother == "poly4":
+    if smoother != "kalman":
+        # per-angle smoothers: the paper's poly4, or (API only) the usual alternatives
+        if smoother == "poly4":
+            fit = poly_derivatives
+        elif smoother == "spline":
+            fit = lambda tt, yy, _: spline_derivatives(tt, yy)  # noqa: E731
+        else:
+            fc = float(smoother.split(":", 1)[1])
+            fit = lambda tt, yy, _: butterworth_derivatives(tt, yy, cutoff_hz=fc)  # noqa: E731
         sm = np.full((rows.size, 3, 3), np.nan)   # [row, angle, derivative order]
         missing = 0
         for k in range(3):
@@ -162,7 +176,7 @@ def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, 
                 y = meas.angles[rows, k]
                 missing += int(np.isnan(y).sum())
                 try:
-                    sm[:, k, 0], sm[:, k, 1], sm[:, k, 2] = poly_derivatives(t, y, t)
+                    sm[:, k, 0], sm[:, k, 1], sm[:, k, 2] = fit(t, y, t)
                 except ValueError as exc:
                     raise TrialError(f"{trial.directory}: {ANGLE_COLUMNS[k]}", str(exc)) from None
         state = chain_from_angles(sm[:, :, 0], sm[:, :, 1], sm[:, :, 2], meas.available,
@@ -175,7 +189,7 @@ def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, 
                 notes.append(f"{int((off > np.radians(0.05)).sum())} frames: the smoothed {ANGLE_COLUMNS[j]} "
                              f"lies up to {np.degrees(off.max()):.2f} deg beyond every closed posture; "
                              "the nearest is used")
-        return state, None, notes, {"smoother": "poly4", "missing": missing}
+        return state, None, notes, {"smoother": smoother, "missing": missing}, None
     # Kalman smoother on every kinematic sample (before time zero too), through the chain
     if meas.source == "markers":
         model = MarkerMeasurement(cfg.body, cfg.chair, seat_on=seat_on)
@@ -199,27 +213,77 @@ def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, 
               "q_c": [float(v) for v in est.q_c], "meas_sd": est.meas_sd * scale, "meas_sd_unit": unit,
               "meas_sd_from": "trial.toml" if est.meas_sd_fixed else "maximum likelihood",
               "order": est.order, "measured": model.names}
-    return state, cov, notes, report
+    return state, cov, notes, report, est
+
+
+def force_noise_sd(trial: Trial, meas: Measurements) -> tuple[float | None, str]:
+    """Footrest noise (1 sigma, N): from trial.toml, else from the data's
+    sample-to-sample scatter (median absolute first difference / sqrt 2)."""
+    if trial.config.noise.force_sd is not None:
+        return trial.config.noise.force_sd, "trial.toml"
+    if meas.force is None:
+        return None, ""
+    d = np.diff(meas.force)
+    d = d[np.isfinite(d)]
+    if d.size < 10:
+        return None, ""
+    return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0)), "estimated from the data"
+
+
+def decide_contact(trial: Trial, meas: Measurements, rows, *, smoother: str):
+    """Seat contact per output row, and whether the kinematics close the chain at B.
+
+    "auto": with at least theta1 and theta2 (or markers), the thigh's motion is
+    smoothed without the seat constraint and the contact is taken as lost
+    where the thigh clears the seat edge B by more than max(3 mm, 3 sigma).
+    Returns (closed, seat_on (n,), note).
+    """
+    n = rows.size
+    mode = trial.config.seat_contact
+    if mode == "on":
+        return True, np.ones(n, bool), "seat contact on (trial.toml)"
+    if mode == "off":
+        return False, np.zeros(n, bool), "seat contact off (trial.toml)"
+    if not (meas.available[0] and meas.available[1]):
+        return True, np.ones(n, bool), "seat contact auto: one measured angle cannot show lift-off; taken as on"
+    if smoother != "kalman":
+        on, note = seat_contact(trial, meas, rows)
+        return on, np.full(n, on), note
+    state, cov, _, _, est = smooth_kinematics(trial, meas, rows, smoother="kalman", seat_on=False)
+    cfg = trial.config
+    from .kinematics.derived import state_jacobian
+    J = state_jacobian(est.q[rows], est.dq[rows], est.ddq[rows], cfg.body, cfg.chair, seat_on=False,
+                       fn=lambda st: st.gap_B[:, None])
+    gap_sd = np.sqrt(np.einsum("nij,njk,nik->n", J, est.cov[rows], J))
+    lifted = state.gap_B > np.maximum(0.003, 3 * gap_sd)
+    if not lifted.any():
+        return True, np.ones(n, bool), "seat contact auto: the thigh never clears the seat edge -> on"
+    if lifted.all():
+        return False, np.zeros(n, bool), "seat contact auto: the thigh clears the seat edge throughout -> off"
+    return False, ~lifted, (f"seat contact auto: off in {int(lifted.sum())} of {n} frames "
+                            f"(thigh clear of the seat edge by up to {1000 * state.gap_B.max():.0f} mm)")
 
 
 def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", bands: bool = True,
-             use_all_angles: bool = True) -> Identification:
+             use_all_angles: bool = True, options=None) -> Identification:
     """Identify the forces of a trial.
 
     Parameters
     ----------
-    method : "exact" (the paper's G1/G2 solve) or "qp" (constrained estimate).
-    smoother : "poly4" (the paper's polynomial fits) or "kalman".
-    use_all_angles : with three measured angles, use them all (the paper's
-        case 1); False drives the closed chain from one (case 2).
+    method : "qp" (constrained estimate with bands) or "exact" (the paper's
+        G1/G2 solve, friction tied with the paper's fixed sign).
+    smoother : "kalman", "poly4" (the paper's polynomial fits); for comparisons
+        also "butter:<cut-off Hz>" (Butterworth and finite differences) and
+        "spline" (smoothing spline, GCV).
+    use_all_angles : with three measured angles and a per-angle smoother, use
+        them all (the paper's case 1); False drives the closed chain from one
+        (case 2).
+    options : EstimationOptions for the QP.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}")
-    if smoother not in SMOOTHERS:
+    if smoother not in SMOOTHERS and smoother != "spline" and not smoother.startswith("butter:"):
         raise ValueError(f"unknown smoother {smoother!r}")
-    if method != "exact":
-        raise TrialError("seatforce identify", f"--method {method} is not available in this version "
-                         "(use --method exact)")
     cfg = trial.config
     meas = measurements(trial)
     rows = output_rows(meas)
@@ -227,40 +291,83 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
         raise TrialError(trial.directory, f"only {rows.size} kinematic samples between time zero and "
                          "the end of the force recording")
     t = meas.t[rows]
-    on, seat_note = seat_contact(trial, meas, rows)
-    if not on and not (meas.available[0] and meas.available[1]):
+    closed, seat_mask, seat_note = decide_contact(trial, meas, rows, smoother=smoother)
+    if not closed and not (meas.available[0] and meas.available[1]):
         raise TrialError(cfg.path, "seat contact off needs theta1 and theta2 (or markers): "
                          "the angles file has only " + ",".join(
                              c for c, a in zip(ANGLE_COLUMNS, meas.available) if a))
-    state, kin_cov, notes, kin_report = smooth_kinematics(trial, meas, rows, smoother=smoother, seat_on=on,
-                                                           use_all_angles=use_all_angles)
-    _check_closure(state, trial, t, np.full(rows.size, on))
+    if method == "qp" and smoother != "kalman":
+        use_all_angles = False      # the QP needs the chain's coordinates: drive it from one angle
+    state, kin_cov, notes, kin_report, est = smooth_kinematics(
+        trial, meas, rows, smoother=smoother, seat_on=closed, use_all_angles=use_all_angles)
+    _check_closure(state, trial, t, seat_mask)
 
     if meas.force is not None:
         F_meas, count, _ = frame_means(t, meas.t_force, meas.force)
         lost_force = int(np.isnan(meas.force).sum())
     else:
         F_meas, count, lost_force = np.full(rows.size, np.nan), np.zeros(rows.size), 0
-    if on and meas.force is None:
-        raise TrialError(trial.directory, "seat contact on needs the footrest force (footrest.csv "
-                         "or forceplate.log) for the paper's G2 solve")
-    M, rhs = equations_of_motion(state, cfg.body, cfg.chair)
-    c_B, c_C = friction_ratio_paper(rows.size, cfg.chair)
-    res = solve_exact(M, rhs, c_B=c_B, c_C=c_C, F_aN=F_meas, seat_on=on)
+    if seat_mask.any() and meas.force is None:
+        raise TrialError(trial.directory, "with the seat contact on, the footrest force (footrest.csv "
+                         "or forceplate.log) is needed to make the problem determinate")
     report = {
-        "trial": cfg.name, "frames": int(rows.size), "source": meas.source,
-        "solve": res.method, "seat": seat_note,
-        "missing_angle_samples": kin_report["missing"],
-        "kinematics": kin_report,
+        "trial": cfg.name, "frames": int(rows.size), "source": meas.source, "seat": seat_note,
+        "missing_angle_samples": kin_report["missing"], "kinematics": kin_report,
         "force_samples": 0 if meas.force is None else int(meas.force.size),
         "missing_force_samples": lost_force,
         "frames_without_force": int((count == 0).sum()) if meas.force is not None else None,
-        "unsolved_frames": int(np.isnan(res.x).any(1).sum()),
         "warnings": list(cfg.warnings) + notes,
     }
-    if not on and meas.force is not None:
-        ok = np.isfinite(F_meas) & np.isfinite(res.x[:, 0])
-        if ok.any():
-            report["F_aN_rmse_vs_measured"] = float(np.sqrt(np.mean((res.x[ok, 0] - F_meas[ok]) ** 2)))
-    return Identification(t, res.x, None, None, state, F_meas, np.full(rows.size, on),
-                          method, smoother, report)
+    lo = hi = None
+    if method == "exact":
+        M, rhs = equations_of_motion(state, cfg.body, cfg.chair)
+        c_B, c_C = friction_ratio_paper(rows.size, cfg.chair)
+        x = np.full((rows.size, 12), np.nan)
+        if seat_mask.any():
+            x[seat_mask] = solve_exact(M[seat_mask], rhs[seat_mask], c_B=c_B[seat_mask], c_C=c_C[seat_mask],
+                                       F_aN=F_meas[seat_mask], seat_on=True).x
+        if (~seat_mask).any():
+            off = ~seat_mask
+            x[off] = solve_exact(M[off], rhs[off], c_B=c_B[off], c_C=c_C[off], seat_on=False).x
+        report["solve"] = "G2" if seat_mask.all() else "G1" if not seat_mask.any() else "G2/G1"
+        report["unsolved_frames"] = int(np.isnan(x).any(1).sum())
+    else:
+        from dataclasses import replace as _replace
+        from .estimation.constrained import EstimationOptions, body_uncertainty, estimate_forces
+        opts = options or _replace(EstimationOptions(), **body_uncertainty(cfg.body_from))
+        sd_F, sd_from = force_noise_sd(trial, meas)
+        with np.errstate(divide="ignore"):
+            y_var = np.where(count > 0, (sd_F or 1.0) ** 2 / np.maximum(count, 1), np.inf)
+        if est is not None:
+            qs, dqs, ddqs, P = est.q[rows], est.dq[rows], est.ddq[rows], est.cov[rows]
+        else:
+            d = 1 if closed else 2
+            qs = state.theta[:, :d]; dqs = state.dtheta[:, :d]; ddqs = state.ddtheta[:, :d]
+            P = np.zeros((rows.size, 3 * d, 3 * d))
+        res = estimate_forces(t, qs, dqs, ddqs, P, F_meas, y_var, cfg.body, cfg.chair, seat_mask,
+                              closed=closed, opts=opts, bands=bands)
+        if res.status not in ("Solved",):
+            if res.status == "AlmostSolved":
+                report["warnings"].append("the QP solver reached only reduced accuracy (AlmostSolved)")
+            else:
+                raise EstimationError(f"{trial.directory}: the constrained estimate failed: solver status "
+                                      f"{res.status}")
+        x = res.x
+        if bands:
+            lo, hi = res.lo, res.hi
+        report["solve"] = f"QP ({res.status}, {res.iterations} iterations, {res.solve_time:.2f} s)"
+        report["unsolved_frames"] = 0
+        report["qp"] = {
+            "status": res.status, "iterations": res.iterations, "force_sd_N": sd_F, "force_sd_from": sd_from,
+            "slip_B": {k: int((res.slip_B == k).sum()) for k in ("slide+", "slide-", "stick", "off")},
+            "slip_C": {k: int((res.slip_C == k).sum()) for k in ("slide+", "slide-", "stick")},
+            "active": {name: int(res.active[:, j].sum()) for j, name in enumerate(BOUND_NAMES)},
+            "band_share": ({k: float(np.sum(v) / max(np.sum(sum(res.contributions.values())), 1e-30))
+                            for k, v in res.contributions.items()} if bands else {}),
+        }
+        report["diagnostics"] = {"slip_B": res.slip_B, "slip_C": res.slip_C, "active": res.active}
+    if (~seat_mask).any() and meas.force is not None:
+        off = ~seat_mask & np.isfinite(F_meas) & np.isfinite(x[:, 0])
+        if off.any():
+            report["F_aN_rmse_vs_measured"] = float(np.sqrt(np.mean((x[off, 0] - F_meas[off]) ** 2)))
+    return Identification(t, x, lo, hi, state, F_meas, seat_mask, method, smoother, report)

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from ..io.errors import TrialError
+from ..pipeline import EstimationError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -42,6 +43,16 @@ def _identify(args) -> int:
              f"{kin['meas_sd_unit']} ({kin['meas_sd_from']}); process density "
              + ", ".join(f"{v:.3g}" for v in kin["q_c"]) + " (maximum likelihood); "
              f"{kin['rejected_glitches']} samples rejected as tracking glitches")
+    qp = rep.get("qp")
+    if qp:
+        sB, sC = qp["slip_B"], qp["slip_C"]
+        _say(f"contacts: seat edge B slides {sB['slide+'] + sB['slide-']}, sticks {sB['stick']}, off {sB['off']} "
+             f"frames; seat back C slides {sC['slide+'] + sC['slide-']}, sticks {sC['stick']}")
+        act = ", ".join(f"{k} {v}" for k, v in qp["active"].items() if v)
+        _say(f"active bounds (frames): {act or 'none'}")
+        if qp["band_share"]:
+            share = ", ".join(f"{k} {100 * v:.0f}%" for k, v in sorted(qp["band_share"].items(), key=lambda kv: -kv[1]))
+            _say(f"band variance from: {share}")
     if rep.get("unsolved_frames"):
         _say(f"warning: {rep['unsolved_frames']} frames could not be solved (empty rows)")
     if "F_aN_rmse_vs_measured" in rep:
@@ -74,8 +85,8 @@ def build_parser() -> argparse.ArgumentParser:
     q = sub.add_parser("identify", help="identify forces and torques of a trial")
     q.add_argument("trial", help="trial directory (holds trial.toml)")
     q.add_argument("-o", "--output", required=True, help="forces.csv to write")
-    q.add_argument("--method", choices=("qp", "exact"), default="exact",
-                   help="exact: the paper's G1/G2 solve")
+    q.add_argument("--method", choices=("qp", "exact"), default="qp",
+                   help="qp (default): constrained estimate with bands; exact: the paper's G1/G2 solve")
     q.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman",
                    help="kalman (default): RTS smoother through the closed chain; "
                         "poly4: the paper's 4th-order polynomial fits")
@@ -105,6 +116,9 @@ def main(argv=None) -> int:
     except TrialError as exc:
         print(f"seatforce: error: {exc}", file=sys.stderr)
         return 2
+    except EstimationError as exc:
+        print(f"seatforce: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("seatforce: interrupted", file=sys.stderr)
         return 130

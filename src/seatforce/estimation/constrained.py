@@ -1,0 +1,252 @@
+"""The constrained estimate and its uncertainty bands (``docs/estimation.md``).
+
+Builds the QP's numbers from the smoothed kinematics (with their covariance),
+the footrest force and the chair's friction, solves it (:mod:`.qp`), and
+computes central 95 % bands:
+
+    var = diag(H^-1)                          (Laplace: kinematics, force plate,
+                                               friction indeterminacy, priors)
+        + sum_p (dx/dp sigma_p)^2             (systematic: mu_B, mu_C, body
+                                               masses, inertias, CoM positions)
+
+H is the QP's Hessian (block tridiagonal; marginals by selected inversion),
+dx/dp the first-order change of the minimiser when a systematic parameter
+moves by its standard deviation.  Normal-force bands are cut at zero.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..model.body import Body, Chair
+from ..model.chain import chain_state
+from ..model.dynamics import IDX, V_SLIP, equations_of_motion, friction_ratio_slip
+from ..kinematics.derived import state_jacobian
+from .blocktri import blocktri_marginals, blocktri_solve, factor
+from .exact import solve_tied
+from .qp import BOUND_NAMES, ForceQP, QPTerms, hessian_blocks
+
+Z95 = 1.959963984540054
+
+
+@dataclass(frozen=True)
+class EstimationOptions:
+    """Modelling choices of the constrained estimate (units in brackets).
+
+    sd_slide : friction ratio's frame-to-frame scatter about Coulomb's law while sliding [-]
+    stick_fraction : sd of the friction ratio while sticking, as a fraction of mu [-]
+        (0.3: static friction within about +-0.6 of its Coulomb limit at 2 sigma)
+    eom_floor_N, eom_floor_Nm : model error of the equations of motion [N], [N m]
+    rate_sd_N, rate_sd_Nm : random-walk prior on the quantities' change [N/sqrt(s)], [N m/sqrt(s)]
+    mass_sd, inertia_sd, com_sd : relative 1-sigma uncertainty of the body parameters [-]
+        (the defaults are for segments given explicitly; :func:`body_uncertainty`
+        gives the larger ones of the de Leva regressions)
+    mu_bound_sds : the Coulomb bound is mu + this many mu_sd [-]
+    """
+
+    sd_slide: float = 0.02
+    stick_fraction: float = 0.3
+    eom_floor_N: float = 0.5
+    eom_floor_Nm: float = 0.05
+    rate_sd_N: float = 3000.0
+    rate_sd_Nm: float = 300.0
+    mass_sd: float = 0.01
+    inertia_sd: float = 0.03
+    com_sd: float = 0.01
+    mu_bound_sds: float = 2.0
+    v_slip: float = V_SLIP
+    normal_scale_floor_N: float = 20.0
+    kin_var_scale: float = 0.25
+    """Variance factor on the smoother's covariance: the white-jerk model treats
+    the acceleration as a random walk and overstates the acceleration
+    uncertainty of smooth human motion about twofold in sd (docs/estimation.md)."""
+
+
+@dataclass(frozen=True)
+class ConstrainedResult:
+    """x, lo, hi : (n, 12); sd : (n, 12); status; slip_B, slip_C : (n,) str
+    ("slide+", "slide-", "stick", "off"); active : (n, 7) bounds holding with
+    equality (:data:`seatforce.estimation.qp.BOUND_NAMES`); contributions :
+    {source: (n, 12) variance}; solve_time, iterations."""
+
+    x: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    sd: np.ndarray
+    status: str
+    iterations: int
+    solve_time: float
+    slip_B: np.ndarray
+    slip_C: np.ndarray
+    active: np.ndarray
+    contributions: dict = field(default_factory=dict)
+
+
+def body_uncertainty(body_from: str) -> dict:
+    """Relative 1-sigma body-parameter uncertainties: small for segments given
+    explicitly, those of the de Leva (1996) regressions for [subject]."""
+    if body_from == "segments":
+        return {}
+    return {"mass_sd": 0.05, "inertia_sd": 0.10, "com_sd": 0.03}
+
+
+def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_on, closed: bool,
+           dt, opts: EstimationOptions, *, mu_B=None, mu_C=None, W=None):
+    """QPTerms for given parameters (W reused when only friction changes)."""
+    st = chain_state(q, dq, ddq, body, chair, seat_on=closed)
+    M, rhs = equations_of_motion(st, body, chair)
+    if W is None:
+        J = state_jacobian(q, dq, ddq, body, chair, seat_on=closed,
+                           fn=lambda s: np.einsum("nij,nj->ni", equations_of_motion(s, body, chair)[0], xbar)
+                           - equations_of_motion(s, body, chair)[1])
+        S = J @ P_state @ np.transpose(J, (0, 2, 1))
+        floor = np.array([opts.eom_floor_N, opts.eom_floor_N, opts.eom_floor_Nm] * 3) ** 2
+        S[:, np.arange(9), np.arange(9)] += floor
+        W = np.linalg.inv(S)
+    ch = replace(chair, mu_B=chair.mu_B if mu_B is None else mu_B, mu_C=chair.mu_C if mu_C is None else mu_C)
+    Js = state_jacobian(q, dq, ddq, body, chair, seat_on=closed, fn=lambda s: np.stack([s.ds_B, s.ds_C], 1))
+    ds_var = np.einsum("nij,njk,nik->ni", Js, P_state, Js)
+    out = []
+    cs = []
+    for mu, ds, dv, iN in ((ch.mu_B, st.ds_B, ds_var[:, 0], IDX["F_BN"]),
+                           (ch.mu_C, st.ds_C, ds_var[:, 1], IDX["F_CN"])):
+        # the friction law is steep near zero slip: average it over the slip
+        # speed's uncertainty (Gauss-Hermite) instead of linearising
+        th, th2, sech2 = _tanh_moments(ds, np.sqrt(dv), opts.v_slip)
+        c = -mu * th
+        var_c = (mu**2 * np.maximum(th2 - th**2, 0.0) + opts.sd_slide**2 * th2
+                 + (opts.stick_fraction * mu) ** 2 * sech2)
+        scale = np.maximum(xbar[:, iN], 0.0) + opts.normal_scale_floor_N
+        out.append(var_c * scale**2 + 1.0)
+        cs.append(c)
+    c_B, c_C = cs
+    v_B, v_C = out
+    v_B = np.where(seat_on, v_B, np.inf)
+    rate_sd = np.array([opts.rate_sd_N] * 10 + [opts.rate_sd_Nm] * 2)
+    rate_var = rate_sd[None, :] ** 2 * np.asarray(dt)[:, None]
+    return QPTerms(M, rhs, W, y, y_var, c_B, c_C, v_B, v_C, np.asarray(seat_on, bool), rate_var), st
+
+
+_GH_X, _GH_W = np.polynomial.hermite_e.hermegauss(15)
+_GH_W = _GH_W / _GH_W.sum()
+
+
+def _tanh_moments(mean, sd, v):
+    """E[tanh(s/v)], E[tanh(s/v)^2], E[sech(s/v)^2] for s ~ N(mean, sd^2)."""
+    s = mean[:, None] + sd[:, None] * _GH_X[None, :]
+    th = np.tanh(s / v)
+    return th @ _GH_W, (th**2) @ _GH_W, (1.0 - th**2) @ _GH_W
+
+
+def _slip_labels(ds, on, v):
+    lab = np.where(ds > v, "slide+", np.where(ds < -v, "slide-", "stick")).astype(object)
+    lab[~on] = "off"
+    return lab
+
+
+def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, seat_on, *,
+                    closed: bool, opts: EstimationOptions = EstimationOptions(),
+                    bands: bool = True, qp: ForceQP | None = None) -> ConstrainedResult:
+    """Constrained estimate of the twelve quantities with bands.
+
+    Parameters
+    ----------
+    t : (n,) frame times (s).
+    q, dq, ddq : (n, d) smoothed independent coordinates; P_state : (n, 3d, 3d)
+        their covariance (order q.., dq.., ddq..).
+    y, y_var : (n,) measured F_aN (frame means; NaN = none) and its variance (N^2).
+    seat_on : (n,) bool, thigh on B.
+    closed : whether the kinematics close the chain at B (d = 1) or not (d = 2).
+    qp : a ForceQP of matching size to reuse (structure built once).
+    """
+    n = t.size
+    seat_on = np.asarray(seat_on, bool)
+    dt = np.diff(t)
+    st0 = chain_state(q, dq, ddq, body, chair, seat_on=closed)
+    # a first estimate to linearise around: the exact solve with friction opposing slip
+    M0, rhs0 = equations_of_motion(st0, body, chair)
+    cB0, cC0 = friction_ratio_slip(st0, chair, v_slip=opts.v_slip)
+    yfill = y.copy()
+    ok = np.isfinite(y)
+    if ok.any():
+        yfill[~ok] = np.interp(t[~ok], t[ok], y[ok])
+    xbar = np.zeros((n, 12))
+    if seat_on.any():
+        xon, _ = solve_tied(M0[seat_on], rhs0[seat_on], c_B=cB0[seat_on], c_C=cC0[seat_on],
+                            known={"F_aN": yfill[seat_on]})
+        xbar[seat_on] = xon
+    if (~seat_on).any():
+        xoff, _ = solve_tied(M0[~seat_on], rhs0[~seat_on], c_B=np.zeros((~seat_on).sum()),
+                             c_C=cC0[~seat_on], known={"F_BN": np.zeros((~seat_on).sum())})
+        xbar[~seat_on] = xoff
+    xbar = np.nan_to_num(xbar)
+    T, st = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts)
+    D, B, g = hessian_blocks(T)
+    if qp is None or qp.n != n or not np.array_equal(qp.seat_on, seat_on):
+        qp = ForceQP(seat_on)
+    mu_B_max = chair.mu_B + opts.mu_bound_sds * chair.mu_sd
+    mu_C_max = chair.mu_C + opts.mu_bound_sds * chair.mu_sd
+    sol = qp.solve(D, B, g, mu_B_max=mu_B_max, mu_C_max=mu_C_max, x0=xbar)
+    x = sol.x.copy()
+    x[~seat_on, IDX["F_BN"]] = 0.0
+    x[~seat_on, IDX["F_BT"]] = 0.0
+    slip_B = _slip_labels(st.ds_B, seat_on, opts.v_slip)
+    slip_C = _slip_labels(st.ds_C, np.ones(n, bool), opts.v_slip)
+    if not bands:
+        nan = np.full((n, 12), np.nan)
+        return ConstrainedResult(x, nan, nan, nan, sol.status, sol.iterations, sol.solve_time,
+                                 slip_B, slip_C, sol.active)
+    # Laplace covariance of the minimiser (F_BN, F_BT pinned where the seat contact is off),
+    # with the smoother's covariance calibrated (kin_var_scale) for the band
+    big = 1e12
+
+    def pinned(Dm):
+        Dm = Dm.copy()
+        Dm[~seat_on, IDX["F_BN"], IDX["F_BN"]] += big
+        Dm[~seat_on, IDX["F_BT"], IDX["F_BT"]] += big
+        return Dm
+
+    Dp = pinned(D)
+    S_inv = factor(Dp, B)
+    if opts.kin_var_scale != 1.0:
+        Tb, _ = _terms(q, dq, ddq, P_state * opts.kin_var_scale, xbar, y, y_var, body, chair, seat_on,
+                       closed, dt, opts)
+        Db = pinned(hessian_blocks(Tb)[0])
+        Sig = blocktri_marginals(Db, B)
+    else:
+        Sig = blocktri_marginals(Dp, B, S_inv=S_inv)
+    var_lap = np.clip(np.diagonal(Sig, axis1=1, axis2=2), 0.0, None)
+    contrib = {"kinematics, force plate and friction indeterminacy": var_lap}
+    # systematic parameters: first-order change of the minimiser
+    perturbed = {}
+    if chair.mu_sd > 0:
+        perturbed["mu_B"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
+                                   mu_B=chair.mu_B + chair.mu_sd, W=T.W)[0]
+        perturbed["mu_C"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
+                                   mu_C=chair.mu_C + chair.mu_sd, W=T.W)[0]
+    for name, bd in (("masses", body.scaled(mass=1 + opts.mass_sd)),
+                     ("inertias", body.scaled(inertia=1 + opts.inertia_sd)),
+                     ("centres of mass", body.scaled(com=1 + opts.com_sd))):
+        if (name == "masses" and opts.mass_sd > 0 or name == "inertias" and opts.inertia_sd > 0
+                or name == "centres of mass" and opts.com_sd > 0):
+            perturbed[name] = _terms(q, dq, ddq, P_state, xbar, y, y_var, bd, chair, seat_on, closed, dt, opts,
+                                     W=T.W)[0]
+    if perturbed:
+        rhs_list = []
+        for Tp in perturbed.values():
+            Dq, _, gq = hessian_blocks(Tp)
+            rhs_list.append(np.einsum("nij,nj->ni", Dq - D, x) + (gq - g))
+        R = np.stack(rhs_list, axis=-1)                   # (n, 12, p)
+        R[~seat_on, IDX["F_BN"], :] = 0.0
+        R[~seat_on, IDX["F_BT"], :] = 0.0
+        dX = -blocktri_solve(Dp, B, R, S_inv=S_inv)
+        for k, name in enumerate(perturbed):
+            contrib[name] = dX[:, :, k] ** 2
+    var = sum(contrib.values())
+    sd = np.sqrt(var)
+    lo, hi = x - Z95 * sd, x + Z95 * sd
+    for i in (IDX["F_aN"], IDX["F_BN"], IDX["F_CN"]):
+        lo[:, i] = np.maximum(lo[:, i], 0.0)
+    return ConstrainedResult(x, lo, hi, sd, sol.status, sol.iterations, sol.solve_time, slip_B, slip_C,
+                             sol.active, contrib)

@@ -1,0 +1,226 @@
+"""Constrained estimation of the twelve quantities: one sparse QP solved with
+Clarabel (formulation: ``docs/estimation.md``).
+
+Per frame k the unknowns are x_k = (F_aN, F_aT, F_kx, F_ky, F_hx, F_hy, F_BN,
+F_BT, F_CN, F_CT, tau_k, tau_h).  The cost is a sum of squared, whitened
+residuals (a Gaussian posterior):
+
+- equations of motion  (M_k x_k - b_k)^T W_k (M_k x_k - b_k), W_k the inverse
+  covariance of the equations' residual from the smoothed kinematics;
+- the measured footrest force  (F_aN,k - y_k)^2 / var_y,k;
+- friction following the slip  (F_T - c F_N)^2 / var_T, c = -mu tanh(ds/v),
+  with a variance that grows where the contact sticks and the data cannot
+  decide;
+- a weak random-walk prior on how fast each quantity changes,
+  (x_{k+1} - x_k)^T diag(1/(s^2 dt)) (x_{k+1} - x_k);
+
+subject to F_aN, F_BN, F_CN >= 0, |F_BT| <= mu_B,max F_BN,
+|F_CT| <= mu_C,max F_CN, and F_BN = F_BT = 0 where the seat contact is off.
+
+The Hessian is block tridiagonal (12 x 12 blocks).  :class:`ForceQP` builds
+the sparsity of P and A once for a number of frames and a contact pattern;
+later solves only update the numbers (Clarabel's data update, presolve off).
+Every solve's status is checked: anything but Solved is reported.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import clarabel
+import numpy as np
+import scipy.sparse as sp
+
+from ..model.dynamics import IDX
+
+NQ = 12
+_aN, _BN, _BT, _CN, _CT = IDX["F_aN"], IDX["F_BN"], IDX["F_BT"], IDX["F_CN"], IDX["F_CT"]
+
+
+@dataclass(frozen=True)
+class QPTerms:
+    """Numbers of the cost over n frames (see the module docstring).
+
+    M : (n, 9, 12); rhs : (n, 9); W : (n, 9, 9) inverse covariances of the
+    equations' residuals; y : (n,) measured F_aN (NaN = none); y_var : (n,);
+    c_B, c_C : (n,) friction ratios to follow; v_B, v_C : (n,) variances of
+    F_T - c F_N (N^2; inf = no term); seat_on : (n,) bool; rate_var : (n-1, 12)
+    prior variances of the frame-to-frame changes.
+    """
+
+    M: np.ndarray
+    rhs: np.ndarray
+    W: np.ndarray
+    y: np.ndarray
+    y_var: np.ndarray
+    c_B: np.ndarray
+    c_C: np.ndarray
+    v_B: np.ndarray
+    v_C: np.ndarray
+    seat_on: np.ndarray
+    rate_var: np.ndarray
+
+
+def hessian_blocks(T: QPTerms):
+    """Cost = 1/2 x^T H x + g^T x + const with H block tridiagonal.
+
+    Returns D (n, 12, 12) diagonal blocks, B (n-1, 12, 12) super-diagonal
+    blocks, g (n, 12).
+    """
+    n = T.M.shape[0]
+    MtW = np.transpose(T.M, (0, 2, 1)) @ T.W
+    D = MtW @ T.M
+    g = -np.einsum("nij,nj->ni", MtW, T.rhs)
+    has_y = np.isfinite(T.y) & np.isfinite(T.y_var)
+    w_y = np.where(has_y, 1.0 / np.where(has_y, T.y_var, 1.0), 0.0)
+    D[:, _aN, _aN] += w_y
+    g[:, _aN] -= w_y * np.where(has_y, T.y, 0.0)
+    for c, v, iN, iT in ((T.c_B, T.v_B, _BN, _BT), (T.c_C, T.v_C, _CN, _CT)):
+        w = np.where(np.isfinite(v), 1.0 / np.where(np.isfinite(v), v, 1.0), 0.0)
+        # (F_T - c F_N)^2 w: a = e_T - c e_N
+        D[:, iT, iT] += w
+        D[:, iN, iN] += w * c**2
+        D[:, iT, iN] -= w * c
+        D[:, iN, iT] -= w * c
+    wr = 1.0 / T.rate_var                                 # (n-1, 12)
+    idx = np.arange(NQ)
+    D[:-1, idx, idx] += wr
+    D[1:, idx, idx] += wr
+    B = np.zeros((n - 1, NQ, NQ))
+    B[:, idx, idx] = -wr
+    return D, B, g
+
+
+@dataclass(frozen=True)
+class QPSolution:
+    """x : (n, 12); status : Clarabel's status name; iterations; solve_time (s);
+    active : (n, 7) bool, which of the bounds (F_aN >= 0, F_BN >= 0, F_CN >= 0,
+    F_BT <= mu F_BN, -F_BT <= mu F_BN, F_CT <= mu F_CN, -F_CT <= mu F_CN) hold
+    with equality; objective : optimal cost."""
+
+    x: np.ndarray
+    status: str
+    iterations: int
+    solve_time: float
+    active: np.ndarray
+    objective: float
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "Solved"
+
+
+def hess_mult(D, B, x):
+    """H x for the block-tridiagonal H of :func:`hessian_blocks`; x (n, 12)."""
+    y = np.einsum("nij,nj->ni", D, x)
+    y[:-1] += np.einsum("nij,nj->ni", B, x[1:])
+    y[1:] += np.einsum("nji,nj->ni", B, x[:-1])
+    return y
+
+
+BOUND_NAMES = ("F_aN>=0", "F_BN>=0", "F_CN>=0", "F_BT<=muF_BN", "-F_BT<=muF_BN", "F_CT<=muF_CN", "-F_CT<=muF_CN")
+
+
+class ForceQP:
+    """The QP's structure for n frames and a seat-contact pattern; solve with numbers.
+
+    Parameters
+    ----------
+    seat_on : (n,) bool, the thigh rests on B (else F_BN = F_BT = 0).
+    """
+
+    def __init__(self, seat_on, *, tol: float = 1e-9, max_iter: int = 100):
+        seat_on = np.asarray(seat_on, bool)
+        self.n = n = seat_on.size
+        self.seat_on = seat_on.copy()
+        # P: upper triangle of each diagonal block, and the diagonal of each coupling block
+        iu, ju = np.triu_indices(NQ)
+        kk = np.arange(n)[:, None]
+        r = (kk * NQ + iu).ravel(); c = (kk * NQ + ju).ravel()
+        kk1 = np.arange(n - 1)[:, None]
+        r2 = (kk1 * NQ + np.arange(NQ)).ravel(); c2 = ((kk1 + 1) * NQ + np.arange(NQ)).ravel()
+        rows = np.concatenate([r, r2]); cols = np.concatenate([c, c2])
+        self._P, self._P_perm = self._pattern(rows, cols, (n * NQ, n * NQ))
+        self._iu, self._ju = iu, ju
+        # A: equalities (seat off) first, then the seven bounds of each frame
+        off = np.flatnonzero(~seat_on)
+        eq_r = np.repeat(np.arange(2 * off.size), 1)
+        eq_c = np.stack([off * NQ + _BN, off * NQ + _BT], 1).ravel()
+        m_eq = 2 * off.size
+        # bound rows: [-aN], [-BN], [-CN], [BT - mu BN], [-BT - mu BN], [CT - mu CN], [-CT - mu CN]
+        base = m_eq + 7 * np.arange(n)[:, None]
+        f = np.arange(n)[:, None] * NQ
+        br = np.concatenate([base + 0, base + 1, base + 2, base + 3, base + 3, base + 4, base + 4,
+                             base + 5, base + 5, base + 6, base + 6], 1).ravel()
+        bc = np.concatenate([f + _aN, f + _BN, f + _CN, f + _BT, f + _BN, f + _BT, f + _BN,
+                             f + _CT, f + _CN, f + _CT, f + _CN], 1).ravel()
+        self.m_eq = m_eq
+        self.m = m_eq + 7 * n
+        self._A, self._A_perm = self._pattern(np.concatenate([eq_r, br]), np.concatenate([eq_c, bc]),
+                                              (self.m, n * NQ))
+        self._cones = ([clarabel.ZeroConeT(m_eq)] if m_eq else []) + [clarabel.NonnegativeConeT(7 * n)]
+        s = clarabel.DefaultSettings()
+        s.verbose = False
+        s.presolve_enable = False          # data updates need the structure untouched
+        s.input_sparse_dropzeros = False
+        s.tol_gap_abs = tol; s.tol_gap_rel = tol; s.tol_feas = tol
+        s.max_iter = max_iter
+        self._settings = s
+        self._solver = None
+        self.solves = 0
+
+    @staticmethod
+    def _pattern(rows, cols, shape):
+        nnz = rows.size
+        M = sp.coo_matrix((np.arange(1, nnz + 1, dtype=float), (rows, cols)), shape=shape).tocsc()
+        perm = M.data.astype(np.int64) - 1          # CSC position -> entry of our (rows, cols) list
+        M.data = np.zeros(nnz)
+        return M, perm
+
+    def _P_values(self, D, B):
+        vals = np.concatenate([D[:, self._iu, self._ju].ravel(),
+                               np.diagonal(B, axis1=1, axis2=2).ravel()])
+        return vals[self._P_perm]
+
+    def _A_values(self, mu_B: float, mu_C: float):
+        n = self.n
+        eq = np.ones(self.m_eq)
+        one = np.ones((n, 1))
+        bnd = np.concatenate([-one, -one, -one, one, -mu_B * one, -one, -mu_B * one,
+                              one, -mu_C * one, -one, -mu_C * one], 1).ravel()
+        return np.concatenate([eq, bnd])[self._A_perm]
+
+    def solve(self, D, B, g, *, mu_B_max: float, mu_C_max: float, x0=None) -> QPSolution:
+        """Minimise 1/2 x^T H x + g^T x under the bounds.
+
+        The solver works on the step from ``x0`` (a first estimate, (n, 12)):
+        the cost's value at the optimum is then small, so the solver's relative
+        tolerances are tight in newtons too.
+        """
+        Pv = self._P_values(D, B)
+        Av = self._A_values(mu_B_max, mu_C_max)
+        x0 = np.zeros((self.n, NQ)) if x0 is None else np.asarray(x0, float)
+        q = (np.asarray(g, float) + hess_mult(D, B, x0)).ravel()
+        A0 = self._A.copy(); A0.data = Av
+        b = -(A0 @ x0.ravel())
+        if self._solver is None:
+            P = self._P.copy(); P.data = Pv
+            A = self._A.copy(); A.data = Av
+            self._solver = clarabel.DefaultSolver(P, q, A, b, self._cones, self._settings)
+        else:
+            self._solver.update(P=Pv, q=q, A=Av, b=b)
+        sol = self._solver.solve()
+        self.solves += 1
+        x = x0 + np.asarray(sol.x).reshape(self.n, NQ)
+        s = np.asarray(sol.s)[self.m_eq:].reshape(self.n, 7)
+        z = np.asarray(sol.z)[self.m_eq:].reshape(self.n, 7)
+        scale = np.maximum(1.0, np.abs(x[:, [_aN, _BN, _CN, _BN, _BN, _CN, _CN]]))
+        active = (s < 1e-5 * scale) & (z > 1e-9)
+        active[~self.seat_on, 1:5] = False
+        return QPSolution(x, str(sol.status).split(".")[-1], int(sol.iterations), float(sol.solve_time),
+                          active, float(sol.obj_val))
+
+    def matrices(self, D, B, g, *, mu_B_max: float, mu_C_max: float):
+        """The full P (upper), q, A, b and cone sizes, for independent checks."""
+        P = self._P.copy(); P.data = self._P_values(D, B)
+        A = self._A.copy(); A.data = self._A_values(mu_B_max, mu_C_max)
+        return P, np.asarray(g, float).ravel(), A, np.zeros(self.m), self.m_eq
