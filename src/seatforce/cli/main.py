@@ -61,6 +61,13 @@ def _identify(args) -> int:
         if w not in trial.config.warnings:
             _say(f"warning: {w}")
     _say(f"wrote {args.output}")
+    if args.diagnostics:
+        from ..io.outputs import write_diagnostics
+        if "diagnostics" not in rep:
+            _say("warning: --diagnostics needs --method qp; none written")
+        else:
+            write_diagnostics(args.diagnostics, ident)
+            _say(f"wrote {args.diagnostics}")
     if args.plot:
         from ..plot import plot_forces
         plot_forces(ident, args.plot)
@@ -91,7 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="kalman (default): RTS smoother through the closed chain; "
                         "poly4: the paper's 4th-order polynomial fits")
     q.add_argument("--no-bands", action="store_true", help="leave out the _lo/_hi band columns")
-    q.add_argument("--plot", metavar="FILE.png", help="also draw the forces")
+    q.add_argument("--plot", metavar="FILE.png", help="also draw the forces with their bands")
+    q.add_argument("--diagnostics", metavar="FILE.csv",
+                   help="per frame: seat contact, whether each contact slides or sticks, which bounds are active")
     q.set_defaults(func=_identify)
 
     s = sub.add_parser("simulate", help="write a synthetic trial with known truth")

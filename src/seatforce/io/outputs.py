@@ -27,3 +27,20 @@ def forces_columns(ident, *, bands: bool = True) -> dict[str, np.ndarray]:
 
 def write_forces(path, ident, *, bands: bool = True) -> None:
     write_table(path, forces_columns(ident, bands=bands))
+
+
+def write_diagnostics(path, ident) -> None:
+    """Per frame: seat contact (1/0), slip state of B and C (+1 sliding forwards
+    along t, -1 backwards, 0 sticking, empty when off) and the active bounds (1/0)."""
+    from ..estimation.qp import BOUND_NAMES
+    d = ident.report["diagnostics"]
+    code = {"slide+": 1.0, "slide-": -1.0, "stick": 0.0, "off": np.nan}
+    cols = {"time": ident.time, "seat_contact": ident.seat_on.astype(float),
+            "slip_B": np.array([code[v] for v in d["slip_B"]]),
+            "slip_C": np.array([code[v] for v in d["slip_C"]])}
+    names = ("active_F_aN_min", "active_F_BN_min", "active_F_CN_min", "active_F_BT_max", "active_F_BT_min",
+             "active_F_CT_max", "active_F_CT_min")
+    assert len(names) == len(BOUND_NAMES)
+    for j, nm in enumerate(names):
+        cols[nm] = d["active"][:, j].astype(float)
+    write_table(path, cols)
