@@ -12,6 +12,8 @@ SAMPLES = SHARED / "samples"
 def sample(name: str) -> Path:
     p = SAMPLES / name
     if not p.is_dir():
+        if os.environ.get("CI"):
+            pytest.fail(f"public sample {name} not found at {p} (CI must have shared/ beside the clone)")
         pytest.skip(f"public sample {name} not found at {p}")
     return p
 

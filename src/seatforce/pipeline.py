@@ -48,6 +48,7 @@ class Measurements:
     t_force: np.ndarray | None
     force: np.ndarray | None
     markers: dict[str, np.ndarray] | None = None
+    plate: object | None = None         # ForcePlateSamples when decoded from a CAN log
 
 
 @dataclass(frozen=True)
@@ -96,14 +97,27 @@ def measurements(trial: Trial) -> Measurements:
         source = "markers"
         markers = pts
     else:
-        raise TrialError(trial.directory, "kinematics from video need `seatforce track` (not available in this version)")
+        from .io.video import markers_columns, track_video
+        res, fps, _ = track_video(trial.video, cfg)
+        cols = markers_columns(res, fps)
+        t = cols["time"]
+        pts = {nm: np.stack([cols[f"{nm}_x"], cols[f"{nm}_y"]], 1) for nm in ("knee", "hip", "shoulder")}
+        ang = angles_from_markers(pts["knee"], pts["hip"], pts["shoulder"], cfg.chair)
+        avail = [True, True, True]
+        source = "video"
+        markers = pts
+    plate = None
     if trial.footrest is not None:
         tf, f = trial.footrest.time, trial.footrest.columns["F_aN"]
     elif trial.forceplate_log is not None:
-        raise TrialError(trial.forceplate_log, "decoding a CAN log needs `seatforce forceplate` (not available in this version)")
+        from .io.forceplate import decode_forceplate
+        if cfg.forceplate is None:
+            raise TrialError(cfg.path, "missing section [forceplate] (needed to decode forceplate.log)")
+        plate = decode_forceplate(trial.forceplate_log, cfg.forceplate, trial_dir=trial.directory)
+        tf, f = plate.t, plate.F_aN
     else:
         tf = f = None
-    return Measurements(t, ang, tuple(avail), source, tf, f, markers)
+    return Measurements(t, ang, tuple(avail), source, tf, f, markers, plate)
 
 
 def output_rows(meas: Measurements) -> np.ndarray:
@@ -191,7 +205,7 @@ def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, 
                              "the nearest is used")
         return state, None, notes, {"smoother": smoother, "missing": missing}, None
     # Kalman smoother on every kinematic sample (before time zero too), through the chain
-    if meas.source == "markers":
+    if meas.source in ("markers", "video"):
         model = MarkerMeasurement(cfg.body, cfg.chair, seat_on=seat_on)
         y = np.concatenate([meas.markers[nm] for nm in ("knee", "hip", "shoulder")], 1)
         sd = cfg.noise.marker_sd

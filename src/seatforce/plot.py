@@ -49,3 +49,27 @@ def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = N
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_overlay(frame_bgr, uv: dict, path, led_roi=None, *, title: str = "") -> None:
+    """A video frame with the tracked markers drawn on it (missing: listed as not seen)."""
+    fig, ax = plt.subplots(figsize=(8, 6))
+    ax.imshow(frame_bgr[..., ::-1])
+    missing = []
+    for k, (name, p) in enumerate(uv.items()):
+        if np.isfinite(p).all():
+            ax.plot(p[0], p[1], "+", ms=18, mew=1.5, color="white")
+            ax.add_patch(plt.Circle((p[0], p[1]), 12, fill=False, color="white", lw=1.2))
+            ax.annotate(f"{name} ({p[0]:.1f}, {p[1]:.1f})", (p[0], p[1]), xytext=(14, -14),
+                        textcoords="offset points", color="white", fontsize=9,
+                        bbox=dict(facecolor="black", alpha=0.5, lw=0))
+        else:
+            missing.append(name)
+    if led_roi is not None:
+        x, y, w, h = led_roi
+        ax.add_patch(plt.Rectangle((x, y), w, h, fill=False, color="yellow", lw=1))
+    ax.set_title(title + (f"; not seen: {', '.join(missing)}" if missing else ""), fontsize=10)
+    ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

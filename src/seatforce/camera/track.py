@@ -1,0 +1,228 @@
+"""Marker tracking by colour, with the body's geometry as a gate.
+
+Per frame and marker: pixels inside the marker's HSV range (OpenCV scale,
+H 0-179; a range with hsv_lo H > hsv_hi H wraps through red), a small
+opening against speckle, connected blobs, and the centroid of each blob
+(sub-pixel).  Which blob is the marker:
+
+- its area must be like the marker's (after the first sightings, within 0.35x
+  to 3x of the running median);
+- in the chair frame the knee must lie about L1 from the ankle A, the hip
+  about L2 from the knee and the shoulder about L3 from the hip (the segment
+  lengths of trial.toml, with a tolerance), which a stray blob of the same
+  colour elsewhere fails;
+- among the remaining ones, the nearest to the marker's predicted position
+  (constant velocity from its last sightings).
+
+No acceptable blob: the marker is hidden in that frame (NaN), never a guess
+and never its last position.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+MARKER_ORDER = ("knee", "hip", "shoulder")
+
+
+def to_chair(H, uv):
+    """Pixel (u, v) -> chair (x, y) in metres through the homography H (3 x 3)."""
+    uv = np.atleast_2d(np.asarray(uv, float))
+    p = np.concatenate([uv, np.ones((uv.shape[0], 1))], 1) @ np.asarray(H, float).T
+    return p[:, :2] / p[:, 2:3]
+
+
+def to_pixel(H, xy):
+    return to_chair(np.linalg.inv(np.asarray(H, float)), xy)
+
+
+def homography_from_points(xy, uv):
+    """Homography pixel -> chair from four or more point pairs (direct linear
+    transform with normalisation, least squares); returns H and the
+    reprojection errors in pixels and metres."""
+    import cv2
+    xy = np.asarray(xy, float); uv = np.asarray(uv, float)
+    H, _ = cv2.findHomography(uv, xy, 0)
+    if H is None:
+        raise ValueError("the points do not determine a homography (collinear?)")
+    H = H / H[2, 2]
+    err_m = np.linalg.norm(to_chair(H, uv) - xy, axis=1)
+    err_px = np.linalg.norm(to_pixel(H, xy) - uv, axis=1)
+    return H, err_px, err_m
+
+
+def led_first_lit(brightness, *, min_contrast: float = 30.0):
+    """Index of the first frame whose LED region is lit: brighter than halfway
+    between the darkest and brightest frames.  None if the LED never clearly
+    changes (contrast below ``min_contrast`` grey levels)."""
+    b = np.asarray(brightness, float)
+    if b.size == 0 or np.ptp(b) < min_contrast:
+        return None
+    thr = 0.5 * (b.min() + b.max())
+    return int(np.flatnonzero(b > thr)[0])
+
+
+@dataclass
+class _History:
+    uv: list = field(default_factory=list)     # (k, u, v) of sightings
+    areas: list = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """uv : {marker: (n, 2) pixels}, xy : {marker: (n, 2) metres}, NaN = not seen;
+    led_brightness : (n,); k_led : first lit frame or None."""
+
+    uv: dict
+    xy: dict
+    led_brightness: np.ndarray
+    k_led: int | None
+
+
+class MarkerTracker:
+    """Frame-by-frame marker detection (stateful over a video).
+
+    Parameters
+    ----------
+    markers : sequence of MarkerSpec (name, hsv_lo, hsv_hi).
+    homography : 3 x 3, pixel -> chair.
+    led_roi : (x, y, w, h) in pixels, excluded from marker search.
+    geometry : optional (A (2,), {(from, to): length}) for the gate, e.g.
+        {("ankle", "knee"): L1, ("knee", "hip"): L2, ("hip", "shoulder"): L3}.
+    length_tol : m, how far a marker may sit from where the segment lengths put it.
+    """
+
+    def __init__(self, markers, homography, led_roi, *, geometry=None, length_tol: float = 0.06,
+                 min_area: int = 8, gate_px: float = 40.0):
+        import cv2
+        self.cv2 = cv2
+        self.specs = list(markers)
+        self.H = np.asarray(homography, float)
+        self.roi = tuple(int(v) for v in led_roi)
+        self.geometry = geometry
+        self.length_tol = length_tol
+        self.min_area = min_area
+        self.gate_px = gate_px
+        self.hist = {m.name: _History() for m in self.specs}
+        self.k = 0
+        self._kernel = np.ones((3, 3), np.uint8)
+
+    def _mask(self, hsv, spec):
+        cv2 = self.cv2
+        lo, hi = np.array(spec.hsv_lo, np.uint8), np.array(spec.hsv_hi, np.uint8)
+        if lo[0] <= hi[0]:
+            mask = cv2.inRange(hsv, lo, hi)
+        else:   # hue range through 180 -> 0
+            mask = cv2.inRange(hsv, lo, np.array([179, hi[1], hi[2]], np.uint8)) | \
+                cv2.inRange(hsv, np.array([0, lo[1], lo[2]], np.uint8), hi)
+        x, y, w, h = self.roi
+        mask[y:y + h, x:x + w] = 0
+        return cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
+
+    def _candidates(self, mask):
+        n, lab, stats, cent = self.cv2.connectedComponentsWithStats(mask, connectivity=8)
+        out = []
+        for i in range(1, n):
+            area = int(stats[i, self.cv2.CC_STAT_AREA])
+            if area >= self.min_area:
+                out.append((cent[i, 0], cent[i, 1], area, i))
+        return out, lab, stats
+
+    def _refine(self, hsv, lab, stats, i, spec):
+        """Sub-pixel centre: a centroid weighted by how well each pixel near the
+        blob matches the marker's colour (hue distance and saturation), which
+        removes the bias of a thresholded mask at blurred, compressed edges."""
+        cv2 = self.cv2
+        x, y, w, h = (int(stats[i, j]) for j in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH,
+                                                 cv2.CC_STAT_HEIGHT))
+        pad = 3
+        x0, y0 = max(x - pad, 0), max(y - pad, 0)
+        x1, y1 = min(x + w + pad, lab.shape[1]), min(y + h + pad, lab.shape[0])
+        reg = cv2.dilate((lab[y0:y1, x0:x1] == i).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(float)
+        sub = hsv[y0:y1, x0:x1].astype(float)
+        lo, hi = np.array(spec.hsv_lo, float), np.array(spec.hsv_hi, float)
+        width = ((hi[0] - lo[0]) % 180) / 2.0 + 4.0
+        centre = (lo[0] + ((hi[0] - lo[0]) % 180) / 2.0) % 180
+        dh = np.abs(((sub[..., 0] - centre + 90.0) % 180.0) - 90.0)
+        s_lo = 0.6 * lo[1]
+        wgt = np.clip(1.0 - dh / width, 0, 1) * np.clip((sub[..., 1] - s_lo) / (255.0 - s_lo), 0, 1) * reg
+        tot = wgt.sum()
+        if tot <= 0:
+            return None
+        ys, xs = np.mgrid[y0:y1, x0:x1]
+        return float((wgt * xs).sum() / tot), float((wgt * ys).sum() / tot)
+
+    def _predict(self, h: _History):
+        if not h.uv:
+            return None, np.inf
+        k1, u1, v1 = h.uv[-1]
+        age = self.k - k1
+        if len(h.uv) >= 2 and h.uv[-2][0] == k1 - 1:
+            _, u0, v0 = h.uv[-2]
+            vel = np.array([u1 - u0, v1 - v0])
+        else:
+            vel = np.zeros(2)
+        return np.array([u1, v1]) + vel * age, self.gate_px * (1 + 0.5 * (age - 1))
+
+    def _geom_ok(self, name, xy, found):
+        if self.geometry is None:
+            return True
+        A, lengths = self.geometry
+        anchors = {"knee": ("ankle", A)}
+        prev = {"hip": "knee", "shoulder": "hip"}
+        ok = True
+        if name == "knee":
+            L = lengths.get(("ankle", "knee"))
+            ok &= L is None or abs(np.linalg.norm(xy - A) - L) < self.length_tol
+        elif name in prev and prev[name] in found and np.isfinite(found[prev[name]]).all():
+            L = lengths.get((prev[name], name))
+            ok &= L is None or abs(np.linalg.norm(xy - found[prev[name]]) - L) < self.length_tol
+        del anchors
+        return bool(ok)
+
+    def process(self, frame_bgr):
+        """Detect all markers in one BGR frame: ({name: (u, v)}, {name: (x, y)}, LED brightness)."""
+        cv2 = self.cv2
+        hsv = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2HSV)
+        x, y, w, h = self.roi
+        led = float(hsv[y:y + h, x:x + w, 2].mean()) if w > 0 and h > 0 else np.nan
+        uv_out, xy_out = {}, {}
+        order = sorted(self.specs, key=lambda s: MARKER_ORDER.index(s.name) if s.name in MARKER_ORDER else 99)
+        for spec in order:
+            hist = self.hist[spec.name]
+            cands, lab, stats = self._candidates(self._mask(hsv, spec))
+            med_area = np.median(hist.areas[-30:]) if len(hist.areas) >= 3 else None
+            pred, gate = self._predict(hist)
+            best, best_d = None, np.inf
+            for (u, v, area, i) in cands:
+                if med_area is not None and not (0.35 * med_area <= area <= 3.0 * med_area):
+                    continue
+                xy = to_chair(self.H, [[u, v]])[0]
+                if not self._geom_ok(spec.name, xy, xy_out):
+                    continue
+                d = np.hypot(u - pred[0], v - pred[1]) if pred is not None else -area
+                if pred is not None and d > gate:
+                    continue
+                if d < best_d:
+                    best, best_d = (u, v, area, xy, i), d
+            if best is None and pred is not None and cands:
+                # lost track for long: accept a geometry-consistent blob anywhere
+                age = self.k - hist.uv[-1][0]
+                if age > 15:
+                    for (u, v, area, i) in cands:
+                        xy = to_chair(self.H, [[u, v]])[0]
+                        if self._geom_ok(spec.name, xy, xy_out) and (best is None or area > best[2]):
+                            best = (u, v, area, xy, i)
+            if best is None:
+                uv_out[spec.name] = np.array([np.nan, np.nan]); xy_out[spec.name] = np.array([np.nan, np.nan])
+                continue
+            u, v, area, xy, i = best
+            ref = self._refine(hsv, lab, stats, i, spec)
+            if ref is not None:
+                u, v = ref
+                xy = to_chair(self.H, [[u, v]])[0]
+            hist.uv.append((self.k, u, v)); hist.areas.append(area)
+            uv_out[spec.name] = np.array([u, v]); xy_out[spec.name] = xy
+        self.k += 1
+        return uv_out, xy_out, led

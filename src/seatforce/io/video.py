@@ -1,0 +1,85 @@
+"""Reading video files (any format OpenCV reads) and tracking them."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .errors import TrialError
+
+
+def open_video(path):
+    import cv2
+    path = Path(path)
+    if not path.is_file():
+        raise TrialError(path, "no such file")
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise TrialError(path, "OpenCV cannot open this video")
+    fps = cap.get(cv2.CAP_PROP_FPS)
+    if not fps or not np.isfinite(fps) or fps <= 0:
+        cap.release()
+        raise TrialError(path, "the video has no frame rate")
+    return cap, float(fps)
+
+
+def track_video(path, cfg, *, progress: bool = False, overlay_frame: int | None = None):
+    """Track a trial's video: returns (TrackResult, fps, frame for an overlay or None)."""
+    from ..camera.track import MarkerTracker, TrackResult, led_first_lit
+    if cfg.camera is None:
+        raise TrialError(cfg.path, "missing section [camera] (homography, led_roi), needed to track video")
+    if not cfg.markers:
+        raise TrialError(cfg.path, "missing section [markers] (HSV ranges), needed to track video")
+    names = [m.name for m in cfg.markers]
+    for need in ("knee", "hip", "shoulder"):
+        if need not in names:
+            raise TrialError(cfg.path, f"missing key {need} in [markers]")
+    cap, fps = open_video(path)
+    body, chair = cfg.body, cfg.chair
+    geometry = (chair.A, {("ankle", "knee"): body.L[0], ("knee", "hip"): body.L[1],
+                          ("hip", "shoulder"): body.L[2]})
+    tracker = MarkerTracker(cfg.markers, cfg.camera.homography, cfg.camera.led_roi, geometry=geometry)
+    uv = {n: [] for n in names}; xy = {n: [] for n in names}; led = []
+    total = int(cap.get(7)) or None   # CAP_PROP_FRAME_COUNT
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=total, desc="tracking", unit="frame", leave=False)
+    keep = None
+    try:
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            u, x, b = tracker.process(frame)
+            for n in names:
+                uv[n].append(u[n]); xy[n].append(x[n])
+            led.append(b)
+            if overlay_frame is not None and tracker.k - 1 == overlay_frame:
+                keep = frame.copy()
+            if bar is not None:
+                bar.update(1)
+    finally:
+        cap.release()
+        if bar is not None:
+            bar.close()
+    if not led:
+        raise TrialError(path, "the video has no frames")
+    led = np.asarray(led)
+    k_led = led_first_lit(led)
+    if k_led is None:
+        raise TrialError(path, f"the sync LED never lights inside led_roi {list(cfg.camera.led_roi)}")
+    res = TrackResult({n: np.asarray(v) for n, v in uv.items()}, {n: np.asarray(v) for n, v in xy.items()},
+                      led, k_led)
+    return res, fps, keep
+
+
+def markers_columns(res, fps):
+    """markers.csv columns: time, <m>_x, <m>_y, ..., <m>_u, <m>_v (FORMATS.md)."""
+    n = res.led_brightness.size
+    cols = {"time": (np.arange(n) - res.k_led) / fps}
+    for m, v in res.xy.items():
+        cols[f"{m}_x"], cols[f"{m}_y"] = v[:, 0], v[:, 1]
+    for m, v in res.uv.items():
+        cols[f"{m}_u"], cols[f"{m}_v"] = v[:, 0], v[:, 1]
+    return cols
