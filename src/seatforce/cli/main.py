@@ -124,7 +124,7 @@ def _calibrate(args) -> int:
     from ..io.csvfiles import read_table
     need = ("x_m", "y_m", "u_px", "v_px")
     tab = read_table(args.points, allowed=lambda h: h in need + ("name",), required=need,
-                     what="x_m, y_m, u_px, v_px")
+                     what="x_m, y_m, u_px, v_px", timed=False)
     xy = np.stack([tab.columns["x_m"], tab.columns["y_m"]], 1)
     uv = np.stack([tab.columns["u_px"], tab.columns["v_px"]], 1)
     ok = np.isfinite(xy).all(1) & np.isfinite(uv).all(1)

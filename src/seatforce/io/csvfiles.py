@@ -45,7 +45,7 @@ def _number(text: str):
 
 
 def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] = (),
-               what: str = "") -> Table:
+               what: str = "", timed: bool = True) -> Table:
     """Read and validate one CSV file.
 
     Parameters
@@ -53,6 +53,7 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
     allowed : predicate on a column name (besides ``time``).
     required : columns that must be present besides ``time``.
     what : a description of the allowed columns for the error message.
+    timed : the file is a time series with a strictly increasing ``time`` column.
     """
     path = Path(path)
     where = str(path)
@@ -68,7 +69,7 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
     if not rows:
         raise TrialError(where, "empty file (expected a header row and data rows)")
     header = [h.strip() for h in rows[0]]
-    if "time" not in header:
+    if timed and "time" not in header:
         raise TrialError(f"{where}: row 1", f"header has no 'time' column: {','.join(header)}")
     seen = set()
     for h in header:
@@ -97,6 +98,8 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
                 raise TrialError(f"{where}: row {line}, column {header[c]}",
                                  f"not a number: {field.strip()!r}") from None
     cols = {h: out[:, i].copy() for i, h in enumerate(header)}
+    if not timed:
+        return Table(where, cols)
     t = cols["time"]
     bad = np.flatnonzero(np.isnan(t))
     if bad.size:
