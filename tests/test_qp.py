@@ -20,7 +20,7 @@ IDX = {q: i for i, q in enumerate(QUANTITIES)}
 
 def _problem(n=40, seat_off_from=None, seed=0):
     sim = simulate(SimOptions(kind="thrust", seed=seed, duration=2.0))
-    m = AngleMeasurement((0, 1, 2), BODY, CHAIR)
+    m = AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2))
     est = smooth_chain(sim.t_frames, sim.angles, m, meas_sd=math.radians(0.5))
     sl = slice(20, 20 + n)
     seat_on = np.ones(n, bool)

@@ -111,7 +111,7 @@ def test_analytic_motion_rates_and_accelerations():
     st = chain_state(q[:, None], dq[:, None], ddq[:, None], BODY, CHAIR)
     rng = np.random.default_rng(0)
     y = st.theta + rng.normal(0, 1e-4, st.theta.shape)
-    est = smooth_chain(t, y, AngleMeasurement((0, 1, 2), BODY, CHAIR), meas_sd=1e-4)
+    est = smooth_chain(t, y, AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2)), meas_sd=1e-4)
     s = slice(10, -10)
     np.testing.assert_allclose(est.q[s, 0], q[s], atol=2e-4)
     np.testing.assert_allclose(est.dq[s, 0], dq[s], atol=3e-3)
@@ -120,15 +120,15 @@ def test_analytic_motion_rates_and_accelerations():
 
 def test_fusing_three_angles_beats_one():
     sim, _ = _sim_angles(seed=3)
-    three = smooth_chain(sim.t_frames, sim.angles, AngleMeasurement((0, 1, 2), BODY, CHAIR), meas_sd=math.radians(0.5))
-    one = smooth_chain(sim.t_frames, sim.angles[:, [1]], AngleMeasurement((1,), BODY, CHAIR), meas_sd=math.radians(0.5))
+    three = smooth_chain(sim.t_frames, sim.angles, AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2)), meas_sd=math.radians(0.5))
+    one = smooth_chain(sim.t_frames, sim.angles[:, [1]], AngleMeasurement(BODY, CHAIR, columns=(1,)), meas_sd=math.radians(0.5))
     assert _acc_rmse(three, sim) < 0.8 * _acc_rmse(one, sim)
 
 
 def test_glitches_are_rejected_and_do_not_smear_the_accelerations():
     clean, _ = _sim_angles(seed=4)
     dirty, _ = _sim_angles(seed=4, outliers=4)
-    m = AngleMeasurement((0, 1, 2), BODY, CHAIR)
+    m = AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2))
     a = smooth_chain(clean.t_frames, clean.angles, m, meas_sd=math.radians(0.5))
     b = smooth_chain(dirty.t_frames, dirty.angles, m, meas_sd=math.radians(0.5))
     glitch = np.abs(dirty.angles - clean.angles) > 1e-9
@@ -140,7 +140,7 @@ def test_glitches_are_rejected_and_do_not_smear_the_accelerations():
 
 def test_noise_level_is_found_by_maximum_likelihood():
     sim, _ = _sim_angles(seed=5, angle_sd_deg=0.8)
-    est = smooth_chain(sim.t_frames, sim.angles, AngleMeasurement((0, 1, 2), BODY, CHAIR))
+    est = smooth_chain(sim.t_frames, sim.angles, AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2)))
     assert not est.meas_sd_fixed
     assert math.degrees(est.meas_sd) == pytest.approx(0.8, rel=0.12)
 
@@ -155,7 +155,7 @@ def test_markers_as_measurements():
 
 def test_seat_contact_off_has_two_degrees_of_freedom():
     sim = simulate(SimOptions(kind="liftoff", seed=7))
-    est = smooth_chain(sim.t_frames, sim.angles, AngleMeasurement((0, 1, 2), BODY, CHAIR, seat_on=False),
+    est = smooth_chain(sim.t_frames, sim.angles, AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2), seat_on=False),
                        meas_sd=math.radians(0.5))
     assert est.q.shape[1] == 2 and est.cov.shape[1:] == (6, 6)
     assert _acc_rmse(est, sim, seat_on=False) < 0.5
@@ -166,7 +166,7 @@ def test_bands_of_the_smoother_cover_the_truth():
     bands are conservative on motions smoother than a random-walk acceleration
     (they cover more than 95 %, never less)."""
     sim, _ = _sim_angles(seed=8, kind="long", duration=20.0)
-    est = smooth_chain(sim.t_frames, sim.angles, AngleMeasurement((0, 1, 2), BODY, CHAIR), meas_sd=math.radians(0.5))
+    est = smooth_chain(sim.t_frames, sim.angles, AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2)), meas_sd=math.radians(0.5))
     for j, name, hi in ((0, "theta1", 0.99), (1, "dtheta1", 1.0), (2, "ddtheta1", 1.0)):
         z = (np.stack([est.q, est.dq, est.ddq])[j][:, 0] - sim.truth[name]) / np.sqrt(est.cov[:, j, j])
         cover = np.mean(np.abs(z) < 1.96)

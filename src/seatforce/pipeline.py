@@ -212,7 +212,7 @@ def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, 
         unit, scale = "mm", 1e3
     else:
         cols = tuple(k for k in range(3) if meas.available[k])
-        model = AngleMeasurement(cols, cfg.body, cfg.chair, seat_on=seat_on)
+        model = AngleMeasurement(cfg.body, cfg.chair, columns=cols, seat_on=seat_on)
         y = meas.angles[:, cols]
         sd = cfg.noise.angle_sd
         unit, scale = "deg", np.degrees(1.0)

@@ -12,13 +12,10 @@ from ..model.chain import dependent_angles
 
 
 @dataclass(frozen=True)
-class AngleMeasurement:
-    """Measured segment angles (any subset of theta1..3) through the closed chain.
+class _ChainMeasurement:
+    """What every measurement model shares: the body, the chair, and whether
+    the chain closes at the seat edge (one degree of freedom) or not (two)."""
 
-    Angle residuals are wrapped to (-pi, pi].
-    """
-
-    columns: tuple[int, ...]
     body: Body
     chair: Chair
     seat_on: bool = True
@@ -26,6 +23,14 @@ class AngleMeasurement:
     @property
     def dof(self) -> int:
         return 1 if self.seat_on else 2
+
+
+@dataclass(frozen=True)
+class AngleMeasurement(_ChainMeasurement):
+    """Measured segment angles (any subset of theta1..3, ``columns``) through
+    the closed chain.  Angle residuals are wrapped to (-pi, pi]."""
+
+    columns: tuple[int, ...] = (0, 1, 2)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -41,17 +46,9 @@ class AngleMeasurement:
 
 
 @dataclass(frozen=True)
-class MarkerMeasurement:
+class MarkerMeasurement(_ChainMeasurement):
     """Knee, hip and shoulder positions in the chair frame (m):
     K = A + L1 u1, H = K + L2 u2, S = H + L3 u3 (FORMATS.md: theta from markers)."""
-
-    body: Body
-    chair: Chair
-    seat_on: bool = True
-
-    @property
-    def dof(self) -> int:
-        return 1 if self.seat_on else 2
 
     names = ("knee_x", "knee_y", "hip_x", "hip_y", "shoulder_x", "shoulder_y")
     columns = (0, 1, 2)
