@@ -28,7 +28,7 @@ def _problem(n=40, seat_off_from=None, seed=0):
         seat_on[seat_off_from:] = False
     t = sim.t_frames[sl]
     y = sim.truth["F_aN"][sl] + 1.0
-    T, _ = _terms(est.q[sl], est.dq[sl], est.ddq[sl], est.cov[sl],
+    T, _, _, _ = _terms(est.q[sl], est.dq[sl], est.ddq[sl], est.cov[sl],
                   np.stack([sim.truth[q][sl] for q in QUANTITIES], 1), y, np.full(n, 2.0), BODY, CHAIR,
                   seat_on, True, np.diff(t), EstimationOptions())
     return T, seat_on

@@ -143,6 +143,62 @@ def _calibrate(args) -> int:
     return 0
 
 
+def _open_bus(interface, channel):
+    import can
+    try:
+        return can.Bus(interface=interface, channel=channel)
+    except Exception as exc:   # python-can raises many kinds on a bad interface or channel
+        raise TrialError(f"--can-interface {interface} --can-channel {channel}", f"cannot open the bus: {exc}") from None
+
+
+def _live(args) -> int:
+    from ..io.config import load_config
+    from ..live.session import LiveSession
+    cfg = load_config(args.config)
+    bus = _open_bus(args.can_interface, args.can_channel)
+    try:
+        sess = LiveSession(cfg, args.config, args.camera, bus, args.output, record_dir=args.record, lag=args.lag,
+                           bands=not args.no_bands, say=_say_plain, channel_name=str(args.can_channel)[:15])
+        st = sess.run()
+    finally:
+        bus.shutdown()
+    lat = np.asarray(st.latencies)
+    f = sess.force
+    _say(f"{st.frames} frames, {st.rows} rows written to {args.output}"
+         + (f"; latency p50 {1000 * np.percentile(lat, 50):.1f} ms, p99 {1000 * np.percentile(lat, 99):.1f} ms"
+            if lat.size else "")
+         + (f"; estimation skipped for {st.skipped} frames" if st.skipped else ""))
+    _say(f"force plate: {f.frames} frames, lost {f.lost}, invalid {f.invalid}"
+         + (f", malformed {f.malformed}" if f.malformed else "")
+         + (f"; {st.force_timeouts} rows estimated without waiting longer for the force" if st.force_timeouts else ""))
+    if st.camera_error:
+        _say(f"warning: the camera stopped: {st.camera_error}")
+    if st.bus_error:
+        _say(f"warning: the bus failed: {st.bus_error}")
+    if args.record:
+        _say(f"recorded the session in {args.record} (trial.toml, video.avi, forceplate.log)")
+    return 0
+
+
+def _say_plain(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _replay(args) -> int:
+    from ..io.trial import load_trial
+    from ..live.replay import replay_log
+    trial = load_trial(args.trial)
+    if trial.forceplate_log is None:
+        raise TrialError(args.trial, "no forceplate.log to replay")
+    bus = _open_bus(args.can_interface, args.can_channel)
+    try:
+        n = replay_log(trial.forceplate_log, bus, speed=args.speed, delay_s=args.delay)
+    finally:
+        bus.shutdown()
+    _say(f"replayed {n} frames of {trial.forceplate_log}")
+    return 0
+
+
 def _simulate(args) -> int:
     from ..sim.simulate import SimOptions, simulate, write_trial
     opts = SimOptions(kind=args.kind, duration=args.duration, fps=args.fps, seed=args.seed,
@@ -189,6 +245,25 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("points", help="CSV with columns x_m,y_m,u_px,v_px (and optionally name)")
     c.add_argument("--led-roi", default="[8, 8, 24, 24]", help="led_roi to write beside it")
     c.set_defaults(func=_calibrate)
+
+    lv = sub.add_parser("live", help="identify live from a camera and a CAN bus")
+    lv.add_argument("--config", required=True, help="trial.toml of the session")
+    lv.add_argument("--camera", required=True, help="device index, stream URL, or a video file (played at its rate)")
+    lv.add_argument("--can-interface", required=True, help="python-can interface (socketcan, udp_multicast, ...)")
+    lv.add_argument("--can-channel", required=True, help="channel (can0, a multicast group, ...)")
+    lv.add_argument("-o", "--output", required=True, help="live.csv, one row per frame as estimated")
+    lv.add_argument("--record", metavar="DIR", help="save the session as a trial directory as it goes")
+    lv.add_argument("--lag", type=int, default=6, help="frames of fixed lag of the smoother (default 6)")
+    lv.add_argument("--no-bands", action="store_true")
+    lv.set_defaults(func=_live)
+
+    rp = sub.add_parser("replay", help="play a trial's forceplate.log onto a CAN bus at its own pace")
+    rp.add_argument("trial")
+    rp.add_argument("--can-interface", required=True)
+    rp.add_argument("--can-channel", required=True)
+    rp.add_argument("--speed", type=float, default=1.0)
+    rp.add_argument("--delay", type=float, default=0.0, help="seconds to wait before the first frame")
+    rp.set_defaults(func=_replay)
 
     s = sub.add_parser("simulate", help="write a synthetic trial with known truth")
     s.add_argument("output", help="trial directory to create")

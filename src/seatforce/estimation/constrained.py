@@ -92,21 +92,32 @@ def body_uncertainty(body_from: str) -> dict:
 
 
 def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_on, closed: bool,
-           dt, opts: EstimationOptions, *, mu_B=None, mu_C=None, W=None):
-    """QPTerms for given parameters (W reused when only friction changes)."""
-    st = chain_state(q, dq, ddq, body, chair, seat_on=closed)
-    M, rhs = equations_of_motion(st, body, chair)
+           dt, opts: EstimationOptions, *, mu_B=None, mu_C=None, W=None, ds_var=None, base=None,
+           J_eom=None):
+    """QPTerms for given parameters (W and the slip speeds' variance reused
+    when passed: a systematic perturbation changes neither), and the
+    ChainState and ds variance used.  ``base`` = (st, M, rhs) of the same
+    body, when only friction changes."""
+    W_given = W
+    J = None
+    if base is None:
+        st = chain_state(q, dq, ddq, body, chair, seat_on=closed)
+        M, rhs = equations_of_motion(st, body, chair)
+    else:
+        st, M, rhs = base
     if W is None:
-        J = state_jacobian(q, dq, ddq, body, chair, seat_on=closed,
-                           fn=lambda s: np.einsum("nij,nj->ni", equations_of_motion(s, body, chair)[0], xbar)
-                           - equations_of_motion(s, body, chair)[1])
+        def residual(s):
+            Ms, rs = equations_of_motion(s, body, chair)
+            return np.einsum("nij,nj->ni", Ms, xbar) - rs
+        J = J_eom if J_eom is not None else state_jacobian(q, dq, ddq, body, chair, seat_on=closed, fn=residual)
         S = J @ P_state @ np.transpose(J, (0, 2, 1))
         floor = np.array([opts.eom_floor_N, opts.eom_floor_N, opts.eom_floor_Nm] * 3) ** 2
         S[:, np.arange(9), np.arange(9)] += floor
         W = np.linalg.inv(S)
     ch = replace(chair, mu_B=chair.mu_B if mu_B is None else mu_B, mu_C=chair.mu_C if mu_C is None else mu_C)
-    Js = state_jacobian(q, dq, ddq, body, chair, seat_on=closed, fn=lambda s: np.stack([s.ds_B, s.ds_C], 1))
-    ds_var = np.einsum("nij,njk,nik->ni", Js, P_state, Js)
+    if ds_var is None:
+        Js = state_jacobian(q, dq, ddq, body, chair, seat_on=closed, fn=lambda s: np.stack([s.ds_B, s.ds_C], 1))
+        ds_var = np.einsum("nij,njk,nik->ni", Js, P_state, Js)
     out = []
     cs = []
     for mu, ds, dv, iN in ((ch.mu_B, st.ds_B, ds_var[:, 0], IDX["F_BN"]),
@@ -125,7 +136,8 @@ def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_o
     v_B = np.where(seat_on, v_B, np.inf)
     rate_sd = np.array([opts.rate_sd_N] * 10 + [opts.rate_sd_Nm] * 2)
     rate_var = rate_sd[None, :] ** 2 * np.asarray(dt)[:, None]
-    return QPTerms(M, rhs, W, y, y_var, c_B, c_C, v_B, v_C, np.asarray(seat_on, bool), rate_var), st
+    T = QPTerms(M, rhs, W, y, y_var, c_B, c_C, v_B, v_C, np.asarray(seat_on, bool), rate_var)
+    return T, st, ds_var, (J if W_given is None else J_eom)
 
 
 _GH_X, _GH_W = np.polynomial.hermite_e.hermegauss(15)
@@ -181,7 +193,7 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
                              c_C=cC0[~seat_on], known={"F_BN": np.zeros((~seat_on).sum())})
         xbar[~seat_on] = xoff
     xbar = np.nan_to_num(xbar)
-    T, st = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts)
+    T, st, ds_var, J_eom = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts)
     D, B, g = hessian_blocks(T)
     if qp is None or qp.n != n or not np.array_equal(qp.seat_on, seat_on):
         qp = ForceQP(seat_on)
@@ -210,8 +222,8 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     Dp = pinned(D)
     S_inv = factor(Dp, B)
     if opts.kin_var_scale != 1.0:
-        Tb, _ = _terms(q, dq, ddq, P_state * opts.kin_var_scale, xbar, y, y_var, body, chair, seat_on,
-                       closed, dt, opts)
+        Tb = _terms(q, dq, ddq, P_state * opts.kin_var_scale, xbar, y, y_var, body, chair, seat_on,
+                    closed, dt, opts, ds_var=ds_var * opts.kin_var_scale, base=(st, T.M, T.rhs), J_eom=J_eom)[0]
         Db = pinned(hessian_blocks(Tb)[0])
         Sig = blocktri_marginals(Db, B)
     else:
@@ -222,16 +234,16 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     perturbed = {}
     if chair.mu_sd > 0:
         perturbed["mu_B"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
-                                   mu_B=chair.mu_B + chair.mu_sd, W=T.W)[0]
+                                   mu_B=chair.mu_B + chair.mu_sd, W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
         perturbed["mu_C"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
-                                   mu_C=chair.mu_C + chair.mu_sd, W=T.W)[0]
+                                   mu_C=chair.mu_C + chair.mu_sd, W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
     for name, bd in (("masses", body.scaled(mass=1 + opts.mass_sd)),
                      ("inertias", body.scaled(inertia=1 + opts.inertia_sd)),
                      ("centres of mass", body.scaled(com=1 + opts.com_sd))):
         if (name == "masses" and opts.mass_sd > 0 or name == "inertias" and opts.inertia_sd > 0
                 or name == "centres of mass" and opts.com_sd > 0):
             perturbed[name] = _terms(q, dq, ddq, P_state, xbar, y, y_var, bd, chair, seat_on, closed, dt, opts,
-                                     W=T.W)[0]
+                                     W=T.W, ds_var=ds_var)[0]
     if perturbed:
         rhs_list = []
         for Tp in perturbed.values():

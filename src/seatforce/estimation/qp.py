@@ -167,6 +167,7 @@ class ForceQP:
         self._settings = s
         self._solver = None
         self.solves = 0
+        self.fallbacks = 0      # solves that needed the looser tolerance (1e-7)
 
     @staticmethod
     def _pattern(rows, cols, shape):
@@ -210,14 +211,28 @@ class ForceQP:
             self._solver.update(P=Pv, q=q, A=Av, b=b)
         sol = self._solver.solve()
         self.solves += 1
+        status = str(sol.status).split(".")[-1]
+        if status in ("InsufficientProgress", "NumericalError", "MaxIterations"):
+            # a fresh solver (its own scaling) at a looser tolerance; the status says so
+            s2 = clarabel.DefaultSettings()
+            for k in ("verbose", "presolve_enable", "input_sparse_dropzeros", "max_iter"):
+                setattr(s2, k, getattr(self._settings, k))
+            s2.tol_gap_abs = s2.tol_gap_rel = s2.tol_feas = 1e-7
+            P = self._P.copy(); P.data = Pv
+            A = self._A.copy(); A.data = Av
+            sol2 = clarabel.DefaultSolver(P, q, A, b, self._cones, s2).solve()
+            st2 = str(sol2.status).split(".")[-1]
+            if st2 in ("Solved", "AlmostSolved"):
+                sol = sol2
+                status = "AlmostSolved" if st2 == "AlmostSolved" else "Solved"
+                self.fallbacks += 1
         x = x0 + np.asarray(sol.x).reshape(self.n, NQ)
         s = np.asarray(sol.s)[self.m_eq:].reshape(self.n, 7)
         z = np.asarray(sol.z)[self.m_eq:].reshape(self.n, 7)
         scale = np.maximum(1.0, np.abs(x[:, [_aN, _BN, _CN, _BN, _BN, _CN, _CN]]))
         active = (s < 1e-5 * scale) & (z > 1e-9)
         active[~self.seat_on, 1:5] = False
-        return QPSolution(x, str(sol.status).split(".")[-1], int(sol.iterations), float(sol.solve_time),
-                          active, float(sol.obj_val))
+        return QPSolution(x, status, int(sol.iterations), float(sol.solve_time), active, float(sol.obj_val))
 
     def matrices(self, D, B, g, *, mu_B_max: float, mu_C_max: float):
         """The full P (upper), q, A, b and cone sizes, for independent checks."""

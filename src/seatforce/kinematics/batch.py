@@ -26,6 +26,8 @@ class BatchResult(NamedTuple):
     loglik: float
     chol: np.ndarray      # banded upper Cholesky factor of the posterior precision
     objective: float
+    D: np.ndarray | None = None     # (n, s, s) diagonal blocks of the posterior precision
+    O: np.ndarray | None = None     # (n-1, s, s) its super-diagonal blocks
 
 
 def _to_banded(D, O):
@@ -100,4 +102,4 @@ def batch_smooth(F, Q, H, W, y, m0, P0, *, Qi=None, logdet_Q=None) -> BatchResul
     obs = W > 0
     ll = (-0.5 * Jx + 0.5 * np.log(W[obs]).sum() - 0.5 * obs.sum() * np.log(2 * np.pi)
           - 0.5 * ld_P0 - 0.5 * ld_Q.sum() - 0.5 * logdet_post)
-    return BatchResult(x, float(ll), c, float(Jx))
+    return BatchResult(x, float(ll), c, float(Jx), D, O)

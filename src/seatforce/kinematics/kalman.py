@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
+from ..estimation.blocktri import blocktri_marginals
 from .batch import batch_smooth
 from .rts import rts_smooth
 from .statespace import block_model, scaling
@@ -153,7 +154,7 @@ def _initial_q(y, model, t) -> np.ndarray:
 
 def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
                  q_c: float | None = None, outlier_z: float = 4.5, max_iter: int = 30,
-                 tune: bool = True) -> KinematicEstimate:
+                 tune: bool = True, init=None, covariance: str = "rts") -> KinematicEstimate:
     """Smooth the chain's motion from measurements.
 
     Parameters
@@ -165,6 +166,11 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
     order : 3 (white jerk) or 4 (white snap).
     q_c : process spectral density if known; else tuned by ML.
     outlier_z : residuals beyond this many sigmas are rejected as glitches.
+    init : (n, d) a first guess of q (e.g. the previous window's), else from
+        the measurements.
+    covariance : "rts" (Kalman filter and RTS smoother of the final linearised
+        model) or "batch" (selected inversion of the same posterior precision:
+        the same numbers, cheaper for short live windows).
     """
     t = np.asarray(t, float); y = np.asarray(y, float)
     tau = float(np.median(np.diff(t)))
@@ -177,7 +183,7 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
     qc = np.full(d, 1e3 if q_c is None else q_c, float)
     w_base = np.where(pb.missing, 0.0, 1.0)
     weights = w_base.copy()
-    zq = _initial_q(y, model, t)
+    zq = _initial_q(y, model, t) if init is None else np.array(init, float)
     m0, P0 = pb.prior(zq[0])
     iters = 0
 
@@ -225,7 +231,9 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
         qc, sd = tune_params(qc, sd, zq, weights)
         zq, res = gauss_newton(qc, sd, zq, weights)
     nu = 4.0
-    for _ in range(8):
+    hq, _ = model(zq)
+    clean = np.nanmax(np.abs(model.residual(y, hq))) < outlier_z * sd if np.isfinite(y).any() else True
+    for _ in range(0 if clean else 8):
         hq, _ = model(zq)
         r = model.residual(y, hq) / sd
         new_w = np.where(pb.missing, 0.0, (nu + 1.0) / (nu + np.nan_to_num(r) ** 2))
@@ -238,7 +246,8 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
     r = np.abs(np.nan_to_num(model.residual(y, hq))) / sd
     rejected = (~pb.missing) & (r > outlier_z)
     weights = np.where(pb.missing | rejected, 0.0, 1.0)
-    zq, res = gauss_newton(qc, sd, zq, weights)
+    if not clean or rejected.any():
+        zq, res = gauss_newton(qc, sd, zq, weights)
     if q_c is None or not fixed_sd:
         qc, sd = tune_params(qc, sd, zq, weights)
         zq, res = gauss_newton(qc, sd, zq, weights)
@@ -250,14 +259,19 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
     # 3. covariances from the RTS smoother of the final linearised model
     F, Q, _, _ = pb.matrices(qc)
     H, ylin, _ = pb.linearise(zq)
-    R = np.where(weights > 0, sd**2, np.inf)
-    yv = np.where(weights > 0, ylin, np.nan)
-    rts = rts_smooth(F, Q, H, R, yv, m0, P0)
-    x = rts.mean * pb.D
-    Px = rts.cov * pb.D[None, :, None] * pb.D[None, None, :]
+    if covariance == "batch":
+        res = solve(qc, sd, (H, ylin, None), weights)
+        mean_z, cov_z, loglik = res.mean, blocktri_marginals(res.D, res.O), res.loglik
+    else:
+        R = np.where(weights > 0, sd**2, np.inf)
+        yv = np.where(weights > 0, ylin, np.nan)
+        rts = rts_smooth(F, Q, H, R, yv, m0, P0)
+        mean_z, cov_z, loglik = rts.mean, rts.cov, rts.loglik
+    x = mean_z * pb.D
+    Px = cov_z * pb.D[None, :, None] * pb.D[None, None, :]
     p = order
     idx = np.concatenate([np.arange(d) * p + j for j in range(3)])   # (q.., dq.., ddq..)
     cov = Px[:, idx][:, :, idx]
     return KinematicEstimate(t, x[:, np.arange(d) * p], x[:, np.arange(d) * p + 1],
                              x[:, np.arange(d) * p + 2], cov, rejected, pb.missing, qc, sd,
-                             fixed_sd, order, rts.loglik, iters)
+                             fixed_sd, order, loglik, iters)

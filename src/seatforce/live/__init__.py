@@ -1,0 +1,1 @@
+"""Live windowed identification on the rig, and replay of recorded CAN logs."""
