@@ -73,3 +73,33 @@ def plot_overlay(frame_bgr, uv: dict, path, led_roi=None, *, title: str = "") ->
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_sensitivity(keys, rows, path, *, quantities=("F_aN", "F_aT", "F_BN", "F_CN", "tau_k", "tau_h")) -> None:
+    """How each output's peak (with its 95 % band) moves with each varied parameter."""
+    fig, axes = plt.subplots(len(quantities), len(keys), figsize=(4.2 * len(keys), 2.2 * len(quantities)),
+                             squeeze=False, sharex="col")
+    ok = [r for r in rows if r.get("status") == "ok"]
+    for j, key in enumerate(keys):
+        for i, q in enumerate(quantities):
+            ax = axes[i, j]
+            others = [k for k in keys if k != key]
+            groups = {}
+            for r in ok:
+                groups.setdefault(tuple(r[k] for k in others), []).append(r)
+            for g, rs in groups.items():
+                rs = sorted(rs, key=lambda r: r[key])
+                x = np.array([r[key] for r in rs]); y = np.array([r[f"peak_{q}"] for r in rs])
+                b = np.array([r.get(f"band_{q}", np.nan) for r in rs]) / 2
+                lab = ", ".join(f"{k}={v:g}" for k, v in zip(others, g)) if others else None
+                ax.errorbar(x, y, yerr=np.where(np.isfinite(b), b, 0), marker="o", ms=3, capsize=2, lw=1,
+                            label=lab)
+            ax.set_ylabel(f"peak {q}", fontsize=8)
+            if i == len(quantities) - 1:
+                ax.set_xlabel(key)
+            if i == 0 and 1 < len(groups) <= 6:
+                ax.legend(fontsize=6)
+    fig.suptitle("Sensitivity: peak value and its 95 % band", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

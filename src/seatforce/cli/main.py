@@ -199,6 +199,34 @@ def _replay(args) -> int:
     return 0
 
 
+def _batch(args) -> int:
+    from ..batch.run import run_batch
+    rows, skipped = run_batch(args.directory, args.output, scheduler=args.scheduler, method=args.method,
+                              smoother=args.smoother, redo=args.redo, progress=True, workers=args.workers)
+    failed = [r for r in rows if r.get("status") != "ok"]
+    _say(f"{len(rows)} trials: {len(rows) - len(failed)} ok, {len(failed)} failed"
+         + (f", {skipped} already done (skipped; --redo to rerun)" if skipped else "")
+         + f"; wrote {Path(args.output) / 'summary.csv'}")
+    for r in failed:
+        _say(f"failed: {r['trial']}: {r.get('error', '')}")
+    return 0
+
+
+def _sensitivity(args) -> int:
+    from ..batch.run import parse_vary, run_sensitivity, write_sensitivity
+    from ..plot import plot_sensitivity
+    varies = [parse_vary(v) for v in args.vary]
+    keys, rows = run_sensitivity(args.trial, varies, args.output, scheduler=args.scheduler, method=args.method,
+                                 smoother=args.smoother, workers=args.workers)
+    write_sensitivity(args.output, keys, rows)
+    plot_sensitivity(keys, rows, Path(args.output) / "sensitivity.png")
+    bad = [r for r in rows if r.get("status") != "ok"]
+    _say(f"{len(rows)} settings ({len(bad)} failed); wrote {Path(args.output) / 'sensitivity.csv'} and sensitivity.png")
+    for r in bad:
+        _say(f"failed: {', '.join(f'{k}={r[k]:g}' for k in keys)}: {r.get('error', '')}")
+    return 0
+
+
 def _simulate(args) -> int:
     from ..sim.simulate import SimOptions, simulate, write_trial
     opts = SimOptions(kind=args.kind, duration=args.duration, fps=args.fps, seed=args.seed,
@@ -264,6 +292,27 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--speed", type=float, default=1.0)
     rp.add_argument("--delay", type=float, default=0.0, help="seconds to wait before the first frame")
     rp.set_defaults(func=_replay)
+
+    b = sub.add_parser("batch", help="identify every trial under a folder on Dask")
+    b.add_argument("directory")
+    b.add_argument("-o", "--output", required=True, help="OUT: OUT/<trial>/forces.csv and OUT/summary.csv")
+    b.add_argument("--scheduler", help="tcp://host:port of a running Dask scheduler (default: a local cluster)")
+    b.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    b.add_argument("--method", choices=("qp", "exact"), default="qp")
+    b.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman")
+    b.add_argument("--redo", action="store_true", help="rerun trials already done")
+    b.set_defaults(func=_batch)
+
+    se = sub.add_parser("sensitivity", help="identify a trial over a grid of trial.toml parameters on Dask")
+    se.add_argument("trial")
+    se.add_argument("--vary", action="append", required=True, metavar="KEY=START:STOP:COUNT",
+                    help="e.g. mu_C=0.2:0.4:5 or chair.footrest_deg=15:45:4 (repeatable: a grid)")
+    se.add_argument("-o", "--output", required=True)
+    se.add_argument("--scheduler")
+    se.add_argument("--workers", type=int)
+    se.add_argument("--method", choices=("qp", "exact"), default="qp")
+    se.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman")
+    se.set_defaults(func=_sensitivity)
 
     s = sub.add_parser("simulate", help="write a synthetic trial with known truth")
     s.add_argument("output", help="trial directory to create")

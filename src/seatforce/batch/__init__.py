@@ -1,0 +1,1 @@
+"""Batches of trials and sensitivity studies on Dask."""

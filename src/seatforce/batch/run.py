@@ -1,0 +1,212 @@
+"""``seatforce batch`` and ``seatforce sensitivity`` on Dask.
+
+The default is an in-process ``LocalCluster`` sized to the machine (one
+worker process per core, one thread each); ``--scheduler tcp://host:port``
+sends the same tasks to an existing cluster (``dask scheduler`` and
+``dask worker``).  Each trial is one task; a broken trial fails alone.
+"""
+from __future__ import annotations
+
+import contextlib
+import itertools
+import os
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from ..io.csvfiles import write_table
+from ..io.errors import TrialError
+from .tasks import PEAKS, identify_task, sensitivity_task
+
+SUMMARY_COLUMNS = ("trial", "status", "error", "frames", "lost_samples", "runtime_s",
+                   *[f"peak_{q}" for q in PEAKS])
+
+
+def find_trials(root) -> list[Path]:
+    """Every directory under root that holds a trial.toml (sorted)."""
+    root = Path(root)
+    if not root.is_dir():
+        raise TrialError(root, "no such directory")
+    return sorted(p.parent for p in root.rglob("trial.toml"))
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None, *, workers: int | None = None):
+    from dask.distributed import Client, LocalCluster
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except OSError as exc:
+            raise TrialError(f"--scheduler {scheduler}", f"cannot reach the Dask scheduler: {exc}") from None
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    n = workers or os.cpu_count() or 1
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=40) as cluster, Client(cluster) as client:
+        yield client
+
+
+def _name(root: Path, trial: Path) -> str:
+    rel = trial.relative_to(root)
+    return "__".join(rel.parts) if rel.parts else trial.name
+
+
+def _write_summary(path, rows):
+    import csv
+    tmp = Path(path).with_suffix(".tmp")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=SUMMARY_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if isinstance(v, float) and not np.isfinite(v) else
+                            (f"{v:.6g}" if isinstance(v, float) else v)) for k, v in r.items()})
+    os.replace(tmp, path)
+
+
+def _previous(summary: Path) -> dict:
+    if not summary.is_file():
+        return {}
+    import csv
+    with open(summary, newline="") as fh:
+        return {r["trial"]: r for r in csv.DictReader(fh)}
+
+
+def run_batch(root, out, *, scheduler=None, method="qp", smoother="kalman", redo=False, progress=True,
+              workers=None, plot=True):
+    """Identify every trial under root; returns the summary rows (one per trial)."""
+    from dask.distributed import as_completed
+    root, out = Path(root), Path(out)
+    trials = find_trials(root)
+    if not trials:
+        raise TrialError(root, "no trial directory (with a trial.toml) under it")
+    out.mkdir(parents=True, exist_ok=True)
+    prev = _previous(out / "summary.csv")
+    rows, todo = {}, []
+    for t in trials:
+        name = _name(root, t)
+        p = prev.get(name)
+        if not redo and p is not None and p.get("status") == "ok" and (out / name / "forces.csv").is_file():
+            p = dict(p); p["trial"] = name
+            rows[name] = p
+        else:
+            todo.append((name, t))
+    if todo:
+        with dask_client(scheduler, workers=workers) as client:
+            futs = {client.submit(identify_task, str(t), str(out / name), method, smoother, plot,
+                                  key=f"identify-{name}-{method}-{smoother}", pure=False): name
+                    for name, t in todo}
+            bar = None
+            if progress:
+                from tqdm import tqdm
+                bar = tqdm(total=len(futs), desc="trials", unit="trial")
+            for fut in as_completed(futs):
+                name = futs[fut]
+                try:
+                    r = fut.result()
+                except Exception as exc:   # the worker died: this trial fails alone
+                    r = {"status": "failed", "error": f"worker failed: {exc}"}
+                r["trial"] = name
+                rows[name] = r
+                if bar is not None:
+                    bar.update(1)
+            if bar is not None:
+                bar.close()
+    ordered = [rows[_name(root, t)] for t in trials]
+    _write_summary(out / "summary.csv", ordered)
+    return ordered, len(trials) - len(todo)
+
+
+def parse_vary(spec: str):
+    """'mu_C=0.2:0.4:5' -> ('mu_C', array of 5 values from 0.2 to 0.4)."""
+    try:
+        key, rng = spec.split("=", 1)
+        lo, hi, n = rng.split(":")
+        vals = np.linspace(float(lo), float(hi), int(n))
+    except ValueError:
+        raise TrialError(f"--vary {spec}", "expected KEY=START:STOP:COUNT, e.g. mu_C=0.2:0.4:5") from None
+    if int(n) < 1:
+        raise TrialError(f"--vary {spec}", "COUNT must be at least 1")
+    return key.strip(), vals
+
+
+def _locate(raw: dict, key: str):
+    """The (table, name) of a trial.toml parameter: 'chair.mu_C', 'segments.thigh.mass_kg', or a
+    bare name found in exactly one place."""
+    parts = key.split(".")
+    if len(parts) > 1:
+        t = raw
+        for p in parts[:-1]:
+            if not isinstance(t.get(p), dict):
+                raise TrialError(f"--vary {key}", f"trial.toml has no table {'.'.join(parts[:-1])}")
+            t = t[p]
+        if parts[-1] not in t:
+            raise TrialError(f"--vary {key}", "no such key in trial.toml")
+        return t, parts[-1]
+    found = []
+
+    def walk(t, path):
+        for k, v in t.items():
+            if isinstance(v, dict):
+                walk(v, path + [k])
+            elif k == key:
+                found.append((t, k, ".".join(path + [k])))
+    walk(raw, [])
+    if not found:
+        raise TrialError(f"--vary {key}", "no such key in trial.toml")
+    if len(found) > 1:
+        raise TrialError(f"--vary {key}", "ambiguous: " + ", ".join(f[2] for f in found))
+    return found[0][0], found[0][1]
+
+
+def run_sensitivity(trial_dir, varies, out, *, scheduler=None, method="qp", smoother="kalman", progress=True,
+                    workers=None):
+    """Identify the trial over the grid of the varied parameters."""
+    import copy
+    from dask.distributed import as_completed
+    trial_dir = Path(trial_dir)
+    path = trial_dir / "trial.toml"
+    if not path.is_file():
+        raise TrialError(path, "no such file")
+    raw = tomllib.loads(path.read_text())
+    keys = [k for k, _ in varies]
+    for k in keys:
+        _locate(raw, k)
+    grid = list(itertools.product(*[v for _, v in varies]))
+    jobs = []
+    for combo in grid:
+        r = copy.deepcopy(raw)
+        for k, v in zip(keys, combo):
+            t, name = _locate(r, k)
+            t[name] = float(f"{v:.12g}")
+        jobs.append(({k: float(f"{v:.12g}") for k, v in zip(keys, combo)}, r))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    with dask_client(scheduler, workers=workers) as client:
+        futs = [client.submit(sensitivity_task, str(trial_dir), r, lab, method, smoother, pure=False)
+                for lab, r in jobs]
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=len(futs), desc="settings", unit="run")
+        for _ in as_completed(futs):
+            if bar is not None:
+                bar.update(1)
+        if bar is not None:
+            bar.close()
+        rows = [f.result() for f in futs]
+    return keys, rows
+
+
+def write_sensitivity(out, keys, rows):
+    from .. import QUANTITIES
+    cols = {}
+    for k in keys:
+        cols[k] = np.array([r[k] for r in rows])
+    for q in QUANTITIES:
+        cols[f"peak_{q}"] = np.array([r.get(f"peak_{q}", np.nan) for r in rows])
+        cols[f"band_{q}"] = np.array([r.get(f"band_{q}", np.nan) for r in rows])
+    write_table(Path(out) / "sensitivity.csv", cols)

@@ -1,0 +1,69 @@
+"""What a Dask worker runs: plain functions of picklable arguments."""
+from __future__ import annotations
+
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from .. import QUANTITIES
+
+PEAKS = ("F_BN", "F_CN", "tau_k", "tau_h")
+
+
+def identify_task(trial_dir: str, out_dir: str, method: str, smoother: str, plot: bool = True) -> dict:
+    """Identify one trial into out_dir/forces.csv (and forces.png); a summary row."""
+    from ..io.errors import TrialError
+    from ..io.outputs import write_forces
+    from ..io.trial import load_trial
+    from ..pipeline import EstimationError, identify
+    t0 = time.perf_counter()
+    row = {"trial": Path(trial_dir).name, "path": trial_dir, "status": "ok", "error": "", "frames": 0,
+           "lost_samples": 0, "runtime_s": 0.0}
+    for q in PEAKS:
+        row[f"peak_{q}"] = np.nan
+    try:
+        trial = load_trial(trial_dir)
+        ident = identify(trial, method=method, smoother=smoother)
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        write_forces(out / "forces.csv", ident)
+        if plot:
+            from ..plot import plot_forces
+            plot_forces(ident, out / "forces.png")
+        rep = ident.report
+        row["frames"] = int(ident.time.size)
+        row["lost_samples"] = int(rep.get("missing_angle_samples", 0)) + int(rep.get("missing_force_samples", 0))
+        for q in PEAKS:
+            row[f"peak_{q}"] = float(np.nanmax(np.abs(ident.x[:, QUANTITIES.index(q)])))
+    except (TrialError, EstimationError) as exc:
+        row["status"], row["error"] = "failed", str(exc)
+    except Exception as exc:   # a bug must not stop the batch: reported with its type
+        row["status"] = "failed"
+        row["error"] = f"internal error {type(exc).__name__}: {exc} | " + traceback.format_exc(limit=2).replace("\n", " ")
+    row["runtime_s"] = time.perf_counter() - t0
+    return row
+
+
+def sensitivity_task(trial_dir: str, raw_config: dict, label: dict, method: str, smoother: str) -> dict:
+    """Identify a trial under a modified trial.toml; peak |value| of each
+    quantity and the band's width there."""
+    from dataclasses import replace
+    from ..io.config import parse_config
+    from ..io.errors import TrialError
+    from ..io.trial import load_trial
+    from ..pipeline import EstimationError, identify
+    row = dict(label)
+    try:
+        trial = load_trial(trial_dir)
+        cfg = parse_config(raw_config, str(Path(trial_dir) / "trial.toml"))
+        ident = identify(replace(trial, config=cfg), method=method, smoother=smoother)
+        for k, q in enumerate(QUANTITIES):
+            i = int(np.nanargmax(np.abs(ident.x[:, k])))
+            row[f"peak_{q}"] = float(ident.x[i, k])
+            row[f"band_{q}"] = float(ident.hi[i, k] - ident.lo[i, k]) if ident.lo is not None else np.nan
+        row["status"], row["error"] = "ok", ""
+    except (TrialError, EstimationError) as exc:
+        row["status"], row["error"] = "failed", str(exc)
+    return row
