@@ -227,6 +227,46 @@ def _sensitivity(args) -> int:
     return 0
 
 
+def _sts(args) -> int:
+    from ..io.sts import load_sts_trial
+    trial = load_sts_trial(args.trial)
+    for w in trial.warnings:
+        _say(f"warning: {w}")
+    if args.sts_command == "torques":
+        from ..control.run import measured_motion
+        from ..io.csvfiles import write_table
+        tq, meas, _, _, _ = measured_motion(trial)
+        cols = {"time": trial.angles.time}
+        for k in range(3):
+            cols[f"T{k + 1}"] = tq.T[:, k]
+        for k in range(3):
+            cols[f"T{k + 1}_lo"] = tq.lo[:, k]; cols[f"T{k + 1}_hi"] = tq.hi[:, k]
+        if tq.f is not None:
+            cols["support_N"] = tq.f
+        write_table(args.output, cols)
+        rep = tq.report
+        _say(f"{trial.name}: {tq.t.size} frames; noise sd {rep['meas_sd_deg']:.3g} deg ({rep['meas_sd_from']}); "
+             f"{rep['missing']} missing, {rep['rejected_glitches']} glitches rejected; measured J {meas.J:.4g}, "
+             f"mean |T| {meas.mean_abs_T:.1f} N m")
+    elif args.sts_command == "learn":
+        from tqdm import tqdm
+        from ..control.qlearning import QLearningOptions
+        from ..control.run import run_learn
+        total = args.episodes or QLearningOptions().episodes
+        with tqdm(total=total, desc="Q-learning", unit="episode", disable=not sys.stderr.isatty()) as bar:
+            motion, meas = run_learn(trial, args.output, episodes=args.episodes, seed=args.seed,
+                                     progress=bar.update)
+        _say(f"learned: J {motion.J:.4g} (measured {meas.J:.4g}), mean |T| {motion.mean_abs_T:.1f} N m "
+             f"(measured {meas.mean_abs_T:.1f})")
+    else:
+        from ..control.run import run_optimal
+        motion, meas = run_optimal(trial, args.output)
+        _say(f"optimal: J {motion.J:.4g} (measured {meas.J:.4g}), mean |T| {motion.mean_abs_T:.1f} N m "
+             f"(measured {meas.mean_abs_T:.1f})")
+    _say(f"wrote {args.output}")
+    return 0
+
+
 def _simulate(args) -> int:
     from ..sim.simulate import SimOptions, simulate, write_trial
     opts = SimOptions(kind=args.kind, duration=args.duration, fps=args.fps, seed=args.seed,
@@ -313,6 +353,19 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--method", choices=("qp", "exact"), default="qp")
     se.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman")
     se.set_defaults(func=_sensitivity)
+
+    st = sub.add_parser("sts", help="sit-to-stand (seed 001)")
+    stsub = st.add_subparsers(dest="sts_command", required=True, parser_class=_Parser)
+    for name, hlp in (("torques", "joint torques of the measured motion, with 95 % bands"),
+                      ("learn", "the paper's Q-learning controller"),
+                      ("optimal", "minimum-cost motion by trajectory optimisation")):
+        sp = stsub.add_parser(name, help=hlp)
+        sp.add_argument("trial")
+        sp.add_argument("-o", "--output", required=True)
+        if name == "learn":
+            sp.add_argument("--episodes", type=int, default=None)
+            sp.add_argument("--seed", type=int, default=0)
+        sp.set_defaults(func=_sts)
 
     s = sub.add_parser("simulate", help="write a synthetic trial with known truth")
     s.add_argument("output", help="trial directory to create")

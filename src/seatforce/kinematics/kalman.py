@@ -124,7 +124,9 @@ def _initial_q(y, model, t) -> np.ndarray:
     n = y.shape[0]
     d = model.dof
     q = np.full((n, d), np.nan)
-    if hasattr(model, "names") and model.names and model.names[0].startswith("knee"):
+    if hasattr(model, "initial"):
+        q = model.initial(y)
+    elif hasattr(model, "names") and model.names and model.names[0].startswith("knee"):
         A = model.chair.A
         q[:, 0] = np.arctan2(y[:, 1] - A[1], y[:, 0] - A[0])
         if d == 2:

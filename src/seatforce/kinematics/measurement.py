@@ -69,3 +69,31 @@ class MarkerMeasurement(_ChainMeasurement):
 
     def residual(self, y, hq):
         return y - hq
+
+
+@dataclass(frozen=True)
+class DirectMeasurement:
+    """Each degree of freedom measured directly (the sit-to-stand angles
+    phi1..3, or marker coordinates smoothed one by one): h(q) = q."""
+
+    names: tuple[str, ...]
+    angles: bool = True
+
+    @property
+    def dof(self) -> int:
+        return len(self.names)
+
+    @property
+    def columns(self):
+        return tuple(range(self.dof))
+
+    def __call__(self, q):
+        q = np.atleast_2d(q)
+        J = np.broadcast_to(np.eye(self.dof), (q.shape[0], self.dof, self.dof))
+        return q.copy(), np.array(J)
+
+    def residual(self, y, hq):
+        return np.angle(np.exp(1j * (y - hq))) if self.angles else y - hq
+
+    def initial(self, y):
+        return np.array(y, float)

@@ -1,0 +1,2 @@
+"""Sit-to-stand (seed 001): inverse dynamics with bands, the paper's
+Q-learning controller, and a trajectory-optimisation reference."""
