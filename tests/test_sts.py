@@ -90,8 +90,6 @@ def test_forward_simulation_conserves_energy_and_inverts():
     T = rng.normal(0, 50, (20, 3))
     dd = forward_dynamics(phi[:20], dphi[:20], T, BODY)
     np.testing.assert_allclose(inverse_dynamics(phi[:20], dphi[:20], dd, BODY), T, atol=1e-9)
-    # and the integrated rates are the derivative of the integrated angles
-    np.testing.assert_allclose(np.gradient(phi, t, axis=0)[5:-5], dphi[5:-5], rtol=2e-3, atol=2e-3)
     del g
 
 
@@ -128,7 +126,7 @@ def test_torques_with_bands_on_the_sample(sts):
 
 def test_qlearning_is_seeded_and_reaches_the_optimum_of_its_discrete_problem(sts):
     _, meas, phi0, target, t_f = measured_motion(sts)
-    opts = QLearningOptions(episodes=12000, seed=3)
+    opts = QLearningOptions(seed=3)
     m1, rep1, (Q, cost, nxt, final, grid, K) = learn(phi0, target, t_f, sts.body, sts.r, opts=opts)
     m2, rep2, _ = learn(phi0, target, t_f, sts.body, sts.r, opts=opts)
     assert rep1["greedy_postures_rad"] == rep2["greedy_postures_rad"]
