@@ -108,16 +108,167 @@ def bench_smoother(trials):
           f"median {np.median(ratios):.2f}, worst {np.max(ratios):.2f}")
 
 
+def bench_raw():
+    """Tracking and decoding on synthetic raw recordings, and identify from them."""
+    import tempfile
+    from seatforce.io import load_trial
+    from seatforce.io.config import load_config
+    from seatforce.io.forceplate import decode_forceplate
+    from seatforce.io.video import markers_columns, track_video
+    from seatforce.sim import SimOptions
+    from seatforce.sim.raw import RawOptions, write_raw_trial
+    print("\n== raw recordings: marker RMSE (mm), found where visible / found where hidden, LED, decoded force, "
+          "identify nRMSE ==")
+    cases = {
+        "AVI, occlusion + stray blob": (SimOptions(kind="thrust", seed=201, duration=2.4),
+                                        RawOptions(occlusions=(("hip", 30, 6),), stray=(("knee", 560, 420, 40, 12),))),
+        "MP4, blur + noise": (SimOptions(kind="rocking", seed=202, duration=2.5),
+                              RawOptions(codec="mp4v", blur_substeps=5, pixel_noise=5.0, seed=3, counter_start=65000)),
+    }
+    root = Path(tempfile.mkdtemp(prefix="seatforce-raw-"))
+    for name, (so, ro) in cases.items():
+        d = root / name.split(",")[0]
+        write_raw_trial(so, ro, d)
+        cfg = load_config(d / "trial.toml")
+        t0 = time.perf_counter()
+        res, fps, _ = track_video(next(p for p in d.iterdir() if p.stem == "video"), cfg)
+        t_track = time.perf_counter() - t0
+        cols = markers_columns(res, fps)
+        tm = np.genfromtxt(d / "truth_markers.csv", delimiter=",", names=True)
+        parts = []
+        for m in ("knee", "hip", "shoulder"):
+            vis = np.isfinite(tm[f"{m}_u"]); found = np.isfinite(cols[f"{m}_x"])
+            e = np.hypot(cols[f"{m}_x"] - tm[f"{m}_x"], cols[f"{m}_y"] - tm[f"{m}_y"])[vis & found]
+            parts.append(f"{m} {1000 * np.sqrt(np.mean(e**2)):.2f} {(found & vis).sum()}/{vis.sum()} {(found & ~vis).sum()}")
+        led_ok = np.allclose(cols["time"], tm["time"], atol=1e-9)
+        fp = decode_forceplate(d / "forceplate.log", cfg.forceplate)
+        tfp = np.genfromtxt(d / "truth_forceplate.csv", delimiter=",", names=True)
+        valid = tfp["valid"] > 0
+        cnt = fp.F_aN[valid] / cfg.forceplate.gain_N_per_count + cfg.forceplate.offset_counts
+        dec = np.abs(cnt - tfp["raw_counts"][valid]).max()
+        ident = identify(load_trial(d))
+        truth = np.genfromtxt(d / "truth.csv", delimiter=",", names=True)
+        e, _ = nrmse(ident.x, {k: truth[k] for k in truth.dtype.names}, truth["time"], ident.time)
+        print(f"{name:30s} {'; '.join(parts)}; LED exact {led_ok}; |count error| max {dec:.2f}, "
+              f"lost {fp.lost} invalid {fp.invalid}; identify nRMSE {e:.3f}, neg {negative_normals(ident.x)}; "
+              f"tracking {1000 * t_track / len(cols['time']):.1f} ms/frame")
+    return root
+
+
+def bench_live(root=None):
+    """The live pipeline on a synthetic recording played in real time (CAN on a virtual bus)."""
+    import tempfile
+    import threading
+    import can
+    from seatforce.io.config import load_config
+    from seatforce.live.replay import replay_log
+    from seatforce.live.session import LiveSession
+    from seatforce.sim import SimOptions
+    from seatforce.sim.raw import RawOptions, write_raw_trial
+    print("\n== live: the video played at its own rate, the CAN log played by a second thread ==")
+    d = Path(tempfile.mkdtemp(prefix="seatforce-live-")) / "trial"
+    write_raw_trial(SimOptions(kind="thrust", seed=301, duration=2.4), RawOptions(seed=7), d)
+    rx, tx = can.Bus(interface="virtual", channel="bench"), can.Bus(interface="virtual", channel="bench")
+    stop = threading.Event()
+    player = threading.Thread(target=replay_log, args=(d / "forceplate.log", tx), kwargs={"delay_s": 9 / 30, "stop": stop},
+                              daemon=True)
+    say = lambda m: player.start() if m == "ready" else None  # noqa: E731
+    sess = LiveSession(load_config(d / "trial.toml"), d / "trial.toml", d / "video.avi", rx, d / "live.csv", say=say)
+    st = sess.run()
+    stop.set(); player.join(timeout=2); rx.shutdown(); tx.shutdown()
+    cols = np.genfromtxt(d / "live.csv", delimiter=",", names=True)
+    truth = np.genfromtxt(d / "truth.csv", delimiter=",", names=True)
+    from seatforce import QUANTITIES
+    x = np.stack([cols[q] for q in QUANTITIES], 1)
+    e, _ = nrmse(x, {k: truth[k] for k in truth.dtype.names}, truth["time"], cols["time"])
+    lat = np.asarray(st.latencies)
+    off = identify(__import__("seatforce.io", fromlist=["load_trial"]).load_trial(d))
+    e_off, _ = nrmse(off.x, {k: truth[k] for k in truth.dtype.names}, truth["time"], off.time)
+    print(f"rows {st.rows} for {truth['time'].size} frames from time zero; skipped {st.skipped}; latency p50 "
+          f"{1000 * np.percentile(lat, 50):.1f} ms, p99 {1000 * np.percentile(lat, 99):.1f} ms, max "
+          f"{1000 * lat.max():.1f} ms; nRMSE live {e:.3f} vs offline {e_off:.3f}")
+
+
+def bench_sts():
+    from seatforce.control.optimal import optimal_motion
+    from seatforce.control.qlearning import QLearningOptions, learn
+    from seatforce.control.run import measured_motion
+    from seatforce.io.sts import load_sts_trial
+    shared = Path(__file__).resolve().parents[1].parent / "shared"
+    d = shared / "samples" / "sample_sts"
+    print("\n== sit-to-stand (sample_sts): torques, Q-learning and the optimum ==")
+    if not d.is_dir():
+        print("sample_sts not found")
+        return
+    tr = load_sts_trial(d)
+    t0 = time.perf_counter()
+    tq, meas, phi0, target, t_f = measured_motion(tr)
+    t_tq = time.perf_counter() - t0
+    truth = np.genfromtxt(d / "truth.csv", delimiter=",", names=True)
+    T = np.stack([truth[f"T{k}"] for k in (1, 2, 3)], 1)
+    e = np.sqrt(np.mean((tq.T - T) ** 2, 0)) / np.ptp(T, 0)
+    cov = np.mean((T >= tq.lo) & (T <= tq.hi))
+    print(f"torques: nRMSE T1 {e[0]:.3f} T2 {e[1]:.3f} T3 {e[2]:.3f} (mean {e.mean():.3f}); band coverage {cov:.3f}; "
+          f"{t_tq:.2f} s")
+    t0 = time.perf_counter()
+    opt, _ = optimal_motion(phi0, target, t_f, tr.body, tr.r, measured=(tq.t, tq.phi))
+    t_opt = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ql, rep, _ = learn(phi0, target, t_f, tr.body, tr.r, opts=QLearningOptions(seed=0))
+    t_ql = time.perf_counter() - t0
+    for name, m, secs in (("measured (smoothed)", meas, t_tq), ("optimal (collocation)", opt, t_opt),
+                          ("Q-learning", ql, t_ql)):
+        err = np.abs(np.degrees(m.final - target)).max()
+        print(f"{name:24s} J {m.J:.4f}  mean|T| {m.mean_abs_T:5.1f} N m  final error max {err:.2f} deg  {secs:.1f} s")
+    print(f"Q-learning J / optimum = {ql.J / opt.J:.2f}; paper: mean |T| 35.8 (Q-learning) vs 35.5 N m (measured)")
+    # the planar core on the ISB running data
+    from seatforce.io.isb import COM_FROM_PROXIMAL, INERTIA, MASS, load_isb_running
+    from seatforce.kinematics.kalman import smooth_chain
+    from seatforce.kinematics.measurement import DirectMeasurement
+    from seatforce.kinematics.baselines import butterworth_derivatives
+    from seatforce.model.planar import leg_moments
+    D = load_isb_running(shared / "data" / "isb-running")
+    idx = np.arange(0, D.t.size, 50)
+    t = D.t[idx]
+    names = ("hip", "knee", "ankle", "toe")
+    Y = np.concatenate([D.markers[m][idx] for m in names], 1) + np.random.default_rng(0).normal(0, 0.001, (idx.size, 8))
+    sel = lambda a: {m: a[:, 2 * i:2 * i + 2] for i, m in enumerate(names)}  # noqa: E731
+    cop = np.stack([D.cop_x[idx], 0 * t], 1)
+    st = t >= 0.3
+    tru = D.moments[idx][st]
+    rng_ = np.ptp(tru, 0)
+    est = smooth_chain(t, Y, DirectMeasurement(tuple(f"{m}_{a}" for m in names for a in "xy"), angles=False),
+                       meas_sd=0.001)
+    rows = {"kalman": (est.q, est.dq, est.ddq)}
+    for fc in (10.0, 20.0):
+        r = [butterworth_derivatives(t, Y[:, i], cutoff_hz=fc) for i in range(8)]
+        rows[f"butterworth {fc:g} Hz"] = tuple(np.stack([a[j] for a in r], 1) for j in range(3))
+    print("ISB running (200 Hz, 1 mm noise), stance moments RMSE (N m) hip / knee / ankle; ranges "
+          f"{rng_[0]:.0f} / {rng_[1]:.0f} / {rng_[2]:.0f}:")
+    for name, (p, v, a) in rows.items():
+        M = leg_moments(sel(p), sel(v), sel(a), D.grf[idx], cop, masses=MASS, inertias=INERTIA,
+                        com_fraction=COM_FROM_PROXIMAL)[st]
+        e = np.sqrt(np.mean((M - tru) ** 2, 0))
+        print(f"  {name:20s} {e[0]:6.1f} {e[1]:6.1f} {e[2]:6.1f}")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser()
-    p.add_argument("--only", choices=["identify", "smoother"], default=None)
+    p.add_argument("--only", choices=["identify", "smoother", "raw", "live", "sts"], default=None)
     args = p.parse_args(argv)
-    print("simulated trials:", ", ".join(SUITE))
-    trials = materialise()
+    if args.only in (None, "smoother", "identify"):
+        print("simulated trials:", ", ".join(SUITE))
+        trials = materialise()
     if args.only in (None, "smoother"):
         bench_smoother(trials)
     if args.only in (None, "identify"):
         bench_identify(trials)
+    if args.only in (None, "raw"):
+        bench_raw()
+    if args.only in (None, "live"):
+        bench_live()
+    if args.only in (None, "sts"):
+        bench_sts()
 
 
 if __name__ == "__main__":
