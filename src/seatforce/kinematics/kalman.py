@@ -83,6 +83,15 @@ class _Problem:
         self.dts = np.diff(t)
         self.missing = ~np.isfinite(y)
         self.pos = np.arange(self.d) * order                   # indices of q in the state
+        self.L = np.broadcast_to(np.eye(self.d), (self.n - 1, self.d, self.d))
+
+    def set_coupling(self, zq):
+        """Process-noise mixing between degrees of freedom, w = L w' with w'
+        independent, from the model at the postures zq (one L per step)."""
+        if hasattr(self.h, "coupling"):
+            L = np.asarray(self.h.coupling(zq), float)
+            self.L = 0.5 * (L[:-1] + L[1:])
+            self._key = None
 
     def matrices(self, q_c):
         """Scaled F, Q and Q's inverse and log-determinant for spectral densities q_c."""
@@ -96,10 +105,12 @@ class _Problem:
             Qz1 = Di[None, :, None] * Q1 * Di[None, None, :]
             self._unit = (Fz, Qz1, np.linalg.inv(Qz1), np.linalg.slogdet(Qz1)[1])
         Fz, Qz1, Qi1, ld1 = self._unit
-        scale = np.repeat(np.asarray(q_c, float), self.p)        # per state component
-        Qz = Qz1 * np.sqrt(scale)[None, :, None] * np.sqrt(scale)[None, None, :]
-        Qi = Qi1 / np.sqrt(scale)[None, :, None] / np.sqrt(scale)[None, None, :]
-        ld = ld1 + self.p * np.log(np.asarray(q_c, float)).sum()
+        p, d = self.p, self.d
+        U, Ui = Qz1[:, :p, :p], Qi1[:, :p, :p]                   # the same unit block for every dof
+        Sw = self.L @ np.diag(np.asarray(q_c, float)) @ np.transpose(self.L, (0, 2, 1))   # (n-1, d, d)
+        Qz = np.einsum("nij,nab->niajb", Sw, U).reshape(-1, d * p, d * p)
+        Qi = np.einsum("nij,nab->niajb", np.linalg.inv(Sw), Ui).reshape(-1, d * p, d * p)
+        ld = ld1 + p * np.linalg.slogdet(Sw)[1]
         self._key, self._mats = key, (Fz, Qz, Qi, ld)
         return self._mats
 
@@ -186,6 +197,7 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
     w_base = np.where(pb.missing, 0.0, 1.0)
     weights = w_base.copy()
     zq = _initial_q(y, model, t) if init is None else np.array(init, float)
+    pb.set_coupling(zq)
     m0, P0 = pb.prior(zq[0])
     iters = 0
 

@@ -24,6 +24,22 @@ class _ChainMeasurement:
     def dof(self) -> int:
         return 1 if self.seat_on else 2
 
+    def coupling(self, q):
+        """Process-noise mixing of the degrees of freedom at postures q (n, d):
+        (n, d, d).  With the seat contact off, theta2 moves as the closed
+        chain's theta2 plus a lift, d theta2 = J_c d theta1 + d lift, with
+        J_c = d theta2/d theta1 of the closed chain at that theta1; the driving
+        noises of theta1 and of the lift are independent."""
+        q = np.atleast_2d(q)
+        n = q.shape[0]
+        L = np.broadcast_to(np.eye(self.dof), (n, self.dof, self.dof)).copy()
+        if not self.seat_on:
+            from ..model.chain import dependent_angles
+            _, J = dependent_angles(q[:, :1], self.body, self.chair)
+            Jc = J[:, 1, 0]
+            L[:, 1, 0] = np.where(np.isfinite(Jc), Jc, 0.0)
+        return L
+
 
 @dataclass(frozen=True)
 class AngleMeasurement(_ChainMeasurement):
