@@ -123,14 +123,21 @@ def write_table(path, columns: dict[str, np.ndarray]) -> None:
     path = Path(path)
     names = list(columns)
     n = len(next(iter(columns.values())))
-    arrays = [np.asarray(columns[k], float) for k in names]
+    # format column by column (vectorised); NaN and inf become empty fields
+    text_cols = []
+    for k in names:
+        a = np.asarray(columns[k], float)
+        c = np.char.mod("%.10g", a).astype(object)
+        c[~np.isfinite(a)] = ""
+        text_cols.append(c)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
     try:
         with os.fdopen(fd, "w", newline="") as fh:
             fh.write(",".join(names) + "\n")
-            for i in range(n):
-                fh.write(",".join(_fmt(a[i]) for a in arrays) + "\n")
+            rows = zip(*text_cols) if text_cols else iter(())
+            fh.writelines(",".join(r) + "\n" for r in rows)
+            del n
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes it private; an output is an ordinary file
