@@ -259,8 +259,10 @@ def _sts(args) -> int:
         _say(f"learned: J {motion.J:.4g} (measured {meas.J:.4g}), mean |T| {motion.mean_abs_T:.1f} N m "
              f"(measured {meas.mean_abs_T:.1f})")
     else:
+        from tqdm import tqdm
         from ..control.run import run_optimal
-        motion, meas = run_optimal(trial, args.output)
+        with tqdm(desc="optimising", unit="iteration", disable=not sys.stderr.isatty()) as bar:
+            motion, meas = run_optimal(trial, args.output, progress=lambda: bar.update(1))
         _say(f"optimal: J {motion.J:.4g} (measured {meas.J:.4g}), mean |T| {motion.mean_abs_T:.1f} N m "
              f"(measured {meas.mean_abs_T:.1f})")
     _say(f"wrote {args.output}")

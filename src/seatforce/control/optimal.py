@@ -2,7 +2,7 @@
 says how far Q-learning is from the optimum.
 
 Direct collocation in inverse-dynamics form: the angles are a clamped cubic
-spline through free values at ``nodes`` collocation times (the first fixed at
+spline through free values at ``nodes`` (20) collocation times (the first fixed at
 the initial posture; zero rates at both ends: the person starts and ends at
 rest); the system is fully actuated, so the dynamics hold exactly at every
 collocation point when the torques are those of the corrected equations
@@ -51,12 +51,17 @@ def spline_motion(t_nodes, values, t_eval):
     return cs(t_eval), cs(t_eval, 1), cs(t_eval, 2)
 
 
-def optimal_motion(phi0, target, t_f, body: StsBody, r, *, support=None, nodes: int = 16, fine: int = 241,
-                   measured=None) -> tuple[Motion, dict]:
+def optimal_motion(phi0, target, t_f, body: StsBody, r, *, support=None, nodes: int = 20, fine: int = 161,
+                   measured=None, progress=None) -> tuple[Motion, dict]:
     """Minimise J from the posture phi0 towards target over [0, t_f].
 
     measured : optional (t, phi) of the measured motion, a second start.
+    progress : called once per optimiser iteration.
     Returns the motion on the fine grid and a report.
+
+    J is multimodal in the motion: more collocation nodes and more starts can
+    find lower minima (on sample_sts: 16 nodes 0.091, 20 nodes 0.067, 24 nodes
+    0.072); the result is the best of the starts tried, a local optimum.
     """
     phi0 = np.asarray(phi0, float); target = np.asarray(target, float)
     tn = np.linspace(0.0, t_f, nodes)
@@ -79,7 +84,8 @@ def optimal_motion(phi0, target, t_f, body: StsBody, r, *, support=None, nodes: 
     best, runs = None, []
     for z0 in starts:
         res = minimize(J_of, z0, method="L-BFGS-B", options={"maxiter": 3000, "maxfun": 200000, "ftol": 1e-12,
-                                                              "gtol": 1e-9})
+                                                              "gtol": 1e-9},
+                       callback=(lambda *_: progress()) if progress is not None else None)
         runs.append({"start": "minimum-jerk" if len(runs) == 0 else "measured", "J": float(res.fun),
                      "iterations": int(res.nit), "converged": bool(res.success), "message": str(res.message)})
         if best is None or res.fun < best.fun:

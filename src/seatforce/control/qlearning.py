@@ -38,7 +38,7 @@ ACTIONS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (
 class QLearningOptions:
     step_deg: float = 4.0          # grid resolution
     margin: int = 2                # grid steps beyond start and target
-    slack: float = 1.3             # time steps = slack x the longest joint's path
+    slack: float = 2.0             # time steps = slack x the longest joint's path
     max_steps_factor: float = 3.0  # episodes are cut after this many times the time steps
     episodes: int = 40000
     batch: int = 64

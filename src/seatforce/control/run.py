@@ -54,10 +54,10 @@ def run_learn(trial, out, *, episodes=None, seed=0, progress=None):
     return motion, meas
 
 
-def run_optimal(trial, out):
+def run_optimal(trial, out, *, progress=None):
     tq, meas, phi0, target, t_f = measured_motion(trial)
     motion, rep = optimal_motion(phi0, target, t_f, trial.body, trial.r, support=trial.support,
-                                 measured=(tq.t, tq.phi))
+                                 measured=(tq.t, tq.phi), progress=progress)
     write_result(out, motion, meas, target, {"method": "direct collocation (inverse-dynamics form)",
                                              "optimisation": rep})
     return motion, meas
