@@ -106,7 +106,7 @@ class LiveSession:
     """One live session.  ``run()`` returns LiveStats; rows go to ``out`` as they are estimated."""
 
     def __init__(self, cfg, config_path, camera_src, bus, out_path, *, record_dir=None, lag: int = 6,
-                 window: int = 30, qp_frames: int = 8, force_wait_s: float = 0.5, say=print,
+                 window: int = 30, qp_frames: int = 5, force_wait_s: float = 0.5, say=print,
                  channel_name: str = "can0", bands: bool = True):
         if cfg.camera is None or not cfg.markers:
             raise TrialError(cfg.path, "live tracking needs [camera] and [markers]")
