@@ -17,7 +17,6 @@ class EstimationError(RuntimeError):
     """The estimator could not give a trustworthy answer (not a user's input error)."""
 from .io.trial import ANGLE_COLUMNS, Trial
 from .kinematics.assemble import CASE2_PREFERENCE, chain_from_angles
-from .kinematics.baselines import butterworth_derivatives, spline_derivatives
 from .kinematics.derived import chain_with_covariance
 from .kinematics.kalman import smooth_chain
 from .kinematics.measurement import AngleMeasurement, MarkerMeasurement
@@ -178,11 +177,13 @@ def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, 
         # per-angle smoothers: the paper's poly4, or (API only) the usual alternatives
         if smoother == "poly4":
             fit = poly_derivatives
-        elif smoother == "spline":
-            fit = lambda tt, yy, _: spline_derivatives(tt, yy)  # noqa: E731
-        else:
-            fc = float(smoother.split(":", 1)[1])
-            fit = lambda tt, yy, _: butterworth_derivatives(tt, yy, cutoff_hz=fc)  # noqa: E731
+        else:   # the baselines pull in scipy.signal: imported only when asked for
+            from .kinematics.baselines import butterworth_derivatives, spline_derivatives
+            if smoother == "spline":
+                fit = lambda tt, yy, _: spline_derivatives(tt, yy)  # noqa: E731
+            else:
+                fc = float(smoother.split(":", 1)[1])
+                fit = lambda tt, yy, _: butterworth_derivatives(tt, yy, cutoff_hz=fc)  # noqa: E731
         sm = np.full((rows.size, 3, 3), np.nan)   # [row, angle, derivative order]
         missing = 0
         for k in range(3):
