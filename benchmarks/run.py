@@ -184,9 +184,46 @@ def bench_live(root=None):
     lat = np.asarray(st.latencies)
     off = identify(__import__("seatforce.io", fromlist=["load_trial"]).load_trial(d))
     e_off, _ = nrmse(off.x, {k: truth[k] for k in truth.dtype.names}, truth["time"], off.time)
-    print(f"rows {st.rows} for {truth['time'].size} frames from time zero; skipped {st.skipped}; latency p50 "
-          f"{1000 * np.percentile(lat, 50):.1f} ms, p99 {1000 * np.percentile(lat, 99):.1f} ms, max "
-          f"{1000 * lat.max():.1f} ms; nRMSE live {e:.3f} vs offline {e_off:.3f}")
+    print(f"threads, virtual bus: rows {st.rows} for {truth['time'].size} frames from time zero; skipped "
+          f"{st.skipped}; latency p50 {1000 * np.percentile(lat, 50):.1f} ms, p99 {1000 * np.percentile(lat, 99):.1f} "
+          f"ms, max {1000 * lat.max():.1f} ms; nRMSE live {e:.3f} vs offline {e_off:.3f}")
+    _live_processes(d, truth, x_shape=x.shape)
+
+
+def _live_processes(d, truth, *, x_shape):
+    """`seatforce live` and an independent player process on udp_multicast, inside a
+    private network namespace (loopback only) so the multicast never leaves it."""
+    import subprocess
+    import sys as _sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from test_live import _netns  # noqa: E402
+    from seatforce import QUANTITIES
+    ns = _netns()
+    if ns is None:
+        print("processes, udp_multicast: skipped (no network namespace here)")
+        return
+    try:
+        ex = ["ip", "netns", "exec", ns]
+        helper = Path(__file__).resolve().parents[1] / "tests" / "helpers" / "can_player.py"
+        player = subprocess.Popen(ex + [_sys.executable, str(helper), str(d / "forceplate.log"), "udp_multicast",
+                                        "239.74.163.2", str(9 / 30)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                  text=True)
+        player.stdout.readline()
+        out = d / "live_proc.csv"
+        live = subprocess.Popen(ex + [_sys.executable, "-m", "seatforce", "live", "--config", str(d / "trial.toml"),
+                                      "--camera", str(d / "video.avi"), "--can-interface", "udp_multicast",
+                                      "--can-channel", "239.74.163.2", "-o", str(out)], stderr=subprocess.PIPE, text=True)
+        live.stderr.readline()
+        player.stdin.write("go\n"); player.stdin.flush()
+        live.communicate(timeout=120); player.communicate(timeout=30)
+        cols = np.genfromtxt(out, delimiter=",", names=True)
+        x = np.stack([cols[q] for q in QUANTITIES], 1)
+        e, _ = nrmse(x, {k: truth[k] for k in truth.dtype.names}, truth["time"], cols["time"])
+        lat = cols["latency_s"]
+        print(f"processes, udp_multicast: rows {cols.size}; latency p50 {1000 * np.percentile(lat, 50):.1f} ms, "
+              f"p99 {1000 * np.percentile(lat, 99):.1f} ms, max {1000 * lat.max():.1f} ms; nRMSE {e:.3f}")
+    finally:
+        subprocess.run(["ip", "netns", "del", ns], capture_output=True)
 
 
 def bench_sts():

@@ -5,6 +5,7 @@ starts late or drops out; bursts and gaps in the frame stream; the recording."""
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -148,3 +149,60 @@ def test_live_command_without_a_bus_partner_and_replay_command(raw, tmp_path, ca
     assert "replayed" in capsys.readouterr().err
     assert main(["live", "--config", str(raw / "trial.toml"), "--camera", str(tmp_path / "none.avi"),
                  "--can-interface", "virtual", "--can-channel", "y", "-o", str(tmp_path / "z.csv")]) == 2
+
+
+def _netns():
+    """A network namespace with only loopback (multicast routed on it), so
+    that udp_multicast traffic never leaves this test; None where not allowed."""
+    import os
+    import shutil
+    import subprocess
+    import uuid
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        return None
+    name = f"seatforce-{uuid.uuid4().hex[:8]}"
+    cmds = [["ip", "netns", "add", name], ["ip", "netns", "exec", name, "ip", "link", "set", "lo", "up"],
+            ["ip", "netns", "exec", name, "ip", "link", "set", "lo", "multicast", "on"],
+            ["ip", "netns", "exec", name, "ip", "route", "add", "224.0.0.0/4", "dev", "lo"]]
+    for c in cmds:
+        if subprocess.run(c, capture_output=True).returncode != 0:
+            subprocess.run(["ip", "netns", "del", name], capture_output=True)
+            return None
+    return name
+
+
+def test_live_process_with_an_independent_player_on_udp_multicast(raw, tmp_path):
+    """The rig's set-up on one machine: `seatforce live` and a separate player
+    process sharing a udp_multicast bus (inside a private network namespace)."""
+    import subprocess
+    pytest.importorskip("msgpack")
+    ns = _netns()
+    if ns is None:
+        pytest.skip("no network namespace here (needs root and iproute2)")
+    try:
+        ex = ["ip", "netns", "exec", ns]
+        chan = "239.74.163.2"
+        player = subprocess.Popen(ex + [sys.executable, str(Path(__file__).parent / "helpers" / "can_player.py"),
+                                        str(raw / "forceplate.log"), "udp_multicast", chan, str(9 / 30)],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert player.stdout.readline().strip() == "armed"
+        out = tmp_path / "live.csv"
+        live = subprocess.Popen(ex + [sys.executable, "-m", "seatforce", "live", "--config", str(raw / "trial.toml"),
+                                      "--camera", str(raw / "video.avi"), "--can-interface", "udp_multicast",
+                                      "--can-channel", chan, "-o", str(out), "--record", str(tmp_path / "rec")],
+                                stderr=subprocess.PIPE, text=True)
+        first = live.stderr.readline().strip()
+        assert first == "ready", first
+        player.stdin.write("go\n"); player.stdin.flush()
+        rest = live.communicate(timeout=120)[1]
+        player.communicate(timeout=30)
+        assert live.returncode == 0, rest
+        cols = _read(out)
+        truth = _read(raw / "truth.csv")
+        np.testing.assert_allclose(cols["time"], truth["time"], atol=1e-9)
+        assert _nrmse(cols, truth) < 0.15
+        assert np.percentile(cols["latency_s"], 99) < 0.25       # the timing figure is the benchmark's, not a test's
+        assert {p.name for p in (tmp_path / "rec").iterdir()} >= {"trial.toml", "video.avi", "forceplate.log"}
+        assert "lost 3, invalid 1" in rest
+    finally:
+        subprocess.run(["ip", "netns", "del", ns], capture_output=True)

@@ -167,7 +167,8 @@ def _initial_q(y, model, t) -> np.ndarray:
 
 def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
                  q_c: float | None = None, outlier_z: float = 4.5, max_iter: int = 30,
-                 tune: bool = True, init=None, covariance: str = "rts") -> KinematicEstimate:
+                 tune: bool = True, init=None, covariance: str = "rts",
+                 tune_tol: float = 1e-3) -> KinematicEstimate:
     """Smooth the chain's motion from measurements.
 
     Parameters
@@ -184,6 +185,7 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
     covariance : "rts" (Kalman filter and RTS smoother of the final linearised
         model) or "batch" (selected inversion of the same posterior precision:
         the same numbers, cheaper for short live windows).
+    tune_tol : tolerance of the likelihood search in log spectral density.
     """
     t = np.asarray(t, float); y = np.asarray(y, float)
     tau = float(np.median(np.diff(t)))
@@ -234,9 +236,9 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
 
         if x0.size == 1:
             r = minimize_scalar(lambda v: nll(np.array([v])), bounds=(np.log(1e-6), np.log(1e12)),
-                                method="bounded", options={"xatol": 1e-3})
+                                method="bounded", options={"xatol": tune_tol})
             return np.exp([r.x]), sd_
-        r = minimize(nll, x0, method="Nelder-Mead", options={"xatol": 1e-3, "fatol": 1e-4, "maxiter": 400})
+        r = minimize(nll, x0, method="Nelder-Mead", options={"xatol": tune_tol, "fatol": 1e-4, "maxiter": 400})
         return np.exp(r.x[:d]), (float(np.exp(r.x[d])) if free_sd else sd_)
 
     # 1. a first fit, then reweighting against glitches (Student-t, nu = 4)

@@ -22,6 +22,7 @@ the recording is never skipped.
 """
 from __future__ import annotations
 
+import gc
 import os
 import queue
 import shutil
@@ -199,6 +200,7 @@ class LiveSession:
         cam = threading.Thread(target=self._camera_loop, args=(recorder, tracker), daemon=True)
         canr = threading.Thread(target=self._bus_loop, args=(recorder,), daemon=True)
         cam.start(); canr.start()
+        gc.freeze()            # what exists now is never collected again: shorter collector pauses
         self.say("ready")
         T = 1.0 / self.fps
         out_tmp = self.out_path
@@ -279,7 +281,7 @@ class LiveSession:
                 p_lo, p_q = self.prev
                 init = np.interp(np.arange(lo_k, hi_k + 1), np.arange(p_lo, p_lo + p_q.shape[0]), p_q[:, 0])[:, None]
             est = smooth_chain(tt, Y, model, meas_sd=sd, q_c=None if tune else (self.q_c or 10.0),
-                               tune=tune, max_iter=8, init=init, covariance="batch")
+                               tune=tune, max_iter=8, init=init, covariance="batch", tune_tol=0.05)
             self.prev = (lo_k, est.q)
             if tune:
                 self.q_c = float(est.q_c[0])
