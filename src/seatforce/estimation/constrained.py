@@ -237,13 +237,11 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
                                    mu_B=chair.mu_B + chair.mu_sd, W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
         perturbed["mu_C"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
                                    mu_C=chair.mu_C + chair.mu_sd, W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
-    for name, bd in (("masses", body.scaled(mass=1 + opts.mass_sd)),
-                     ("inertias", body.scaled(inertia=1 + opts.inertia_sd)),
-                     ("centres of mass", body.scaled(com=1 + opts.com_sd))):
-        if (name == "masses" and opts.mass_sd > 0 or name == "inertias" and opts.inertia_sd > 0
-                or name == "centres of mass" and opts.com_sd > 0):
-            perturbed[name] = _terms(q, dq, ddq, P_state, xbar, y, y_var, bd, chair, seat_on, closed, dt, opts,
-                                     W=T.W, ds_var=ds_var)[0]
+    for name, key, sd in (("masses", "mass", opts.mass_sd), ("inertias", "inertia", opts.inertia_sd),
+                          ("centres of mass", "com", opts.com_sd)):
+        if sd > 0:
+            perturbed[name] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body.scaled(**{key: 1 + sd}), chair,
+                                     seat_on, closed, dt, opts, W=T.W, ds_var=ds_var)[0]
     if perturbed:
         rhs_list = []
         for Tp in perturbed.values():

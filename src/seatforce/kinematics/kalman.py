@@ -130,34 +130,10 @@ class _Problem:
 
 
 def _initial_q(y, model, t) -> np.ndarray:
-    """A first guess of q from the measurements sample by sample, gaps interpolated."""
-    from ..model.chain import independent_from_angle
-    n = y.shape[0]
-    d = model.dof
-    q = np.full((n, d), np.nan)
-    if hasattr(model, "initial"):
-        q = model.initial(y)
-    elif hasattr(model, "names") and model.names and model.names[0].startswith("knee"):
-        A = model.chair.A
-        q[:, 0] = np.arctan2(y[:, 1] - A[1], y[:, 0] - A[0])
-        if d == 2:
-            q[:, 1] = np.arctan2(y[:, 3] - y[:, 1], y[:, 2] - y[:, 0])
-        elif not model.seat_on:
-            pass
-        bad = np.isnan(q[:, 0])
-        if bad.all():
-            raise ValueError("no usable marker sample")
-    else:
-        cols = list(model.columns)
-        if d == 2:
-            q[:, 0] = y[:, cols.index(0)]
-            q[:, 1] = y[:, cols.index(1)]
-        elif 0 in cols:
-            q[:, 0] = y[:, cols.index(0)]
-        else:
-            j = cols[0]
-            q[:, 0] = independent_from_angle(y[:, 0], j, model.body, model.chair)
-    for k in range(d):
+    """A first guess of q from the measurements sample by sample (the model's
+    ``initial``), gaps interpolated."""
+    q = np.array(model.initial(y), float)
+    for k in range(model.dof):
         ok = np.isfinite(q[:, k])
         if ok.sum() == 0:
             raise ValueError("no usable measurement")

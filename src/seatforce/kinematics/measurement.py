@@ -60,6 +60,20 @@ class AngleMeasurement(_ChainMeasurement):
     def residual(self, y, hq):
         return np.angle(np.exp(1j * (y - hq)))
 
+    def initial(self, y):
+        """q sample by sample: theta1 (and theta2) where measured, else theta1
+        from the one measured angle through the chain."""
+        from ..model.chain import independent_from_angle
+        cols = list(self.columns)
+        q = np.full((y.shape[0], self.dof), np.nan)
+        if 0 in cols:
+            q[:, 0] = y[:, cols.index(0)]
+        else:
+            q[:, 0] = independent_from_angle(y[:, 0], cols[0], self.body, self.chair)
+        if self.dof == 2:
+            q[:, 1] = y[:, cols.index(1)]
+        return q
+
 
 @dataclass(frozen=True)
 class MarkerMeasurement(_ChainMeasurement):
@@ -85,6 +99,15 @@ class MarkerMeasurement(_ChainMeasurement):
 
     def residual(self, y, hq):
         return y - hq
+
+    def initial(self, y):
+        """theta1 = ankle -> knee, theta2 = knee -> hip, sample by sample."""
+        A = self.chair.A
+        q = np.full((y.shape[0], self.dof), np.nan)
+        q[:, 0] = np.arctan2(y[:, 1] - A[1], y[:, 0] - A[0])
+        if self.dof == 2:
+            q[:, 1] = np.arctan2(y[:, 3] - y[:, 1], y[:, 2] - y[:, 0])
+        return q
 
 
 @dataclass(frozen=True)
