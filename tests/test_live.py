@@ -139,12 +139,13 @@ def test_live_command_without_a_bus_partner_and_replay_command(raw, tmp_path, ca
     out = tmp_path / "l.csv"
     rc = main(["live", "--config", str(raw / "trial.toml"), "--camera", str(raw / "video.avi"),
                "--can-interface", "virtual", "--can-channel", "nobody", "-o", str(out),
-               "--record", str(tmp_path / "r")])
+               "--record", str(tmp_path / "r"), "--plot", str(tmp_path / "live.png")])
     err = capsys.readouterr().err
     assert rc == 0 and err.splitlines()[0] == "ready"
     cols = _read(out)
     assert cols["time"][0] == 0 and "latency_s" in cols
     assert (tmp_path / "r" / "video.avi").stat().st_size > 10_000
+    assert (tmp_path / "live.png").stat().st_size > 10_000
     assert main(["replay", str(raw), "--can-interface", "virtual", "--can-channel", "x", "--speed", "50"]) == 0
     assert "replayed" in capsys.readouterr().err
     assert main(["live", "--config", str(raw / "trial.toml"), "--camera", str(tmp_path / "none.avi"),

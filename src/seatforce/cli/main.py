@@ -156,12 +156,23 @@ def _live(args) -> int:
     from ..live.session import LiveSession
     cfg = load_config(args.config)
     bus = _open_bus(args.can_interface, args.can_channel)
+    monitor = None
     try:
         sess = LiveSession(cfg, args.config, args.camera, bus, args.output, record_dir=args.record, lag=args.lag,
                            bands=not args.no_bands, say=_say_plain, channel_name=str(args.can_channel)[:15])
+        if args.plot:   # the operator's figure, drawn by a separate process
+            import subprocess
+            monitor = subprocess.Popen([sys.executable, "-m", "seatforce.live.monitor", str(args.output),
+                                        str(args.plot)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         st = sess.run()
     finally:
         bus.shutdown()
+        if monitor is not None:
+            monitor.terminate()
+            monitor.wait(timeout=10)
+    if args.plot:
+        from ..live.monitor import draw
+        draw(args.output, args.plot, window_s=1e9)
     lat = np.asarray(st.latencies)
     f = sess.force
     _say(f"{st.frames} frames, {st.rows} rows written to {args.output}"
@@ -325,6 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     lv.add_argument("--record", metavar="DIR", help="save the session as a trial directory as it goes")
     lv.add_argument("--lag", type=int, default=6, help="frames of fixed lag of the smoother (default 6)")
     lv.add_argument("--no-bands", action="store_true")
+    lv.add_argument("--plot", metavar="FILE.png", help="the operator's figure, redrawn every 2 s (scrolling)")
     lv.set_defaults(func=_live)
 
     rp = sub.add_parser("replay", help="play a trial's forceplate.log onto a CAN bus at its own pace")
