@@ -94,3 +94,17 @@ def test_missing_force_samples_are_counted_not_filled(tmp_path, capsys):
     assert ident.report["missing_force_samples"] == 40
     assert ident.report["frames_without_force"] >= 1
     assert np.isnan(ident.x).any(axis=1).sum() == ident.report["frames_without_force"]
+
+
+def test_force_at_the_frames():
+    from seatforce.estimation.measurements import frame_means, interpolate_at
+    tf = np.arange(0, 1.0, 0.001)
+    f = 100 + 50 * tf
+    f_gap = f.copy(); f_gap[500:520] = np.nan
+    t = np.array([0.0, 0.0166667, 0.25, 0.505, 0.51, 0.999, 1.5])
+    got = interpolate_at(t, tf, f_gap)
+    np.testing.assert_allclose(got[[0, 1, 2, 5]], 100 + 50 * t[[0, 1, 2, 5]], rtol=1e-12)
+    assert np.isnan(got[3]) and np.isnan(got[4]) and np.isnan(got[6])      # gaps and beyond: not bridged
+    m, n, _ = frame_means(np.array([0.25, 0.505]), tf, f_gap)
+    assert n[0] > 0 and m[0] == pytest.approx(100 + 50 * 0.25, abs=1e-9)
+    assert np.isnan(m[1]) or n[1] < 10

@@ -23,7 +23,7 @@ from .kinematics.measurement import AngleMeasurement, MarkerMeasurement
 from .kinematics.measure import angles_from_markers
 from .kinematics.poly import poly_derivatives
 from .estimation.exact import solve_exact
-from .estimation.measurements import frame_means
+from .estimation.measurements import frame_means, interpolate_at
 from .model.chain import HEAD_TOP_FACTOR, ChainState
 from .model.dynamics import equations_of_motion, friction_ratio_paper
 
@@ -335,6 +335,11 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
     }
     lo = hi = None
     if method == "exact":
+        # the paper reads the plate at each frame's time (linear interpolation, gaps not bridged)
+        if meas.force is not None:
+            F_meas = interpolate_at(t, meas.t_force, meas.force)
+            count = np.isfinite(F_meas).astype(float)
+            report["frames_without_force"] = int((count == 0).sum())
         M, rhs = equations_of_motion(state, cfg.body, cfg.chair)
         c_B, c_C = friction_ratio_paper(rows.size, cfg.chair)
         x = np.full((rows.size, 12), np.nan)
