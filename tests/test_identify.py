@@ -107,4 +107,6 @@ def test_force_at_the_frames():
     assert np.isnan(got[3]) and np.isnan(got[4]) and np.isnan(got[6])      # gaps and beyond: not bridged
     m, n, _ = frame_means(np.array([0.25, 0.505]), tf, f_gap)
     assert n[0] > 0 and m[0] == pytest.approx(100 + 50 * 0.25, abs=1e-9)
-    assert np.isnan(m[1]) or n[1] < 10
+    window = (tf >= 0.3775 - 1e-12) & (tf < 0.6325 - 1e-12)
+    assert n[1] == np.isfinite(f_gap[window]).sum()            # missing samples left out, never filled
+    assert m[1] == pytest.approx(np.nanmean(f_gap[window]))
