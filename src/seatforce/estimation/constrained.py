@@ -57,10 +57,10 @@ class EstimationOptions:
     mu_bound_sds: float = 2.0
     v_slip: float = V_SLIP
     normal_scale_floor_N: float = 20.0
-    kin_var_scale: float = 0.25
+    kin_var_scale: float = 0.35
     """Variance factor on the smoother's covariance: the white-jerk model treats
     the acceleration as a random walk and overstates the acceleration
-    uncertainty of smooth human motion about twofold in sd (docs/estimation.md)."""
+    uncertainty of smooth human motion (sd x 0.6 here; docs/estimation.md)."""
 
 
 @dataclass(frozen=True)

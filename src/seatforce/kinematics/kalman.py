@@ -144,7 +144,7 @@ def _initial_q(y, model, t) -> np.ndarray:
 def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
                  q_c: float | None = None, outlier_z: float = 4.5, max_iter: int = 30,
                  tune: bool = True, init=None, covariance: str = "rts",
-                 tune_tol: float = 1e-3) -> KinematicEstimate:
+                 tune_tol: float = 1e-3, smoothest: bool = True) -> KinematicEstimate:
     """Smooth the chain's motion from measurements.
 
     Parameters
@@ -162,6 +162,9 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
         model) or "batch" (selected inversion of the same posterior precision:
         the same numbers, cheaper for short live windows).
     tune_tol : tolerance of the likelihood search in log spectral density.
+    smoothest : of the process densities the data cannot tell apart (log-
+        likelihood within 1.92 of its maximum: a 95 % profile interval), take
+        the smoothest; False takes the maximum-likelihood one.
     """
     t = np.asarray(t, float); y = np.asarray(y, float)
     tau = float(np.median(np.diff(t)))
@@ -213,9 +216,24 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
         if x0.size == 1:
             r = minimize_scalar(lambda v: nll(np.array([v])), bounds=(np.log(1e-6), np.log(1e12)),
                                 method="bounded", options={"xatol": tune_tol})
-            return np.exp([r.x]), sd_
-        r = minimize(nll, x0, method="Nelder-Mead", options={"xatol": tune_tol, "fatol": 1e-4, "maxiter": 400})
-        return np.exp(r.x[:d]), (float(np.exp(r.x[d])) if free_sd else sd_)
+            lx, best = np.array([r.x]), r.fun
+        else:
+            r = minimize(nll, x0, method="Nelder-Mead", options={"xatol": tune_tol, "fatol": 1e-4, "maxiter": 400})
+            lx, best = r.x, r.fun
+        if smoothest:
+            # the likelihood is flat over a range of process densities that differ in how rough
+            # the accelerations are: take the smoothest within its 95 % profile interval
+            # (log-likelihood within 1.92 of the maximum), scaling all densities together
+            lo, hi = -np.log(1e3), 0.0
+            inside = lambda a: nll(np.concatenate([lx[:d] + a, lx[d:]])) <= best + 1.92  # noqa: E731
+            if not inside(lo):
+                for _ in range(12):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (lo, mid) if inside(mid) else (mid, hi)
+                lx = np.concatenate([lx[:d] + hi, lx[d:]])
+            else:
+                lx = np.concatenate([lx[:d] + lo, lx[d:]])
+        return np.exp(lx[:d]), (float(np.exp(lx[d])) if free_sd else sd_)
 
     # 1. a first fit, then reweighting against glitches (Student-t, nu = 4)
     zq, res = gauss_newton(qc, sd, zq, weights)

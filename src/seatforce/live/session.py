@@ -281,7 +281,8 @@ class LiveSession:
                 p_lo, p_q = self.prev
                 init = np.interp(np.arange(lo_k, hi_k + 1), np.arange(p_lo, p_lo + p_q.shape[0]), p_q[:, 0])[:, None]
             est = smooth_chain(tt, Y, model, meas_sd=sd, q_c=None if tune else (self.q_c or 10.0),
-                               tune=tune, max_iter=8, init=init, covariance="batch", tune_tol=0.05)
+                               tune=tune, max_iter=8, init=init, covariance="batch", tune_tol=0.05,
+                               smoothest=False)   # one cheap tuning: its row is the slowest
             self.prev = (lo_k, est.q)
             if tune:
                 self.q_c = float(est.q_c[0])
