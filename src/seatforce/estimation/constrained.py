@@ -193,7 +193,8 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
                              c_C=cC0[~seat_on], known={"F_BN": np.zeros((~seat_on).sum())})
         xbar[~seat_on] = xoff
     xbar = np.nan_to_num(xbar)
-    T, st, ds_var, J_eom = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts)
+    T, st, ds_var, J_eom = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
+                                  base=(st0, M0, rhs0))
     D, B, g = hessian_blocks(T)
     if qp is None or qp.n != n or not np.array_equal(qp.seat_on, seat_on):
         qp = ForceQP(seat_on)
