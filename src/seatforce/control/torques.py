@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..estimation.constrained import Z95, EstimationOptions
+from ..estimation.constrained import Z95, EstimationOptions, body_perturbations
+from ..kinematics.derived import fd_jacobian
 from ..kinematics.kalman import smooth_chain
 from ..kinematics.measurement import DirectMeasurement
 from ..model.sts import StsBody, inverse_dynamics, min_torque_support
@@ -45,20 +46,11 @@ def torques_with_bands(t, y, body: StsBody, *, angle_sd=None, support=None, r=(1
     phi, dphi, ddphi = est.q, est.dq, est.ddq
     T, f = _torques(phi, dphi, ddphi, body, support, r)
     # linearised propagation of the smoother's covariance: dT/d(phi, dphi, ddphi)
-    base = np.concatenate([phi, dphi, ddphi], 1)
-    eps = 1e-6
-    J = np.empty((phi.shape[0], 3, 9))
-    for j in range(9):
-        zp = base.copy(); zm = base.copy()
-        zp[:, j] += eps; zm[:, j] -= eps
-        Tp, _ = _torques(zp[:, :3], zp[:, 3:6], zp[:, 6:], body, support, r)
-        Tm, _ = _torques(zm[:, :3], zm[:, 3:6], zm[:, 6:], body, support, r)
-        J[:, :, j] = (Tp - Tm) / (2 * eps)
+    J = fd_jacobian(lambda a, b, c: _torques(a, b, c, body, support, r)[0], phi, dphi, ddphi)
     var = np.einsum("nij,njk,nik->ni", J, est.cov * opts.kin_var_scale, J)
     contrib = {"kinematics": var.copy()}
-    for name, bd in (("masses", body.scaled(mass=1 + opts.mass_sd)), ("inertias", body.scaled(inertia=1 + opts.inertia_sd)),
-                     ("centres of mass", body.scaled(com=1 + opts.com_sd))):
-        dT = _torques(phi, dphi, ddphi, bd, support, r)[0] - T
+    for name, key, sd in body_perturbations(opts):
+        dT = _torques(phi, dphi, ddphi, body.scaled(**{key: 1 + sd}), support, r)[0] - T
         contrib[name] = dT**2
         var = var + dT**2
     sd = np.sqrt(var)

@@ -83,6 +83,12 @@ class ConstrainedResult:
     contributions: dict = field(default_factory=dict)
 
 
+def body_perturbations(opts: EstimationOptions):
+    """(name, Body.scaled keyword, relative sd) of each systematic body parameter with sd > 0."""
+    return [(n, k, sd) for n, k, sd in (("masses", "mass", opts.mass_sd), ("inertias", "inertia", opts.inertia_sd),
+                                        ("centres of mass", "com", opts.com_sd)) if sd > 0]
+
+
 def body_uncertainty(body_from: str) -> dict:
     """Relative 1-sigma body-parameter uncertainties: small for segments given
     explicitly, those of the de Leva (1996) regressions for [subject]."""
@@ -238,11 +244,9 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
                                    mu_B=chair.mu_B + chair.mu_sd, W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
         perturbed["mu_C"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
                                    mu_C=chair.mu_C + chair.mu_sd, W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
-    for name, key, sd in (("masses", "mass", opts.mass_sd), ("inertias", "inertia", opts.inertia_sd),
-                          ("centres of mass", "com", opts.com_sd)):
-        if sd > 0:
-            perturbed[name] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body.scaled(**{key: 1 + sd}), chair,
-                                     seat_on, closed, dt, opts, W=T.W, ds_var=ds_var)[0]
+    for name, key, sd in body_perturbations(opts):
+        perturbed[name] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body.scaled(**{key: 1 + sd}), chair,
+                                 seat_on, closed, dt, opts, W=T.W, ds_var=ds_var)[0]
     if perturbed:
         rhs_list = []
         for Tp in perturbed.values():

@@ -8,21 +8,25 @@ from ..model.body import Body, Chair
 from ..model.chain import ChainState, chain_state
 
 
-def state_jacobian(q, dq, ddq, body: Body, chair: Chair, *, seat_on: bool, fn, eps: float = 1e-6):
-    """Central-difference Jacobian of fn(ChainState) -> (n, k) with respect to
-    the smoothed state (q, dq, ddq) of every sample: (n, k, 3d)."""
+def fd_jacobian(f, q, dq, ddq, *, eps: float = 1e-6):
+    """Central-difference Jacobian of f(q, dq, ddq) -> (n, k) with respect to
+    the state (q, dq, ddq) (each (n, d)) of every sample: (n, k, 3d)."""
     d = q.shape[1]
     base = np.concatenate([q, dq, ddq], 1)
     cols = []
     for j in range(3 * d):
-        out = []
-        for sgn in (1.0, -1.0):
-            z = base.copy()
-            z[:, j] += sgn * eps
-            st = chain_state(z[:, :d], z[:, d:2 * d], z[:, 2 * d:], body, chair, seat_on=seat_on)
-            out.append(fn(st))
-        cols.append((out[0] - out[1]) / (2 * eps))
+        zp = base.copy(); zm = base.copy()
+        zp[:, j] += eps; zm[:, j] -= eps
+        fp = f(zp[:, :d], zp[:, d:2 * d], zp[:, 2 * d:])
+        fm = f(zm[:, :d], zm[:, d:2 * d], zm[:, 2 * d:])
+        cols.append((fp - fm) / (2 * eps))
     return np.stack(cols, axis=-1)
+
+
+def state_jacobian(q, dq, ddq, body: Body, chair: Chair, *, seat_on: bool, fn, eps: float = 1e-6):
+    """Jacobian of fn(ChainState) -> (n, k) with respect to the smoothed state
+    (q, dq, ddq) of the chain: (n, k, 3d)."""
+    return fd_jacobian(lambda a, b, c: fn(chain_state(a, b, c, body, chair, seat_on=seat_on)), q, dq, ddq, eps=eps)
 
 
 def angles_vector(st: ChainState) -> np.ndarray:

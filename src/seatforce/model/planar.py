@@ -6,11 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .chain import _cross, _direction
 from .dynamics import G
-
-
-def _cross(a, b):
-    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
 def newton_euler_chain(joints, coms, masses, inertias, alpha, acc_com, *, ext_force=None, ext_point=None,
@@ -48,13 +45,6 @@ def newton_euler_chain(joints, coms, masses, inertias, alpha, acc_com, *, ext_fo
         # the next (more proximal) segment feels the reaction at this joint
         F_dist, M_dist, P_dist = -F_prox, -M_prox, joints[i]
     return forces, moments
-
-
-def _direction(P, dP, ddP):
-    r2 = P[:, 0] ** 2 + P[:, 1] ** 2
-    c1 = _cross(P, dP)
-    return (np.arctan2(P[:, 1], P[:, 0]), c1 / r2,
-            _cross(P, ddP) / r2 - 2.0 * (P[:, 0] * dP[:, 0] + P[:, 1] * dP[:, 1]) * c1 / r2**2)
 
 
 def leg_moments(pos, vel, acc, grf, cop, *, masses, inertias, com_fraction):

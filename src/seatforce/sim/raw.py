@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..camera.track import to_pixel
 from ..io.csvfiles import write_table
 from .simulate import SimOptions, _profile, _truth_at, trial_toml
 
@@ -64,9 +65,7 @@ class RawTruth:
 
 
 def _to_pixel(xy):
-    Hm = np.linalg.inv(np.array(HOMOGRAPHY))
-    p = np.concatenate([xy, np.ones((xy.shape[0], 1))], 1) @ Hm.T
-    return p[:, :2] / p[:, 2:3]
+    return to_pixel(HOMOGRAPHY, xy)
 
 
 def _bgr(hsv):
