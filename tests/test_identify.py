@@ -54,7 +54,7 @@ def test_g2_uses_the_measured_force_and_matches_truth_on_a_paper_like_push(tmp_p
 def test_g1_estimates_the_footrest_force_with_the_seat_contact_off(tmp_path):
     d = sample("sample_liftoff")
     ident = identify(load_trial(d), method="exact", smoother="poly4")
-    assert ident.report["solve"] == "G1"
+    assert ident.report.solve == "G1"
     assert np.all(ident.x[:, 6] == 0) and np.all(ident.x[:, 7] == 0)
     assert not np.allclose(ident.x[:, 0], ident.F_aN_measured)
     tr = read_truth(d / "truth.csv")
@@ -75,7 +75,7 @@ def test_markers_give_the_angles(tmp_path):
     sim = simulate(SimOptions(kind="push", seed=3, markers=True, marker_sd_m=0.0005))
     write_trial(sim, tmp_path / "t")
     ident = identify(load_trial(tmp_path / "t"), method="exact", smoother="poly4")
-    assert ident.report["source"] == "markers"
+    assert ident.report.kinematics.source == "markers"
     for k in range(3):
         assert np.sqrt(np.mean((ident.state.theta[:, k] - sim.truth[f"theta{k + 1}"]) ** 2)) < np.radians(0.5)
 
@@ -89,11 +89,11 @@ def test_missing_force_samples_are_counted_not_filled(tmp_path, capsys):
     (tmp_path / "t" / "footrest.csv").write_text("\n".join(lines) + "\n")
     assert _run(tmp_path / "t", tmp_path / "f.csv") == 0
     err = capsys.readouterr().err
-    assert "40 of 1200 force" in err
+    assert "F_aN: 40 of 1200 samples missing" in err
     ident = identify(load_trial(tmp_path / "t"), method="exact", smoother="poly4")
-    assert ident.report["missing_force_samples"] == 40
-    assert ident.report["frames_without_force"] >= 1
-    assert np.isnan(ident.x).any(axis=1).sum() == ident.report["frames_without_force"]
+    assert ident.report.force("F_aN").missing == 40
+    assert ident.report.force("F_aN").frames_without >= 1
+    assert np.isnan(ident.x).any(axis=1).sum() == ident.report.force("F_aN").frames_without
 
 
 def test_force_at_the_frames():

@@ -55,7 +55,8 @@ def test_clarabel_equals_cvxpy_and_satisfies_kkt(off_from):
         e = T.M[k] @ X[k] - T.rhs[k]
         L = np.linalg.cholesky(T.W[k])
         cost += 0.5 * cp.sum_squares(L.T @ e)
-        cost += 0.5 * (X[k, 0] - T.y[k]) ** 2 / T.y_var[k]
+        for j in np.flatnonzero(np.isfinite(T.y[k]) & np.isfinite(T.y_var[k])):
+            cost += 0.5 * (X[k, j] - T.y[k, j]) ** 2 / T.y_var[k, j]
         if seat_on[k]:
             cost += 0.5 * (X[k, 7] - T.c_B[k] * X[k, 6]) ** 2 / T.v_B[k]
         cost += 0.5 * (X[k, 9] - T.c_C[k] * X[k, 8]) ** 2 / T.v_C[k]
@@ -105,7 +106,7 @@ def test_updated_solver_equals_a_fresh_one():
     assert qp.solves == 2 and updated.ok and fresh.ok
     # an update keeps the first data's equilibration, so iterates differ within tolerance
     np.testing.assert_allclose(updated.x, fresh.x, atol=1e-2)
-    assert updated.objective == pytest.approx(fresh.objective, rel=1e-8, abs=1e-6)
+    assert updated.report.objective == pytest.approx(fresh.report.objective, rel=1e-8, abs=1e-6)
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +141,7 @@ def test_bands_cover_the_truth_and_widen_while_sticking(near_liftoff):
             inside.append((tr >= ident.lo[:, k] - 1e-9) & (tr <= ident.hi[:, k] + 1e-9))
     cover = np.mean(inside)
     assert 0.9 < cover < 0.999, cover
-    slip = ident.report["diagnostics"]["slip_C"]
+    slip = ident.estimate.contacts.slip_C
     width = (ident.hi - ident.lo)[:, IDX["F_CT"]] / np.maximum(ident.x[:, IDX["F_CN"]], 1.0)
     assert np.median(width[slip == "stick"]) > 1.3 * np.median(width[slip != "stick"])
 

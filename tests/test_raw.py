@@ -148,14 +148,14 @@ def test_malformed_logs_are_refused(avi, tmp_path, capsys, bad, needle):
 def test_identify_from_the_raw_files_alone(which, request):
     d = request.getfixturevalue(which)
     ident = identify(load_trial(d))
-    assert ident.report["source"] == "video"
+    assert ident.report.kinematics.source == "video"
     tr = _read(d / "truth.csv")
     idx = np.searchsorted(tr["time"], ident.time - 1e-9)
     errs = [np.sqrt(np.mean((ident.x[:, k] - tr[q][idx]) ** 2)) / np.ptp(tr[q])
             for k, q in enumerate(QUANTITIES) if np.ptp(tr[q]) > 1]
     assert np.mean(errs) < 0.12
     assert ident.x[:, [0, 6, 8]].min() >= -1e-6
-    assert ident.report["missing_force_samples"] == 4
+    assert ident.report.force("F_aN").missing == 4
 
 
 def test_calibrate_camera_recovers_the_homography(tmp_path, capsys):

@@ -5,16 +5,13 @@ nor plots: what the command line reports comes back in ``report``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import time
+from dataclasses import dataclass
 
 import numpy as np
 
+from . import __version__
 from .io.errors import TrialError
-from .estimation.qp import BOUND_NAMES
-
-
-class EstimationError(RuntimeError):
-    """The estimator could not give a trustworthy answer (not a user's input error)."""
 from .io.trial import ANGLE_COLUMNS, Trial
 from .kinematics.assemble import CASE2_PREFERENCE, chain_from_angles
 from .kinematics.derived import chain_with_covariance
@@ -22,10 +19,16 @@ from .kinematics.kalman import smooth_chain
 from .kinematics.measurement import AngleMeasurement, MarkerMeasurement
 from .kinematics.measure import angles_from_markers
 from .kinematics.poly import poly_derivatives
-from .estimation.exact import solve_exact
-from .estimation.measurements import frame_means, interpolate_at
+from .estimation.measurements import interpolate_at
+from .estimation.problem import ForceProblem, ForceSamples, KinematicRows, MeasuredForces
+from .estimation.results import ForceEstimate
 from .model.chain import HEAD_TOP_FACTOR, ChainState
-from .model.dynamics import equations_of_motion, friction_ratio_paper
+from .report import ChannelNoise, ForceDataReport, IdentifyReport, KinematicsReport
+
+
+class EstimationError(RuntimeError):
+    """The estimator could not give a trustworthy answer (not a user's input error)."""
+
 
 METHODS = ("qp", "exact")
 SMOOTHERS = ("kalman", "poly4")
@@ -36,18 +39,29 @@ class Measurements:
     """Raw measurements of a trial on a common clock (time zero = force start).
 
     t : (n,) kinematic sample times (s); angles : (n, 3) measured angles (rad),
-    NaN = missing; available : which angle columns exist; t_force, force :
-    footrest samples (s, N), NaN = missing, or None.
+    NaN = missing; available : which angle columns exist; source : "angles",
+    "markers", "video", ...; forces : the raw samples of every measured force
+    (footrest F_aN first); markers : {name: (n, 2)} chair-frame positions when
+    the kinematics came from markers; plate : the decoded CAN log, if any;
+    video_frames_missing : frames a video's header declares that could not be read.
     """
 
     t: np.ndarray
     angles: np.ndarray
     available: tuple[bool, bool, bool]
     source: str
-    t_force: np.ndarray | None
-    force: np.ndarray | None
+    forces: tuple[ForceSamples, ...] = ()
     markers: dict[str, np.ndarray] | None = None
     plate: object | None = None         # ForcePlateSamples when decoded from a CAN log
+    video_frames_missing: int | None = None
+
+    def samples_of(self, name: str) -> ForceSamples | None:
+        return next((s for s in self.forces if s.name == name), None)
+
+    @property
+    def t_end_force(self) -> float | None:
+        """Time of the last force sample of any measured quantity (None: no force recorded)."""
+        return max((float(s.t[-1]) for s in self.forces if s.t.size), default=None)
 
 
 @dataclass(frozen=True)
@@ -56,8 +70,9 @@ class Identification:
 
     time : (n,) output rows; x : (n, 12) the twelve quantities (seatforce.QUANTITIES);
     lo, hi : (n, 12) central 95 % bands, or None; state : ChainState of the
-    smoothed kinematics; F_aN_measured : (n,) frame means of the footrest force
-    (NaN where none); seat_on : (n,) bool; report : facts for the user.
+    smoothed kinematics; measured : MeasuredForces per frame (frame means);
+    seat_on : (n,) bool; estimate : ForceEstimate (solver, contacts, friction,
+    band contributions); report : IdentifyReport, the run's facts.
     """
 
     time: np.ndarray
@@ -65,11 +80,17 @@ class Identification:
     lo: np.ndarray | None
     hi: np.ndarray | None
     state: ChainState
-    F_aN_measured: np.ndarray
+    measured: MeasuredForces
     seat_on: np.ndarray
     method: str
     smoother: str
-    report: dict = field(default_factory=dict)
+    estimate: ForceEstimate
+    report: IdentifyReport
+
+    @property
+    def F_aN_measured(self) -> np.ndarray:
+        """(n,) frame means of the measured footrest force (NaN where none)."""
+        return self.measured.column("F_aN")
 
 
 def measurements(trial: Trial) -> Measurements:
@@ -106,24 +127,23 @@ def measurements(trial: Trial) -> Measurements:
         source = "video"
         markers = pts
     plate = None
+    forces = []
     if trial.footrest is not None:
-        tf, f = trial.footrest.time, trial.footrest.columns["F_aN"]
+        forces.append(ForceSamples("F_aN", trial.footrest.time, trial.footrest.columns["F_aN"]))
     elif trial.forceplate_log is not None:
         from .io.forceplate import decode_forceplate
         if cfg.forceplate is None:
             raise TrialError(cfg.path, "missing section [forceplate] (needed to decode forceplate.log)")
         plate = decode_forceplate(trial.forceplate_log, cfg.forceplate, trial_dir=trial.directory)
-        tf, f = plate.t, plate.F_aN
-    else:
-        tf = f = None
-    return Measurements(t, ang, tuple(avail), source, tf, f, markers, plate)
+        forces.append(ForceSamples("F_aN", plate.t, plate.F_aN))
+    return Measurements(t, ang, tuple(avail), source, tuple(forces), markers, plate)
 
 
 def output_rows(meas: Measurements) -> np.ndarray:
     """Rows of forces.csv: kinematic samples from time zero to the end of the force recording."""
     keep = meas.t >= 0
-    if meas.t_force is not None:
-        keep &= meas.t <= meas.t_force[-1] + 1e-9
+    if meas.t_end_force is not None:
+        keep &= meas.t <= meas.t_end_force + 1e-9
     return np.flatnonzero(keep)
 
 
@@ -231,20 +251,6 @@ def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, 
     return state, cov, notes, report, est
 
 
-def force_noise_sd(trial: Trial, meas: Measurements) -> tuple[float | None, str]:
-    """Footrest noise (1 sigma, N): from trial.toml, else from the data's
-    sample-to-sample scatter (median absolute first difference / sqrt 2)."""
-    if trial.config.noise.force_sd is not None:
-        return trial.config.noise.force_sd, "trial.toml"
-    if meas.force is None:
-        return None, ""
-    d = np.diff(meas.force)
-    d = d[np.isfinite(d)]
-    if d.size < 10:
-        return None, ""
-    return float(1.4826 * np.median(np.abs(d - np.median(d))) / np.sqrt(2.0)), "estimated from the data"
-
-
 def decide_contact(trial: Trial, meas: Measurements, rows, *, smoother: str):
     """Seat contact per output row, and whether the kinematics close the chain at B.
 
@@ -299,13 +305,19 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
         raise ValueError(f"unknown method {method!r}")
     if smoother not in SMOOTHERS and smoother != "spline" and not smoother.startswith("butter:"):
         raise ValueError(f"unknown smoother {smoother!r}")
+    clock = time.perf_counter
+    t_start = clock()
+    timings = {}
     cfg = trial.config
     meas = measurements(trial)
+    timings["read"] = clock() - t_start
     rows = output_rows(meas)
     if rows.size < 6:
         raise TrialError(trial.directory, f"only {rows.size} kinematic samples between time zero and "
                          "the end of the force recording")
     t = meas.t[rows]
+    problem = ForceProblem.from_config(cfg, bands=bands and method == "qp", options=options)
+    t0 = clock()
     closed, seat_mask, seat_note = decide_contact(trial, meas, rows, smoother=smoother)
     if not closed and not (meas.available[0] and meas.available[1]):
         raise TrialError(cfg.path, "seat contact off needs theta1 and theta2 (or markers): "
@@ -316,78 +328,85 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
     state, kin_cov, notes, kin_report, est = smooth_kinematics(
         trial, meas, rows, smoother=smoother, seat_on=closed, use_all_angles=use_all_angles)
     _check_closure(state, trial, t, seat_mask)
+    timings["kinematics"] = clock() - t0
 
-    if meas.force is not None:
-        F_meas, count, _ = frame_means(t, meas.t_force, meas.force)
-        lost_force = int(np.isnan(meas.force).sum())
-    else:
-        F_meas, count, lost_force = np.full(rows.size, np.nan), np.zeros(rows.size), 0
-    if seat_mask.any() and meas.force is None:
-        raise TrialError(trial.directory, "with the seat contact on, the footrest force (footrest.csv "
-                         "or forceplate.log) is needed to make the problem determinate")
-    report = {
-        "trial": cfg.name, "frames": int(rows.size), "source": meas.source, "seat": seat_note,
-        "missing_angle_samples": kin_report["missing"], "kinematics": kin_report,
-        "force_samples": 0 if meas.force is None else int(meas.force.size),
-        "missing_force_samples": lost_force,
-        "frames_without_force": int((count == 0).sum()) if meas.force is not None else None,
-        "warnings": list(cfg.warnings) + notes,
-    }
-    lo = hi = None
+    # measured forces: every quantity's samples, binned per frame
+    problem = problem.with_noise_from(meas.forces)
+    measured = problem.bin(t, meas.forces)
+    F_aN = meas.samples_of("F_aN")
+    usable = [s for s in meas.forces if np.isfinite(measured.column(s.name)).any()]
+    if seat_mask.any() and not usable:
+        if not meas.forces:
+            raise TrialError(trial.directory, "with the seat contact on, the footrest force (footrest.csv "
+                             "or forceplate.log) is needed to make the problem determinate")
+        if method == "qp":
+            s0 = meas.forces[0]
+            raise TrialError(trial.directory, f"no valid {s0.name} sample within the kinematics' frames "
+                             f"({s0.missing} of {s0.t.size} samples missing, recording "
+                             f"{s0.t[0]:.3g}-{s0.t[-1]:.3g} s, frames {t[0]:.3g}-{t[-1]:.3g} s): "
+                             "nothing to estimate the forces from")
+    t0 = clock()
     if method == "exact":
         # the paper reads the plate at each frame's time (linear interpolation, gaps not bridged)
-        if meas.force is not None:
-            F_meas = interpolate_at(t, meas.t_force, meas.force)
-            count = np.isfinite(F_meas).astype(float)
-            report["frames_without_force"] = int((count == 0).sum())
-        M, rhs = equations_of_motion(state, cfg.body, cfg.chair)
-        c_B, c_C = friction_ratio_paper(rows.size, cfg.chair)
-        x = np.full((rows.size, 12), np.nan)
-        if seat_mask.any():
-            x[seat_mask] = solve_exact(M[seat_mask], rhs[seat_mask], c_B=c_B[seat_mask], c_C=c_C[seat_mask],
-                                       F_aN=F_meas[seat_mask], seat_on=True).x
-        if (~seat_mask).any():
-            off = ~seat_mask
-            x[off] = solve_exact(M[off], rhs[off], c_B=c_B[off], c_C=c_C[off], seat_on=False).x
-        report["solve"] = "G2" if seat_mask.all() else "G1" if not seat_mask.any() else "G2/G1"
-        report["unsolved_frames"] = int(np.isnan(x).any(1).sum())
+        Fi = interpolate_at(t, F_aN.t, F_aN.values) if F_aN is not None else np.full(rows.size, np.nan)
+        estimate = problem.exact(t, state, Fi, seat_mask)
+        y = measured.y.copy(); y[:, 0] = Fi
+        cnt = measured.count.copy(); cnt[:, 0] = np.isfinite(Fi)
+        measured = MeasuredForces(y, measured.var, cnt)
+        solve = "G2" if seat_mask.all() else "G1" if not seat_mask.any() else "G2/G1"
+        frames_without = {"F_aN": int((~np.isfinite(Fi)).sum())} if F_aN is not None else {}
     else:
-        from dataclasses import replace as _replace
-        from .estimation.constrained import EstimationOptions, body_uncertainty, estimate_forces
-        opts = options or _replace(EstimationOptions(), **body_uncertainty(cfg.body_from))
-        sd_F, sd_from = force_noise_sd(trial, meas)
-        with np.errstate(divide="ignore"):
-            y_var = np.where(count > 0, (sd_F or 1.0) ** 2 / np.maximum(count, 1), np.inf)
-        if est is not None:
-            qs, dqs, ddqs, P = est.q[rows], est.dq[rows], est.ddq[rows], est.cov[rows]
-        else:
-            d = 1 if closed else 2
-            qs = state.theta[:, :d]; dqs = state.dtheta[:, :d]; ddqs = state.ddtheta[:, :d]
-            P = np.zeros((rows.size, 3 * d, 3 * d))
-        res = estimate_forces(t, qs, dqs, ddqs, P, F_meas, y_var, cfg.body, cfg.chair, seat_mask,
-                              closed=closed, opts=opts, bands=bands)
-        if res.status not in ("Solved",):
-            if res.status == "AlmostSolved":
-                report["warnings"].append("the QP solver reached only reduced accuracy (AlmostSolved)")
-            else:
-                raise EstimationError(f"{trial.directory}: the constrained estimate failed: solver status "
-                                      f"{res.status}")
-        x = res.x
-        if bands:
-            lo, hi = res.lo, res.hi
-        report["solve"] = f"QP ({res.status}, {res.iterations} iterations, {res.solve_time:.2f} s)"
-        report["unsolved_frames"] = 0
-        report["qp"] = {
-            "status": res.status, "iterations": res.iterations, "force_sd_N": sd_F, "force_sd_from": sd_from,
-            "slip_B": {k: int((res.slip_B == k).sum()) for k in ("slide+", "slide-", "stick", "off")},
-            "slip_C": {k: int((res.slip_C == k).sum()) for k in ("slide+", "slide-", "stick")},
-            "active": {name: int(res.active[:, j].sum()) for j, name in enumerate(BOUND_NAMES)},
-            "band_share": ({k: float(np.sum(v) / max(np.sum(sum(res.contributions.values())), 1e-30))
-                            for k, v in res.contributions.items()} if bands else {}),
-        }
-        report["diagnostics"] = {"slip_B": res.slip_B, "slip_C": res.slip_C, "active": res.active}
-    if (~seat_mask).any() and meas.force is not None:
-        off = ~seat_mask & np.isfinite(F_meas) & np.isfinite(x[:, 0])
+        kin = (KinematicRows.from_estimate(est, rows, closed=closed) if est is not None
+               else KinematicRows.from_state(state, closed=closed))
+        estimate = problem.estimate(t, kin, measured, seat_mask)
+        if not estimate.solver.usable:
+            raise EstimationError(f"{trial.directory}: the constrained estimate failed: the QP solver ended "
+                                  f"{estimate.solver.status.value} ({estimate.solver.iterations} iterations)")
+        solve = f"QP ({estimate.solver.describe()})"
+        frames_without = {}
+    timings["forces"] = clock() - t0
+    x = estimate.x
+    warnings = list(cfg.warnings) + list(notes)
+    if estimate.solver is not None and estimate.solver.status.value != "solved":
+        warnings.append(f"the QP solver reached only reduced accuracy ({estimate.solver.describe()})")
+    rmse = None
+    if (~seat_mask).any() and F_aN is not None:
+        Fm = measured.column("F_aN")
+        off = ~seat_mask & np.isfinite(Fm) & np.isfinite(x[:, 0])
         if off.any():
-            report["F_aN_rmse_vs_measured"] = float(np.sqrt(np.mean((x[off, 0] - F_meas[off]) ** 2)))
-    return Identification(t, x, lo, hi, state, F_meas, seat_mask, method, smoother, report)
+            rmse = float(np.sqrt(np.mean((x[off, 0] - Fm[off]) ** 2)))
+    force_reports = tuple(
+        ForceDataReport(s.name, int(s.t.size), s.missing, frames_without.get(s.name, measured.frames_without(s.name)),
+                        problem.noise_of(s.name).sd, problem.noise_of(s.name).source)
+        for s in meas.forces)
+    contacts = None
+    if estimate.contacts is not None:
+        c = estimate.contacts
+        contacts = {"B": c.slip_counts("B"), "C": c.slip_counts("C"), "active": c.active_counts()}
+    timings["total"] = clock() - t_start
+    report = IdentifyReport(
+        trial=cfg.name, method=method, smoother=smoother, frames=int(rows.size),
+        kinematics=_kinematics_report(kin_report, meas, est),
+        forces=force_reports, seat=seat_note, solve=solve, solver=estimate.solver, friction=estimate.friction,
+        contacts=contacts, band_share=estimate.band_share() if estimate.lo is not None else None,
+        unsolved_frames=int(np.isnan(x).any(1).sum()), F_aN_rmse_vs_measured=rmse,
+        warnings=tuple(warnings), timings_s=timings, version=__version__)
+    lo, hi = (estimate.lo, estimate.hi) if bands else (None, None)
+    return Identification(t, x, lo, hi, state, measured, seat_mask, method, smoother, estimate, report)
+
+
+def _kinematics_report(kin: dict, meas: Measurements, est) -> KinematicsReport:
+    """The smoother's facts as a typed report (per measured channel)."""
+    channels = ()
+    if est is not None:
+        names = tuple(getattr(est, "channels", None) or kin.get("measured", ()))
+        sd = np.broadcast_to(np.asarray(est.meas_sd, float), (len(names),))
+        src = getattr(est, "meas_sd_source", None) or (("trial.toml" if est.meas_sd_fixed
+                                                        else "maximum likelihood"),) * len(names)
+        unit, scale = (("mm", 1e3) if meas.source != "angles" else ("deg", np.degrees(1.0)))
+        channels = tuple(ChannelNoise(c, float(v) * scale, unit, str(s)) for c, v, s in zip(names, sd, src))
+    return KinematicsReport(
+        smoother=kin.get("smoother", ""), source=meas.source, channels=channels,
+        missing=int(kin.get("missing", 0)), bridged=int(kin.get("bridged", kin.get("missing", 0) if est is not None else 0)),
+        rejected=int(kin.get("rejected_glitches", 0)), video_frames_missing=meas.video_frames_missing,
+        process_density=tuple(float(v) for v in kin.get("q_c", ())), order=kin.get("order"))

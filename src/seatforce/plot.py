@@ -44,7 +44,7 @@ def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = N
     ax.set_title("Smoothed segment angles", fontsize=10, loc="left")
     ax.legend(fontsize=8, ncol=3, loc="upper right")
     band = " with 95 % bands" if ident.lo is not None else ""
-    fig.suptitle(title or f"{ident.report.get('trial', '')}: --method {ident.method} "
+    fig.suptitle(title or f"{ident.report.trial}: --method {ident.method} "
                  f"--smoother {ident.smoother}{band}", fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

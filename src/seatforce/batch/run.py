@@ -19,8 +19,8 @@ from ..io.csvfiles import write_table
 from ..io.errors import TrialError
 from .tasks import PEAKS, identify_task, sensitivity_task
 
-SUMMARY_COLUMNS = ("trial", "status", "error", "frames", "lost_samples", "runtime_s",
-                   *[f"peak_{q}" for q in PEAKS])
+SUMMARY_COLUMNS = ("trial", "status", "error", "frames", "lost_samples", "runtime_s", "solver_status",
+                   "mu_B", "mu_C", "mu_source", *[f"peak_{q}" for q in PEAKS])
 
 
 def find_trials(root) -> list[Path]:

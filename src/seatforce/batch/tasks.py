@@ -29,12 +29,16 @@ def identify_task(trial_dir: str, out_dir: str, method: str, smoother: str, plot
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         write_forces(out / "forces.csv", ident)
+        from ..io.outputs import write_report
+        write_report(out / "report.json", ident.report)
         if plot:
             from ..plot import plot_forces
             plot_forces(ident, out / "forces.png")
         rep = ident.report
         row["frames"] = int(ident.time.size)
-        row["lost_samples"] = int(rep.get("missing_angle_samples", 0)) + int(rep.get("missing_force_samples", 0))
+        row["lost_samples"] = rep.kinematics.missing + sum(f.missing for f in rep.forces)
+        row["solver_status"] = rep.solver.status.value if rep.solver is not None else ""
+        row["mu_B"], row["mu_C"], row["mu_source"] = rep.friction.mu_B, rep.friction.mu_C, rep.friction.source
         for q in PEAKS:
             row[f"peak_{q}"] = float(np.nanmax(np.abs(ident.x[:, QUANTITIES.index(q)])))
     except (TrialError, EstimationError) as exc:

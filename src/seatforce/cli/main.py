@@ -33,39 +33,15 @@ def _identify(args) -> int:
         _say(f"warning: {w}")
     ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands)
     write_forces(args.output, ident, bands=not args.no_bands)
-    rep = ident.report
-    _say(f"{rep['trial']}: {rep['frames']} frames from {rep['source']}, --method {ident.method} "
-         f"--smoother {ident.smoother} ({rep['solve']}); {rep['seat']}")
-    _say(f"missing samples: {rep['missing_angle_samples']} kinematic, {rep['missing_force_samples']} "
-         f"of {rep['force_samples']} force" + (f"; {rep['frames_without_force']} frames without a force sample"
-                                               if rep.get("frames_without_force") else ""))
-    kin = rep.get("kinematics", {})
-    if kin.get("smoother") == "kalman":
-        _say(f"kalman smoother: measured {','.join(kin['measured'])}; noise sd {kin['meas_sd']:.3g} "
-             f"{kin['meas_sd_unit']} ({kin['meas_sd_from']}); process density "
-             + ", ".join(f"{v:.3g}" for v in kin["q_c"]) + " (maximum likelihood); "
-             f"{kin['rejected_glitches']} samples rejected as tracking glitches")
-    qp = rep.get("qp")
-    if qp:
-        sB, sC = qp["slip_B"], qp["slip_C"]
-        _say(f"contacts: seat edge B slides {sB['slide+'] + sB['slide-']}, sticks {sB['stick']}, off {sB['off']} "
-             f"frames; seat back C slides {sC['slide+'] + sC['slide-']}, sticks {sC['stick']}")
-        act = ", ".join(f"{k} {v}" for k, v in qp["active"].items() if v)
-        _say(f"active bounds (frames): {act or 'none'}")
-        if qp["band_share"]:
-            share = ", ".join(f"{k} {100 * v:.0f}%" for k, v in sorted(qp["band_share"].items(), key=lambda kv: -kv[1]))
-            _say(f"band variance from: {share}")
-    if rep.get("unsolved_frames"):
-        _say(f"warning: {rep['unsolved_frames']} frames could not be solved (empty rows)")
-    if "F_aN_rmse_vs_measured" in rep:
-        _say(f"G1 validation: estimated F_aN vs measured, RMSE {rep['F_aN_rmse_vs_measured']:.1f} N")
-    for w in rep.get("warnings", []):
+    for line in report_lines(ident.report):
+        _say(line)
+    for w in ident.report.warnings:
         if w not in trial.config.warnings:
             _say(f"warning: {w}")
     _say(f"wrote {args.output}")
     if args.diagnostics:
         from ..io.outputs import write_diagnostics
-        if "diagnostics" not in rep:
+        if ident.estimate.contacts is None:
             _say("warning: --diagnostics needs --method qp; none written")
         else:
             write_diagnostics(args.diagnostics, ident)
@@ -74,7 +50,50 @@ def _identify(args) -> int:
         from ..plot import plot_forces
         plot_forces(ident, args.plot)
         _say(f"wrote {args.plot}")
+    if args.report:
+        from ..io.outputs import write_report
+        write_report(args.report, ident.report)
+        _say(f"wrote {args.report}")
     return 0
+
+
+def report_lines(rep) -> list[str]:
+    """What ``identify`` prints on stderr, from its IdentifyReport."""
+    kin = rep.kinematics
+    out = [f"{rep.trial}: {rep.frames} frames from {kin.source}, --method {rep.method} --smoother {rep.smoother} "
+           f"({rep.solve}); {rep.seat}"]
+    forces = "; ".join(f"{f.quantity}: {f.missing} of {f.samples} samples missing"
+                       + (f", {f.frames_without} frames without a sample" if f.frames_without else "")
+                       for f in rep.forces) or "no force recorded"
+    out.append(f"missing samples: {kin.missing} kinematic"
+               + (f" ({kin.video_frames_missing} video frames unreadable)" if kin.video_frames_missing else "")
+               + f"; {forces}")
+    if kin.smoother == "kalman":
+        noise = ", ".join(f"{c.channel} {c.sd:.3g} {c.unit} ({c.source})" for c in kin.channels)
+        out.append(f"kalman smoother: noise sd {noise}; process density "
+                   + ", ".join(f"{v:.3g}" for v in kin.process_density)
+                   + f"; {kin.bridged} missing samples bridged, {kin.rejected} rejected as tracking glitches")
+    for f in rep.forces:
+        if f.sd is not None:
+            out.append(f"{f.quantity} noise sd {f.sd:.3g} N ({f.sd_source})")
+    if rep.contacts:
+        sB, sC = rep.contacts["B"], rep.contacts["C"]
+        out.append(f"contacts: seat edge B slides {sB['slide+'] + sB['slide-']}, sticks {sB['stick']}, off {sB['off']} "
+                   f"frames; seat back C slides {sC['slide+'] + sC['slide-']}, sticks {sC['stick']}")
+        act = ", ".join(f"{k} {v}" for k, v in rep.contacts["active"].items() if v)
+        out.append(f"active bounds (frames): {act or 'none'}")
+    fr = rep.friction
+    if rep.method == "qp":
+        out.append(f"friction: mu_B {fr.mu_B:.3g} +- {fr.sd_B:.2g}, mu_C {fr.mu_C:.3g} +- {fr.sd_C:.2g} "
+                   f"({fr.source}{': ' + fr.note if fr.note else ''})")
+    if rep.band_share:
+        share = ", ".join(f"{k} {100 * v:.0f}%" for k, v in sorted(rep.band_share.items(), key=lambda kv: -kv[1]))
+        out.append(f"band variance from: {share}")
+    if rep.unsolved_frames:
+        out.append(f"warning: {rep.unsolved_frames} frames could not be solved (empty rows)")
+    if rep.F_aN_rmse_vs_measured is not None:
+        out.append(f"G1 validation: estimated F_aN vs measured, RMSE {rep.F_aN_rmse_vs_measured:.1f} N")
+    return out
 
 
 def _forceplate(args) -> int:
@@ -306,6 +325,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--plot", metavar="FILE.png", help="also draw the forces with their bands")
     q.add_argument("--diagnostics", metavar="FILE.csv",
                    help="per frame: seat contact, whether each contact slides or sticks, which bounds are active")
+    q.add_argument("--report", metavar="FILE.json",
+                   help="the run's facts as one JSON object (solver status, friction used, noise levels, "
+                        "missing samples, timings; docs/report.md)")
     q.set_defaults(func=_identify)
 
     f = sub.add_parser("forceplate", help="decode a force-plate CAN log into footrest.csv")

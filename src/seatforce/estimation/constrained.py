@@ -25,7 +25,8 @@ from ..model.dynamics import IDX, V_SLIP, equations_of_motion, friction_ratio_sl
 from ..kinematics.derived import state_jacobian
 from .blocktri import blocktri_marginals, blocktri_solve, factor
 from .exact import solve_tied
-from .qp import BOUND_NAMES, ForceQP, QPTerms, hessian_blocks
+from .qp import ForceQP, QPTerms, hessian_blocks
+from .results import ContactDiagnostics, ForceEstimate, FrictionEstimate
 
 Z95 = 1.959963984540054
 
@@ -61,26 +62,6 @@ class EstimationOptions:
     """Variance factor on the smoother's covariance: the white-jerk model treats
     the acceleration as a random walk and overstates the acceleration
     uncertainty of smooth human motion (sd x 0.6 here; docs/estimation.md)."""
-
-
-@dataclass(frozen=True)
-class ConstrainedResult:
-    """x, lo, hi : (n, 12); sd : (n, 12); status; slip_B, slip_C : (n,) str
-    ("slide+", "slide-", "stick", "off"); active : (n, 7) bounds holding with
-    equality (:data:`seatforce.estimation.qp.BOUND_NAMES`); contributions :
-    {source: (n, 12) variance}; solve_time, iterations."""
-
-    x: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    sd: np.ndarray
-    status: str
-    iterations: int
-    solve_time: float
-    slip_B: np.ndarray
-    slip_C: np.ndarray
-    active: np.ndarray
-    contributions: dict = field(default_factory=dict)
 
 
 def body_perturbations(opts: EstimationOptions):
@@ -142,6 +123,7 @@ def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_o
     v_B = np.where(seat_on, v_B, np.inf)
     rate_sd = np.array([opts.rate_sd_N] * 10 + [opts.rate_sd_Nm] * 2)
     rate_var = rate_sd[None, :] ** 2 * np.asarray(dt)[:, None]
+    y, y_var = _as_measured(y, y_var, M.shape[0])
     T = QPTerms(M, rhs, W, y, y_var, c_B, c_C, v_B, v_C, np.asarray(seat_on, bool), rate_var)
     return T, st, ds_var, (J if W_given is None else J_eom)
 
@@ -165,7 +147,7 @@ def _slip_labels(ds, on, v):
 
 def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, seat_on, *,
                     closed: bool, opts: EstimationOptions = EstimationOptions(),
-                    bands: bool = True, qp: ForceQP | None = None) -> ConstrainedResult:
+                    bands: bool = True, qp: ForceQP | None = None) -> ForceEstimate:
     """Constrained estimate of the twelve quantities with bands.
 
     Parameters
@@ -173,26 +155,30 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     t : (n,) frame times (s).
     q, dq, ddq : (n, d) smoothed independent coordinates; P_state : (n, 3d, 3d)
         their covariance (order q.., dq.., ddq..).
-    y, y_var : (n,) measured F_aN (frame means; NaN = none) and its variance (N^2).
+    y, y_var : (n, 12) measured quantities (frame means; NaN = not measured)
+        and their variances (inf = none); a (n,) y is the footrest F_aN alone.
     seat_on : (n,) bool, thigh on B.
     closed : whether the kinematics close the chain at B (d = 1) or not (d = 2).
     qp : a ForceQP of matching size to reuse (structure built once).
     """
     n = t.size
     seat_on = np.asarray(seat_on, bool)
+    y, y_var = _as_measured(y, y_var, n)
     dt = np.diff(t)
     st0 = chain_state(q, dq, ddq, body, chair, seat_on=closed)
     # a first estimate to linearise around: the exact solve with friction opposing slip
     M0, rhs0 = equations_of_motion(st0, body, chair)
     cB0, cC0 = friction_ratio_slip(st0, chair, v_slip=opts.v_slip)
-    yfill = y.copy()
-    ok = np.isfinite(y)
-    if ok.any():
-        yfill[~ok] = np.interp(t[~ok], t[ok], y[ok])
+    # the first guess with the seat contact on needs one known quantity: the footrest force
+    # where measured, else the seat's normal force
+    known = next((k for k in ("F_aN", "F_BN") if np.isfinite(y[:, IDX[k]]).any()), None)
     xbar = np.zeros((n, 12))
-    if seat_on.any():
+    if seat_on.any() and known is not None:
+        yk = y[:, IDX[known]]
+        ok = np.isfinite(yk)
+        yfill = np.interp(t, t[ok], yk[ok])
         xon, _ = solve_tied(M0[seat_on], rhs0[seat_on], c_B=cB0[seat_on], c_C=cC0[seat_on],
-                            known={"F_aN": yfill[seat_on]})
+                            known={known: yfill[seat_on]})
         xbar[seat_on] = xon
     if (~seat_on).any():
         xoff, _ = solve_tied(M0[~seat_on], rhs0[~seat_on], c_B=np.zeros((~seat_on).sum()),
@@ -212,10 +198,11 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     x[~seat_on, IDX["F_BT"]] = 0.0
     slip_B = _slip_labels(st.ds_B, seat_on, opts.v_slip)
     slip_C = _slip_labels(st.ds_C, np.ones(n, bool), opts.v_slip)
+    contacts = ContactDiagnostics(slip_B, slip_C, sol.active)
+    friction = FrictionEstimate(chair.mu_B, chair.mu_C, chair.mu_sd, chair.mu_sd, "prior",
+                                "trial.toml's mu_B, mu_C and mu_sd")
     if not bands:
-        nan = np.full((n, 12), np.nan)
-        return ConstrainedResult(x, nan, nan, nan, sol.status, sol.iterations, sol.solve_time,
-                                 slip_B, slip_C, sol.active)
+        return ForceEstimate(np.asarray(t, float), x, None, None, None, sol.report, contacts, friction)
     # Laplace covariance of the minimiser (F_BN, F_BT pinned where the seat contact is off),
     # with the smoother's covariance calibrated (kin_var_scale) for the band
     big = 1e12
@@ -263,5 +250,14 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     lo, hi = x - Z95 * sd, x + Z95 * sd
     for i in (IDX["F_aN"], IDX["F_BN"], IDX["F_CN"]):
         lo[:, i] = np.maximum(lo[:, i], 0.0)
-    return ConstrainedResult(x, lo, hi, sd, sol.status, sol.iterations, sol.solve_time, slip_B, slip_C,
-                             sol.active, contrib)
+    return ForceEstimate(np.asarray(t, float), x, lo, hi, sd, sol.report, contacts, friction, contrib)
+
+
+def _as_measured(y, y_var, n):
+    """(n, 12) measured quantities and variances; a (n,) pair is F_aN alone."""
+    y = np.asarray(y, float); y_var = np.asarray(y_var, float)
+    if y.ndim == 1:
+        Y = np.full((n, 12), np.nan); V = np.full((n, 12), np.inf)
+        Y[:, IDX["F_aN"]] = y; V[:, IDX["F_aN"]] = y_var
+        return Y, V
+    return y, y_var

@@ -7,7 +7,8 @@ residuals (a Gaussian posterior):
 
 - equations of motion  (M_k x_k - b_k)^T W_k (M_k x_k - b_k), W_k the inverse
   covariance of the equations' residual from the smoothed kinematics;
-- the measured footrest force  (F_aN,k - y_k)^2 / var_y,k;
+- every measured quantity j (the footrest force F_aN, and where a rig has
+  them F_aT, F_BN, F_CN, ...)  (x_jk - y_jk)^2 / var_y,jk;
 - friction following the slip  (F_T - c F_N)^2 / var_T, c = -mu tanh(ds/v),
   with a variance that grows where the contact sticks and the data cannot
   decide;
@@ -20,7 +21,8 @@ subject to F_aN, F_BN, F_CN >= 0, |F_BT| <= mu_B,max F_BN,
 The Hessian is block tridiagonal (12 x 12 blocks).  :class:`ForceQP` builds
 the sparsity of P and A once for a number of frames and a contact pattern;
 later solves only update the numbers (Clarabel's data update, presolve off).
-Every solve's status is checked: anything but Solved is reported.
+Every solve's status is mapped explicitly (:class:`.results.SolverStatus`)
+and reported with the tolerance it met and whether a fallback ran.
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..model.dynamics import IDX
+from .results import BOUND_NAMES, SEAT_BOUNDS, SolverReport, SolverStatus
 
 NQ = 12
 _aN, _BN, _BT, _CN, _CT = IDX["F_aN"], IDX["F_BN"], IDX["F_BT"], IDX["F_CN"], IDX["F_CT"]
@@ -41,7 +44,8 @@ class QPTerms:
     """Numbers of the cost over n frames (see the module docstring).
 
     M : (n, 9, 12); rhs : (n, 9); W : (n, 9, 9) inverse covariances of the
-    equations' residuals; y : (n,) measured F_aN (NaN = none); y_var : (n,);
+    equations' residuals; y : (n, 12) measured quantities (NaN = not measured
+    in that frame); y_var : (n, 12) their variances (N^2, N^2 m^2; inf = none);
     c_B, c_C : (n,) friction ratios to follow; v_B, v_C : (n,) variances of
     F_T - c F_N (N^2; inf = no term); seat_on : (n,) bool; rate_var : (n-1, 12)
     prior variances of the frame-to-frame changes.
@@ -70,10 +74,13 @@ def hessian_blocks(T: QPTerms):
     MtW = np.transpose(T.M, (0, 2, 1)) @ T.W
     D = MtW @ T.M
     g = -np.einsum("nij,nj->ni", MtW, T.rhs)
-    has_y = np.isfinite(T.y) & np.isfinite(T.y_var)
-    w_y = np.where(has_y, 1.0 / np.where(has_y, T.y_var, 1.0), 0.0)
-    D[:, _aN, _aN] += w_y
-    g[:, _aN] -= w_y * np.where(has_y, T.y, 0.0)
+    y = np.asarray(T.y, float).reshape(n, NQ)
+    y_var = np.asarray(T.y_var, float).reshape(n, NQ)
+    has_y = np.isfinite(y) & np.isfinite(y_var) & (y_var > 0)
+    w_y = np.where(has_y, 1.0 / np.where(has_y, y_var, 1.0), 0.0)
+    idx = np.arange(NQ)
+    D[:, idx, idx] += w_y
+    g -= w_y * np.where(has_y, y, 0.0)
     for c, v, iN, iT in ((T.c_B, T.v_B, _BN, _BT), (T.c_C, T.v_C, _CN, _CT)):
         w = np.where(np.isfinite(v), 1.0 / np.where(np.isfinite(v), v, 1.0), 0.0)
         # (F_T - c F_N)^2 w: a = e_T - c e_N
@@ -92,21 +99,17 @@ def hessian_blocks(T: QPTerms):
 
 @dataclass(frozen=True)
 class QPSolution:
-    """x : (n, 12); status : Clarabel's status name; iterations; solve_time (s);
-    active : (n, 7) bool, which of the bounds (F_aN >= 0, F_BN >= 0, F_CN >= 0,
-    F_BT <= mu F_BN, -F_BT <= mu F_BN, F_CT <= mu F_CN, -F_CT <= mu F_CN) hold
-    with equality; objective : optimal cost."""
+    """x : (n, 12); report : SolverReport (status, iterations, time,
+    tolerance, fallback); active : (n, 7) bool, which of the bounds
+    (:data:`.results.BOUND_NAMES`) hold with equality."""
 
     x: np.ndarray
-    status: str
-    iterations: int
-    solve_time: float
+    report: SolverReport
     active: np.ndarray
-    objective: float
 
     @property
     def ok(self) -> bool:
-        return self.status == "Solved"
+        return self.report.status is SolverStatus.SOLVED
 
 
 def hess_mult(D, B, x):
@@ -115,9 +118,6 @@ def hess_mult(D, B, x):
     y[:-1] += np.einsum("nij,nj->ni", B, x[1:])
     y[1:] += np.einsum("nji,nj->ni", B, x[:-1])
     return y
-
-
-BOUND_NAMES = ("F_aN>=0", "F_BN>=0", "F_CN>=0", "F_BT<=muF_BN", "-F_BT<=muF_BN", "F_CT<=muF_CN", "-F_CT<=muF_CN")
 
 
 class ForceQP:
@@ -164,6 +164,8 @@ class ForceQP:
         s.input_sparse_dropzeros = False
         s.tol_gap_abs = tol; s.tol_gap_rel = tol; s.tol_feas = tol
         s.max_iter = max_iter
+        self.tol = tol
+        self.fallback_tol = 1e-7
         self._settings = s
         self._solver = None
         self.solves = 0
@@ -211,28 +213,33 @@ class ForceQP:
             self._solver.update(P=Pv, q=q, A=Av, b=b)
         sol = self._solver.solve()
         self.solves += 1
-        status = str(sol.status).split(".")[-1]
-        if status in ("InsufficientProgress", "NumericalError", "MaxIterations"):
-            # a fresh solver (its own scaling) at a looser tolerance; the status says so
+        first = SolverStatus.from_clarabel(sol.status)
+        status, tol_used, fallback = first, self.tol, False
+        if first in (SolverStatus.INSUFFICIENT_PROGRESS, SolverStatus.NUMERICAL_ERROR,
+                     SolverStatus.MAX_ITERATIONS, SolverStatus.ALMOST_SOLVED):
+            # a fresh solver (its own scaling: an updated one keeps the first data's) at a looser
+            # tolerance; the report says so
             s2 = clarabel.DefaultSettings()
-            for k in ("verbose", "presolve_enable", "input_sparse_dropzeros", "max_iter"):
+            for k in ("verbose", "presolve_enable", "input_sparse_dropzeros"):
                 setattr(s2, k, getattr(self._settings, k))
-            s2.tol_gap_abs = s2.tol_gap_rel = s2.tol_feas = 1e-7
+            s2.max_iter = max(4 * self._settings.max_iter, 200)
+            s2.tol_gap_abs = s2.tol_gap_rel = s2.tol_feas = self.fallback_tol
             P = self._P.copy(); P.data = Pv
             A = self._A.copy(); A.data = Av
             sol2 = clarabel.DefaultSolver(P, q, A, b, self._cones, s2).solve()
-            st2 = str(sol2.status).split(".")[-1]
-            if st2 in ("Solved", "AlmostSolved"):
-                sol = sol2
-                status = "AlmostSolved" if st2 == "AlmostSolved" else "Solved"
+            st2 = SolverStatus.from_clarabel(sol2.status)
+            if st2.usable:
+                sol, status, tol_used, fallback = sol2, st2, self.fallback_tol, True
                 self.fallbacks += 1
         x = x0 + np.asarray(sol.x).reshape(self.n, NQ)
         s = np.asarray(sol.s)[self.m_eq:].reshape(self.n, 7)
         z = np.asarray(sol.z)[self.m_eq:].reshape(self.n, 7)
         scale = np.maximum(1.0, np.abs(x[:, [_aN, _BN, _CN, _BN, _BN, _CN, _CN]]))
         active = (s < 1e-5 * scale) & (z > 1e-9)
-        active[~self.seat_on, 1:5] = False
-        return QPSolution(x, status, int(sol.iterations), float(sol.solve_time), active, float(sol.obj_val))
+        active[np.ix_(~self.seat_on, SEAT_BOUNDS)] = False     # the seat edge's bounds do not exist there
+        rep = SolverReport(status, int(sol.iterations), float(sol.solve_time), tol_used, fallback, first,
+                           float(sol.obj_val))
+        return QPSolution(x, rep, active)
 
     def matrices(self, D, B, g, *, mu_B_max: float, mu_C_max: float):
         """The full P (upper), q, A, b and cone sizes, for independent checks."""

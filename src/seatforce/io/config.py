@@ -39,7 +39,12 @@ class Noise:
 
     angle_sd: float | None = None      # rad
     marker_sd: float | None = None     # m
-    force_sd: float | None = None      # N
+    force_sd: float | None = None      # N, the default of every measured force
+    quantity_sd: tuple[tuple[str, float], ...] = ()   # (quantity, sd) where trial.toml names one
+
+    def force_sd_of(self, name: str) -> float | None:
+        """1-sigma noise of measured quantity ``name`` (N or N m): its own figure, else force_sd."""
+        return dict(self.quantity_sd).get(name, self.force_sd)
 
 
 @dataclass(frozen=True)

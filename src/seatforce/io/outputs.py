@@ -29,18 +29,43 @@ def write_forces(path, ident, *, bands: bool = True) -> None:
     write_table(path, forces_columns(ident, bands=bands))
 
 
+def write_report(path, report) -> None:
+    """The run's facts as one JSON object (docs/report.md), written atomically."""
+    import json
+    import os
+    import tempfile
+    from pathlib import Path
+    from ..report import as_json_dict
+    path = Path(path)
+    text = json.dumps(as_json_dict(report), indent=2, allow_nan=False) + "\n"
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent if str(path.parent) else ".")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
 def write_diagnostics(path, ident) -> None:
     """Per frame: seat contact (1/0), slip state of B and C (+1 sliding forwards
     along t, -1 backwards, 0 sticking, empty when off) and the active bounds (1/0)."""
-    from ..estimation.qp import BOUND_NAMES
-    d = ident.report["diagnostics"]
+    from ..estimation.results import BOUND_NAMES
+    d = ident.estimate.contacts
     code = {"slide+": 1.0, "slide-": -1.0, "stick": 0.0, "off": np.nan}
     cols = {"time": ident.time, "seat_contact": ident.seat_on.astype(float),
-            "slip_B": np.array([code[v] for v in d["slip_B"]]),
-            "slip_C": np.array([code[v] for v in d["slip_C"]])}
+            "slip_B": np.array([code[v] for v in d.slip_B]),
+            "slip_C": np.array([code[v] for v in d.slip_C])}
     names = ("active_F_aN_min", "active_F_BN_min", "active_F_CN_min", "active_F_BT_max", "active_F_BT_min",
              "active_F_CT_max", "active_F_CT_min")
     assert len(names) == len(BOUND_NAMES)
     for j, nm in enumerate(names):
-        cols[nm] = d["active"][:, j].astype(float)
+        cols[nm] = d.active[:, j].astype(float)
     write_table(path, cols)

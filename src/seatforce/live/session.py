@@ -305,12 +305,12 @@ class LiveSession:
                 args = (t_rows, est.q[rows], est.dq[rows], est.ddq[rows], est.cov[rows], y, yv,
                         self.cfg.body, self.cfg.chair, np.full(rows.size, seat_on))
                 res = estimate_forces(*args, closed=seat_on, opts=opts, bands=self.bands, qp=self.qp)
-                if res.status != "Solved":
+                if res.solver.status.value != "solved":
                     # an updated solver keeps the first data's scaling: retry with one built afresh
                     self.qp = ForceQP(np.full(rows.size, seat_on))
                     res = estimate_forces(*args, closed=seat_on, opts=opts, bands=self.bands, qp=self.qp)
-                    self.stats.statuses.append(res.status)
-                if res.status in ("Solved", "AlmostSolved"):
+                    self.stats.statuses.append(res.solver.status.value)
+                if res.solver.usable:
                     for row, i in zip(rows_out, take):
                         for qi, qname in enumerate(QUANTITIES):
                             row[qname] = res.x[i, qi]

@@ -1,0 +1,116 @@
+"""The run's facts as typed objects, and their JSON form (``--report``).
+
+The pipeline returns an :class:`IdentifyReport`; the command line prints it,
+batch collects it, ``--report FILE.json`` writes :func:`as_json_dict` of it.
+Keys are documented in ``docs/report.md``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+import numpy as np
+
+from .estimation.results import FrictionEstimate, SolverReport
+
+
+dataclass_frozen = dataclasses.dataclass(frozen=True)
+
+
+@dataclass_frozen
+class ChannelNoise:
+    """Noise level of one measured kinematic channel (an angle or a marker
+    coordinate): sd in ``unit`` and where it came from."""
+
+    channel: str
+    sd: float
+    unit: str
+    source: str
+
+
+@dataclass_frozen
+class KinematicsReport:
+    """What the smoother used and counted.
+
+    smoother : "kalman", "poly4", ...; source : "angles", "markers", "video",
+    "c3d", ...; channels : noise per measured channel; missing : samples absent
+    in the data (over the output rows); bridged : missing samples the smoother
+    bridged; rejected : samples rejected as tracking glitches;
+    video_frames_missing : frames the video's header declares but that could
+    not be read (None: not from a video); process_density : per degree of
+    freedom; notes : warnings of the kinematic stage.
+    """
+
+    smoother: str
+    source: str
+    channels: tuple[ChannelNoise, ...] = ()
+    missing: int = 0
+    bridged: int = 0
+    rejected: int = 0
+    video_frames_missing: int | None = None
+    process_density: tuple[float, ...] = ()
+    order: int | None = None
+    notes: tuple[str, ...] = ()
+
+
+@dataclass_frozen
+class ForceDataReport:
+    """One measured quantity: samples in the file or log, missing (lost or
+    invalid) among them, frames with no valid sample, its noise sd and source."""
+
+    quantity: str
+    samples: int
+    missing: int
+    frames_without: int
+    sd: float | None
+    sd_source: str
+
+
+@dataclass_frozen
+class IdentifyReport:
+    """The facts of one ``identify`` run."""
+
+    trial: str
+    method: str
+    smoother: str
+    frames: int
+    kinematics: KinematicsReport
+    forces: tuple[ForceDataReport, ...]
+    seat: str
+    solve: str
+    solver: SolverReport | None
+    friction: FrictionEstimate
+    contacts: dict | None = None
+    band_share: dict | None = None
+    unsolved_frames: int = 0
+    F_aN_rmse_vs_measured: float | None = None
+    warnings: tuple[str, ...] = ()
+    timings_s: dict | None = None
+    version: str = ""
+
+    def force(self, name: str) -> ForceDataReport | None:
+        return next((f for f in self.forces if f.quantity == name), None)
+
+
+def as_json_dict(obj):
+    """A JSON-able form of a report: dataclasses as objects, enums as their
+    values, arrays as lists, non-finite floats as null."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: as_json_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, dict):
+        return {str(k): as_json_dict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [as_json_dict(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return [as_json_dict(v) for v in obj.tolist()]
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    return obj
