@@ -120,9 +120,7 @@ def _fmt(v: float) -> str:
 def write_table(path, columns: dict[str, np.ndarray]) -> None:
     """Write a CSV atomically (a temporary file renamed into place): a failure
     never leaves a partial output.  NaN becomes an empty field."""
-    path = Path(path)
     names = list(columns)
-    n = len(next(iter(columns.values())))
     # format column by column (vectorised); NaN and inf become empty fields
     text_cols = []
     for k in names:
@@ -130,14 +128,20 @@ def write_table(path, columns: dict[str, np.ndarray]) -> None:
         c = np.char.mod("%.10g", a).astype(object)
         c[~np.isfinite(a)] = ""
         text_cols.append(c)
+    rows = zip(*text_cols) if text_cols else iter(())
+    write_atomic(path, [",".join(names) + "\n", *(",".join(r) + "\n" for r in rows)])
+
+
+def write_atomic(path, chunks) -> None:
+    """Write text (an iterable of strings) to ``path`` through a uniquely named
+    temporary file beside it, renamed into place: a failure or an interrupt
+    never leaves a partial output."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
     try:
         with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(",".join(names) + "\n")
-            rows = zip(*text_cols) if text_cols else iter(())
-            fh.writelines(",".join(r) + "\n" for r in rows)
-            del n
+            fh.writelines(chunks)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes it private; an output is an ordinary file

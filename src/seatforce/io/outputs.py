@@ -32,26 +32,9 @@ def write_forces(path, ident, *, bands: bool = True) -> None:
 def write_report(path, report) -> None:
     """The run's facts as one JSON object (docs/report.md), written atomically."""
     import json
-    import os
-    import tempfile
-    from pathlib import Path
     from ..report import as_json_dict
-    path = Path(path)
-    text = json.dumps(as_json_dict(report), indent=2, allow_nan=False) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent if str(path.parent) else ".")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    from .csvfiles import write_atomic
+    write_atomic(path, [json.dumps(as_json_dict(report), indent=2, allow_nan=False) + "\n"])
 
 
 def write_diagnostics(path, ident) -> None:
