@@ -110,3 +110,29 @@ def test_force_at_the_frames():
     window = (tf >= 0.3775 - 1e-12) & (tf < 0.6325 - 1e-12)
     assert n[1] == np.isfinite(f_gap[window]).sum()            # missing samples left out, never filled
     assert m[1] == pytest.approx(np.nanmean(f_gap[window]))
+
+
+@pytest.mark.parametrize("how", ["all empty", "all invalid", "no overlap"])
+def test_no_force_to_estimate_from_is_refused_not_invented(tmp_path, capsys, how):
+    """Every footrest sample missing, or a recording that does not overlap the
+    frames: the constrained estimate refuses (exit 2, one line, no output);
+    the paper's method gives empty rows."""
+    sim = simulate(SimOptions(kind="push", seed=6))
+    write_trial(sim, tmp_path / "t")
+    path = tmp_path / "t" / "footrest.csv"
+    lines = path.read_text().splitlines()
+    if how == "all empty":
+        lines = [lines[0]] + [ln.split(",")[0] + "," for ln in lines[1:]]
+    elif how == "all invalid":
+        lines = [lines[0]] + [ln.split(",")[0] + ",nan" for ln in lines[1:]]
+    else:   # the force recording ends before the first frame... of a later session
+        lines = [lines[0]] + [f"{-10 + 0.001 * i:.3f},{ln.split(',')[1]}" for i, ln in enumerate(lines[1:])]
+    path.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "f.csv"
+    assert main(["identify", str(tmp_path / "t"), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and ("nothing to estimate the forces from" in err[0] or "only 0 kinematic" in err[0]), err
+    assert not out.exists()
+    if how != "no overlap":
+        ident = identify(load_trial(tmp_path / "t"), method="exact", smoother="poly4")
+        assert np.isnan(ident.x).all()
