@@ -43,7 +43,7 @@ def test_clarabel_equals_cvxpy_and_satisfies_kkt(off_from):
     muB, muC = CHAIR.mu_B + 0.2, CHAIR.mu_C + 0.2
     n = seat_on.size
     # start from the unconstrained minimiser (as the pipeline starts from the exact solve)
-    from seatforce.estimation.blocktri import blocktri_solve
+    from seatforce.linalg import solve as blocktri_solve
     Dp = D.copy(); Dp[~seat_on, 6, 6] += 1e12; Dp[~seat_on, 7, 7] += 1e12
     x0 = blocktri_solve(Dp, B, -g)
     sol = qp.solve(D, B, g, mu_B_max=muB, mu_C_max=muC, x0=x0)
@@ -96,7 +96,7 @@ def test_updated_solver_equals_a_fresh_one():
     T2, _ = _problem(seed=2)
     qp = ForceQP(seat_on)
     kw = dict(mu_B_max=0.5, mu_C_max=0.5)
-    from seatforce.estimation.blocktri import blocktri_solve
+    from seatforce.linalg import solve as blocktri_solve
     D2, B2, g2 = hessian_blocks(T2)
     x0 = blocktri_solve(D2, B2, -g2)
     qp.solve(*hessian_blocks(T1), **kw, x0=x0)

@@ -23,7 +23,7 @@ from ..model.body import Body, Chair
 from ..model.chain import chain_state
 from ..model.dynamics import IDX, V_SLIP, equations_of_motion, friction_ratio_slip
 from ..kinematics.derived import state_jacobian
-from .blocktri import blocktri_marginals, blocktri_solve, factor
+from ..linalg import cholesky, inverse_blocks
 from .exact import solve_tied
 from .qp import BOUND_NAMES, ForceQP, QPTerms, hessian_blocks
 
@@ -227,14 +227,14 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
         return Dm
 
     Dp = pinned(D)
-    S_inv = factor(Dp, B)
+    fac = cholesky(Dp, B)
     if opts.kin_var_scale != 1.0:
         Tb = _terms(q, dq, ddq, P_state * opts.kin_var_scale, xbar, y, y_var, body, chair, seat_on,
                     closed, dt, opts, ds_var=ds_var * opts.kin_var_scale, base=(st, T.M, T.rhs), J_eom=J_eom)[0]
         Db = pinned(hessian_blocks(Tb)[0])
-        Sig = blocktri_marginals(Db, B)
+        Sig = inverse_blocks(Db, B)
     else:
-        Sig = blocktri_marginals(Dp, B, S_inv=S_inv)
+        Sig = fac.inverse_blocks()
     var_lap = np.clip(np.diagonal(Sig, axis1=1, axis2=2), 0.0, None)
     contrib = {"kinematics, force plate and friction indeterminacy": var_lap}
     # systematic parameters: first-order change of the minimiser
@@ -255,7 +255,7 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
         R = np.stack(rhs_list, axis=-1)                   # (n, 12, p)
         R[~seat_on, IDX["F_BN"], :] = 0.0
         R[~seat_on, IDX["F_BT"], :] = 0.0
-        dX = -blocktri_solve(Dp, B, R, S_inv=S_inv)
+        dX = -fac.solve(R)
         for k, name in enumerate(perturbed):
             contrib[name] = dX[:, :, k] ** 2
     var = sum(contrib.values())

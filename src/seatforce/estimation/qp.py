@@ -30,6 +30,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from ..linalg import matvec
 from ..model.dynamics import IDX
 
 NQ = 12
@@ -111,10 +112,7 @@ class QPSolution:
 
 def hess_mult(D, B, x):
     """H x for the block-tridiagonal H of :func:`hessian_blocks`; x (n, 12)."""
-    y = np.einsum("nij,nj->ni", D, x)
-    y[:-1] += np.einsum("nij,nj->ni", B, x[1:])
-    y[1:] += np.einsum("nji,nj->ni", B, x[:-1])
-    return y
+    return matvec(D, B, x)
 
 
 BOUND_NAMES = ("F_aN>=0", "F_BN>=0", "F_CN>=0", "F_BT<=muF_BN", "-F_BT<=muF_BN", "F_CT<=muF_CN", "-F_CT<=muF_CN")

@@ -5,7 +5,7 @@ maximum a posteriori trajectory of
            + sum |y_k - H_k x_k|^2_{W_k}
 
 whose normal equations are block tridiagonal, solved by a banded Cholesky
-factorisation (LAPACK pbtrf via scipy) in O(n).  For a linear model its
+factorisation (LAPACK pbtrf via scipy, :mod:`seatforce.linalg`) in O(n).  For a linear model its
 solution equals the RTS smoother's mean, and the log-determinant of the
 factor gives the exact marginal likelihood,
 
@@ -18,45 +18,21 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import cho_solve_banded, cholesky_banded
+
+from ..linalg import Factor, cholesky
 
 
 class BatchResult(NamedTuple):
     mean: np.ndarray      # (n, s)
     loglik: float
-    chol: np.ndarray      # banded upper Cholesky factor of the posterior precision
+    factor: Factor        # banded Cholesky factor of the posterior precision
     objective: float
     D: np.ndarray | None = None     # (n, s, s) diagonal blocks of the posterior precision
     O: np.ndarray | None = None     # (n-1, s, s) its super-diagonal blocks
 
-
-def _to_banded(D, O):
-    n, s, _ = D.shape
-    u = 2 * s - 1
-    ab = np.zeros((u + 1, n * s))
-    a, b = np.triu_indices(s)
-    cols = (np.arange(n)[:, None] * s + b[None, :]).ravel()
-    rows = (u + a - b)[None, :].repeat(n, 0).ravel()
-    ab[rows, cols] = D[:, a, b].ravel()
-    if n > 1:
-        a2, b2 = np.meshgrid(np.arange(s), np.arange(s), indexing="ij")
-        a2, b2 = a2.ravel(), b2.ravel()
-        cols = (np.arange(1, n)[:, None] * s + b2[None, :]).ravel()
-        rows = (u + a2 - b2 - s)[None, :].repeat(n - 1, 0).ravel()
-        ab[rows, cols] = O[:, a2, b2].ravel()
-    return ab
-
-
-def _banded_matvec(ab, x):
-    """y = A x for a symmetric A in upper banded storage ab[u + i - j, j] = A[i, j]."""
-    u = ab.shape[0] - 1
-    N = x.size
-    y = ab[u] * x
-    for k in range(1, u + 1):
-        band = ab[u - k, k:]          # A[j - k, j] for j = k..N-1
-        y[:N - k] += band * x[k:]     # upper part: row j-k, column j
-        y[k:] += band * x[:N - k]     # its mirror
-    return y
+    def marginals(self) -> np.ndarray:
+        """Posterior covariances (n, s, s) of the states (selected inversion)."""
+        return self.factor.inverse_blocks()
 
 
 def batch_smooth(F, Q, H, W, y, m0, P0, *, Qi=None, logdet_Q=None) -> BatchResult:
@@ -83,23 +59,17 @@ def batch_smooth(F, Q, H, W, y, m0, P0, *, Qi=None, logdet_Q=None) -> BatchResul
     D[:-1] += FtQi @ F
     D[1:] += Qi
     O = -FtQi
-    ab = _to_banded(D, O)
-    c = cholesky_banded(ab, lower=False)
-    b = eta.ravel()
-    x = cho_solve_banded((c, False), b)
-    for _ in range(2):   # iterative refinement: the white-snap model is stiff (cond ~ 1e11)
-        x = x + cho_solve_banded((c, False), b - _banded_matvec(ab, x))
-    x = x.reshape(n, s)
+    fac = cholesky(D, O)
+    # iterative refinement: the white-snap model is stiff (cond ~ 1e11)
+    x = fac.solve(eta, refine=2)
     # objective and likelihood
     r0 = x[0] - m0
     w = x[1:] - np.einsum("nij,nj->ni", F, x[:-1])
     v = y0 - np.einsum("nms,ns->nm", H, x)
     Jx = r0 @ P0i @ r0 + np.einsum("ni,nij,nj->", w, Qi, w) + np.sum(W * v**2)
-    u = 2 * s - 1
-    logdet_post = 2.0 * np.log(c[u]).sum()
     _, ld_P0 = np.linalg.slogdet(P0)
     ld_Q = np.linalg.slogdet(Q)[1] if logdet_Q is None else logdet_Q
     obs = W > 0
     ll = (-0.5 * Jx + 0.5 * np.log(W[obs]).sum() - 0.5 * obs.sum() * np.log(2 * np.pi)
-          - 0.5 * ld_P0 - 0.5 * ld_Q.sum() - 0.5 * logdet_post)
-    return BatchResult(x, float(ll), c, float(Jx), D, O)
+          - 0.5 * ld_P0 - 0.5 * np.sum(ld_Q) - 0.5 * fac.logdet)
+    return BatchResult(x, float(ll), fac, float(Jx), D, O)

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
-from ..estimation.blocktri import blocktri_marginals
 from .batch import batch_smooth
 from .rts import rts_smooth
 from .statespace import block_model, scaling
@@ -271,7 +270,7 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
     H, ylin, _ = pb.linearise(zq)
     if covariance == "batch":
         res = solve(qc, sd, (H, ylin, None), weights)
-        mean_z, cov_z, loglik = res.mean, blocktri_marginals(res.D, res.O), res.loglik
+        mean_z, cov_z, loglik = res.mean, res.marginals(), res.loglik
     else:
         R = np.where(weights > 0, sd**2, np.inf)
         yv = np.where(weights > 0, ylin, np.nan)

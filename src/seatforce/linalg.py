@@ -1,0 +1,176 @@
+"""Symmetric positive definite block-tridiagonal matrices, the one linear
+algebra shared by the smoother (:mod:`seatforce.kinematics`) and the force
+estimate (:mod:`seatforce.estimation`).
+
+A matrix A of n x n blocks of size b is given by its diagonal blocks
+``D`` (n, b, b) and its super-diagonal blocks ``O`` (n-1, b, b), O[k] = A[k, k+1].
+
+- :func:`banded`: LAPACK upper banded storage, ab[u + i - j, j] = A[i, j] with
+  u = 2b - 1 super-diagonals.
+- :func:`cholesky`: the banded Cholesky factor A = U^T U (LAPACK pbtrf through
+  scipy), O(n b^3); :meth:`Factor.solve` for one or several right-hand sides
+  (pbtrs), with optional iterative refinement; :attr:`Factor.logdet`.
+- :meth:`Factor.inverse_blocks`: the diagonal blocks of A^-1 (selected
+  inversion, Takahashi's equations on the block-bidiagonal factor)
+  Sigma_k = R_k^-1 R_k^-T + W_k Sigma_{k+1} W_k^T,  W_k = R_k^-1 U_{k,k+1},
+  evaluated as a parallel (doubling) scan of the affine maps
+  X -> A_k + W_k X W_k^T: log2(n) batched numpy steps, no per-block loop.
+- :func:`matvec`: A x for x (n, b) or (n, b, r).
+
+Checked against dense numpy in tests/test_linalg.py.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import cho_solve_banded, cholesky_banded
+
+
+def matvec(D, O, x):
+    """A x for the block-tridiagonal A; x (n, b) or (n, b, r)."""
+    D, O, x = np.asarray(D), np.asarray(O), np.asarray(x, float)
+    y = np.matmul(D, x if x.ndim == 3 else x[..., None])
+    xx = x if x.ndim == 3 else x[..., None]
+    if D.shape[0] > 1:
+        y[:-1] += O @ xx[1:]
+        y[1:] += np.transpose(O, (0, 2, 1)) @ xx[:-1]
+    return y if x.ndim == 3 else y[..., 0]
+
+
+def banded(D, O) -> np.ndarray:
+    """Upper banded storage (u + 1, n b) of the block-tridiagonal A, u = 2b - 1."""
+    D, O = np.asarray(D, float), np.asarray(O, float)
+    n, b, _ = D.shape
+    u = 2 * b - 1
+    ab = np.zeros((u + 1, n * b))
+    i, j = np.triu_indices(b)
+    cols = (np.arange(n)[:, None] * b + j[None, :]).ravel()
+    rows = np.broadcast_to(u + i - j, (n, i.size)).ravel()
+    ab[rows, cols] = D[:, i, j].ravel()
+    if n > 1:
+        i2, j2 = (a.ravel() for a in np.meshgrid(np.arange(b), np.arange(b), indexing="ij"))
+        cols = (np.arange(1, n)[:, None] * b + j2[None, :]).ravel()
+        rows = np.broadcast_to(u + i2 - j2 - b, (n - 1, i2.size)).ravel()
+        ab[rows, cols] = O[:, i2, j2].ravel()
+    return ab
+
+
+def _banded_matvec(ab, x):
+    """A x in banded storage; x (N,) or (N, r)."""
+    u = ab.shape[0] - 1
+    N = x.shape[0]
+    w = ab if x.ndim == 1 else ab[..., None]
+    y = w[u] * x
+    for k in range(1, min(u, N - 1) + 1):          # u = 2b - 1 bands: a short loop
+        band = w[u - k, k:]
+        y[:N - k] += band * x[k:]
+        y[k:] += band * x[:N - k]
+    return y
+
+
+@dataclass(frozen=True)
+class Factor:
+    """Banded Cholesky factor of a block-tridiagonal SPD matrix (see :func:`cholesky`)."""
+
+    c: np.ndarray       # (u + 1, n b) upper banded factor U, A = U^T U
+    ab: np.ndarray      # the matrix itself, banded (for refinement)
+    n: int
+    b: int
+
+    @property
+    def logdet(self) -> float:
+        """log det A."""
+        return float(2.0 * np.log(self.c[-1]).sum())
+
+    def solve(self, r, *, refine: int = 0):
+        """A^-1 r for r (n, b) or (n, b, k) (several right-hand sides at once).
+
+        refine : steps of iterative refinement (for stiff matrices)."""
+        r = np.asarray(r, float)
+        shape = r.shape
+        rhs = r.reshape(self.n * self.b, -1) if r.ndim == 3 else r.reshape(-1)
+        x = cho_solve_banded((self.c, False), rhs)
+        for _ in range(refine):
+            x = x + cho_solve_banded((self.c, False), rhs - _banded_matvec(self.ab, x))
+        return x.reshape(shape)
+
+    def blocks(self):
+        """Diagonal blocks R (n, b, b) (upper triangular) and super-diagonal
+        blocks B (n-1, b, b) of the block-bidiagonal factor U."""
+        n, b = self.n, self.b
+        u = 2 * b - 1
+        i, j = np.meshgrid(np.arange(b), np.arange(b), indexing="ij")
+        k = np.arange(n)[:, None, None]
+        cols = k * b + j
+        R = np.where(j >= i, self.c[np.clip(u + i - j, 0, u), cols], 0.0)
+        if n > 1:
+            B = self.c[u + i - j - b, (k[:-1] + 1) * b + j]
+        else:
+            B = np.zeros((0, b, b))
+        return R, B
+
+    def inverse_blocks(self) -> np.ndarray:
+        """Diagonal blocks (n, b, b) of A^-1 (selected inversion)."""
+        R, B = self.blocks()
+        n, b = self.n, self.b
+        eye = np.broadcast_to(np.eye(b), R.shape)
+        Ri = solve_triangular_batch(R, eye)
+        Amap = Ri @ np.transpose(Ri, (0, 2, 1))          # R_k^-1 R_k^-T
+        W = np.zeros_like(R)
+        if n > 1:
+            W[:-1] = Ri[:-1] @ B
+        # suffix scan of X -> A_k + W_k X W_k^T (the last map is the constant A_{n-1})
+        d = 1
+        while d < n:
+            Wt = np.transpose(W[:-d], (0, 2, 1))
+            Amap_new = Amap.copy()
+            Amap_new[:-d] = Amap[:-d] + W[:-d] @ Amap[d:] @ Wt
+            W_new = W.copy()
+            W_new[:-d] = W[:-d] @ W[d:]
+            Amap, W = Amap_new, W_new
+            d *= 2
+        return 0.5 * (Amap + np.transpose(Amap, (0, 2, 1)))
+
+
+def solve_triangular_batch(R, Y):
+    """R^-1 Y for a stack of upper triangular R (n, b, b), Y (n, b, k)."""
+    n, b, _ = R.shape
+    if n * b <= 0:
+        return np.zeros_like(Y)
+    Ydense = np.asarray(Y, float)
+    out = np.empty_like(Ydense)
+    # back substitution vectorised over the stack (b is small: a loop over rows)
+    for i in range(b - 1, -1, -1):
+        acc = Ydense[:, i, :] - np.einsum("nj,njk->nk", R[:, i, i + 1:], out[:, i + 1:, :])
+        out[:, i, :] = acc / R[:, i, i][:, None]
+    return out
+
+
+def cholesky(D, O) -> Factor:
+    """Banded Cholesky factor of the SPD block-tridiagonal matrix (D, O).
+
+    Raises numpy.linalg.LinAlgError when the matrix is not positive definite."""
+    D = np.asarray(D, float)
+    ab = banded(D, O)
+    c = cholesky_banded(ab, lower=False)
+    return Factor(c, ab, D.shape[0], D.shape[1])
+
+
+def solve(D, O, r, *, factor: Factor | None = None, refine: int = 0):
+    """A^-1 r for r (n, b) or (n, b, k)."""
+    return (factor or cholesky(D, O)).solve(r, refine=refine)
+
+
+def inverse_blocks(D, O, *, factor: Factor | None = None) -> np.ndarray:
+    """Diagonal blocks (n, b, b) of A^-1."""
+    return (factor or cholesky(D, O)).inverse_blocks()
+
+
+def logdet(D, O, *, factor: Factor | None = None) -> float:
+    """log det A."""
+    return (factor or cholesky(D, O)).logdet
+
+
+__all__ = ["Factor", "banded", "cholesky", "inverse_blocks", "logdet", "matvec", "solve",
+           "solve_triangular_batch"]
