@@ -138,11 +138,13 @@ def test_glitches_are_rejected_and_do_not_smear_the_accelerations():
     assert _acc_rmse(b, dirty) < 1.15 * _acc_rmse(a, clean)
 
 
-def test_noise_level_is_found_by_maximum_likelihood():
+def test_noise_level_of_each_channel_is_estimated():
     sim, _ = _sim_angles(seed=5, angle_sd_deg=0.8)
     est = smooth_chain(sim.t_frames, sim.angles, AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2)))
     assert not est.meas_sd_fixed
-    assert math.degrees(est.meas_sd) == pytest.approx(0.8, rel=0.12)
+    assert est.meas_sd.shape == (3,)
+    assert all(s.startswith("estimated") for s in est.meas_sd_source)
+    np.testing.assert_allclose(np.degrees(est.meas_sd), 0.8, rtol=0.12)
 
 
 def test_markers_as_measurements():

@@ -218,15 +218,19 @@ def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, 
         sd = cfg.noise.angle_sd
         unit, scale = "deg", np.degrees(1.0)
     try:
-        est = smooth_chain(meas.t, y, model, meas_sd=sd)
+        est = smooth_chain(meas.t, y, model, meas_sd=sd, fixed_label="trial.toml")
     except ValueError as exc:
         raise TrialError(trial.directory, f"cannot smooth the kinematics: {exc}") from None
     state, cov = chain_with_covariance(est, rows, cfg.body, cfg.chair, seat_on=seat_on)
     missing = int(est.missing[rows].any(1).sum())
     rejected = int(est.rejected[rows].sum())
+    sources = sorted(set(est.meas_sd_source))
     report = {"smoother": "kalman", "missing": missing, "rejected_glitches": rejected,
-              "q_c": [float(v) for v in est.q_c], "meas_sd": est.meas_sd * scale, "meas_sd_unit": unit,
-              "meas_sd_from": "trial.toml" if est.meas_sd_fixed else "maximum likelihood",
+              "bridged_samples": est.bridged,
+              "q_c": [float(v) for v in est.q_c], "meas_sd": float(np.median(est.meas_sd)) * scale,
+              "meas_sd_unit": unit, "meas_sd_from": "; ".join(sources),
+              "meas_sd_channels": {c: float(v) * scale for c, v in zip(est.channels, est.meas_sd)},
+              "meas_sd_sources": dict(zip(est.channels, est.meas_sd_source)),
               "order": est.order, "measured": model.names}
     return state, cov, notes, report, est
 

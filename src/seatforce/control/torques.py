@@ -55,8 +55,8 @@ def torques_with_bands(t, y, body: StsBody, *, angle_sd=None, support=None, r=(1
         var = var + dT**2
     sd = np.sqrt(var)
     total = sum(v.sum() for v in contrib.values())
-    report = {"meas_sd_deg": float(np.degrees(est.meas_sd)), "meas_sd_from": "trial.toml" if est.meas_sd_fixed
-              else "maximum likelihood", "q_c": [float(v) for v in est.q_c],
+    report = {"meas_sd_deg": float(np.degrees(np.median(est.meas_sd))),
+              "meas_sd_from": "; ".join(sorted(set(est.meas_sd_source))), "q_c": [float(v) for v in est.q_c],
               "rejected_glitches": int(est.rejected.sum()), "missing": int(est.missing.any(1).sum()),
               "band_share": {k: float(v.sum() / total) for k, v in contrib.items()}}
     return StsTorques(t, phi, dphi, ddphi, T, T - Z95 * sd, T + Z95 * sd, f, report)

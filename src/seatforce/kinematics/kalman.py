@@ -1,24 +1,35 @@
-"""Kalman (RTS) smoothing of the chain's motion from noisy angles or markers.
+"""Kalman smoothing of the chain's motion from noisy angles or markers.
 
 Model (one block per degree of freedom q of the chain):
     x = (q, dq, ddq[, dddq]) driven by white jerk (order 3) or snap (order 4),
-    y_k = h(q_k) + v_k,   v_k ~ N(0, sigma^2 I),
+    y_k = h(q_k) + v_k,   v_k ~ N(0, diag(sigma_c^2)),
 with h the closed chain (:mod:`.measurement`): three measured angles, one
 angle, or three markers all inform the single degree of freedom (two with the
-seat contact off), so the chain constraint is never lost.
+seat contact off), so the chain constraint is never lost.  Channels measured
+directly and independently (:class:`.measurement.DirectMeasurement`: marker
+coordinates, the sit-to-stand angles) are smoothed one by one, so the cost is
+linear in channels.
 
-Estimation:
-1. Gauss-Newton iterations on the whole trajectory (an iterated extended RTS
-   smoother), each a banded linear solve (:mod:`.batch`).
-2. Tracking glitches: iteratively reweighted with Student-t weights, then
+Estimation (docs/kinematics.md gives the reasons):
+1. Noise level sigma_c of each channel: fixed by the caller (trial.toml,
+   ``--sd``), else estimated from the channel's own high-frequency content
+   (:func:`channel_noise_sd`: median absolute third difference, floored by
+   the channel's quantisation step and by 1e-6 of its spread), never by
+   maximum likelihood (coloured noise drives the likelihood's noise level to
+   zero on real recordings).
+2. Gauss-Newton iterations on the whole trajectory (an iterated extended
+   smoother), each a banded linear solve (:mod:`.batch`), kept inside the
+   physical postures of the chain (B on the thigh, C on the torso:
+   :func:`seatforce.model.chain.physical_range`).
+3. Tracking glitches: iteratively reweighted with Student-t weights, then
    samples whose residual exceeds ``outlier_z`` sigmas are rejected (counted,
    treated as missing: the smoother bridges them like gaps).
-3. Noise levels by maximum likelihood: the process spectral density of each
-   degree of freedom always, the measurement sigma unless trial.toml fixes it
-   (exact Gaussian likelihood of the linearised model, from the banded
-   Cholesky factor).
-4. Means and covariances of (q, dq, ddq) at every sample by the RTS smoother
-   of the final linearised model (:mod:`.rts`).
+4. The process spectral density of each degree of freedom by maximum
+   likelihood (exact Gaussian likelihood of the linearised model, from the
+   banded Cholesky factor), then the smoothest within its 95 % profile interval.
+5. Means and covariances of (q, dq, ddq) at every sample from the same banded
+   factor (selected inversion, :mod:`seatforce.linalg`); ``covariance="rts"``
+   runs the Kalman filter and RTS smoother (:mod:`.rts`) instead, the same numbers.
 """
 from __future__ import annotations
 
@@ -29,7 +40,11 @@ from scipy.optimize import minimize, minimize_scalar
 
 from .batch import batch_smooth
 from .rts import rts_smooth
+from .measurement import DirectMeasurement
 from .statespace import block_model, scaling
+
+HF_METHOD = "estimated: high-frequency content (median absolute 3rd difference)"
+QUANT_METHOD = "estimated: floor at the channel's quantisation step / sqrt(12)"
 
 
 @dataclass(frozen=True)
@@ -39,8 +54,11 @@ class KinematicEstimate:
     t : (n,) s.  q, dq, ddq : (n, d).  cov : (n, 3d, 3d) covariance of
     (q_1..q_d, dq_1..dq_d, ddq_1..ddq_d).  rejected : (n, m) samples rejected as
     glitches.  missing : (n, m) samples absent in the data.  q_c : (d,) process
-    spectral densities; meas_sd : measurement sigma (rad or m); meas_sd_fixed :
-    whether trial.toml fixed it; order : 3 or 4; loglik : of the final model.
+    spectral densities; meas_sd : (m,) measurement sigma of each channel (its
+    unit: rad or m); meas_sd_source : (m,) where each came from ("trial.toml",
+    "--sd", "estimated: ..."); channels : (m,) channel names; order : 3 or 4;
+    loglik : of the final model; bridged : samples with no usable measurement
+    (missing or rejected) that the smoother bridged.
     """
 
     t: np.ndarray
@@ -51,25 +69,57 @@ class KinematicEstimate:
     rejected: np.ndarray
     missing: np.ndarray
     q_c: np.ndarray
-    meas_sd: float
-    meas_sd_fixed: bool
+    meas_sd: np.ndarray
+    meas_sd_source: tuple[str, ...]
+    channels: tuple[str, ...]
     order: int
     loglik: float
     iterations: int
+    bridged: int
+
+    @property
+    def meas_sd_fixed(self) -> bool:
+        """Whether every channel's noise level was given rather than estimated."""
+        return not any(s.startswith("estimated") for s in self.meas_sd_source)
+
+
+def channel_noise_sd(y) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Noise level of each channel of y (n, m) from its own high-frequency content.
+
+    A smooth motion's third differences at camera rates are mostly noise, and
+    var(d^3 y) = 20 sigma^2 for white noise: sigma = 1.4826 MAD(d^3 y) / sqrt(20),
+    robust to glitches (MAD) and blind to drift (a polynomial trend has no third
+    difference).  It never reaches zero: it is floored by the channel's
+    quantisation (smallest step between samples / sqrt(12)) and by 1e-6 of its
+    spread.  Returns sigma (m,) (NaN for a channel with < 5 usable differences)
+    and where each came from.
+    """
+    y = np.atleast_2d(np.asarray(y, float))
+    sd = np.full(y.shape[1], np.nan)
+    src = []
+    for c, col in enumerate(y.T):
+        d3 = np.diff(col, 3)
+        d3 = d3[np.isfinite(d3)]
+        if d3.size < 5:
+            src.append("estimated: too few samples")
+            continue
+        hf = 1.4826 * np.median(np.abs(d3 - np.median(d3))) / np.sqrt(20.0)
+        steps = np.abs(np.diff(col))
+        steps = steps[np.isfinite(steps) & (steps > 0)]
+        quant = steps.min() / np.sqrt(12.0) if steps.size else 0.0
+        v = col[np.isfinite(col)]
+        spread = 1e-6 * max(float(np.subtract(*np.percentile(v, [75, 25]))), float(np.abs(v).max()), 1e-12)
+        sd[c] = max(hf, quant, spread)
+        src.append(HF_METHOD if hf >= max(quant, spread) else QUANT_METHOD)
+    return sd, tuple(src)
 
 
 def robust_noise_sd(y) -> float:
-    """Measurement noise from the median absolute third difference (a smooth
-    motion's third differences at camera rates are mostly noise:
-    var(d^3 y) = 20 sigma^2)."""
-    d3 = []
-    for col in np.asarray(y).T:
-        d = np.diff(col, 3)
-        d3.append(d[np.isfinite(d)])
-    d3 = np.concatenate(d3) if d3 else np.array([])
-    if d3.size < 5:
-        return float("nan")
-    return float(1.4826 * np.median(np.abs(d3 - np.median(d3))) / np.sqrt(20.0))
+    """One noise level for all channels of y (n, m): the median of
+    :func:`channel_noise_sd` (NaN when no channel has enough samples)."""
+    sd, _ = channel_noise_sd(y)
+    sd = sd[np.isfinite(sd)]
+    return float(np.median(sd)) if sd.size else float("nan")
 
 
 class _Problem:
@@ -140,108 +190,160 @@ def _initial_q(y, model, t) -> np.ndarray:
     return q
 
 
-def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
-                 q_c: float | None = None, outlier_z: float = 4.5, max_iter: int = 30,
-                 tune: bool = True, init=None, covariance: str = "rts",
-                 tune_tol: float = 1e-3, smoothest: bool = True) -> KinematicEstimate:
+def _noise_levels(y, meas_sd, fixed_label):
+    """Per-channel sigma (m,) and sources from the caller's meas_sd (None,
+    scalar, or (m,) with NaN = estimate) and the data."""
+    m = y.shape[1]
+    given = np.full(m, np.nan) if meas_sd is None else np.broadcast_to(np.asarray(meas_sd, float), (m,)).copy()
+    est, est_src = channel_noise_sd(y)
+    sd = np.where(np.isfinite(given), given, est)
+    src = tuple(fixed_label if np.isfinite(g) else e for g, e in zip(given, est_src))
+    if np.any(np.isfinite(given) & (given <= 0)):
+        raise ValueError("a given noise level must be positive")
+    if not np.all(np.isfinite(sd)):
+        raise ValueError("too few samples to estimate the noise of channel "
+                         f"{int(np.flatnonzero(~np.isfinite(sd))[0])}")
+    return sd, src
+
+
+def smooth_chain(t, y, model, *, meas_sd=None, order: int = 3,
+                 q_c=None, outlier_z: float = 4.5, max_iter: int = 30,
+                 tune: bool = True, init=None, covariance: str = "banded",
+                 tune_tol: float = 1e-3, smoothest: bool = True,
+                 fixed_label: str = "trial.toml") -> KinematicEstimate:
     """Smooth the chain's motion from measurements.
 
     Parameters
     ----------
     t : (n,) sample times (s), strictly increasing (gaps allowed).
     y : (n, m) measurements (rad for angles, m for markers), NaN = missing.
-    model : AngleMeasurement or MarkerMeasurement.
-    meas_sd : measurement sigma if known (trial.toml); else tuned by ML.
+    model : AngleMeasurement, MarkerMeasurement or DirectMeasurement.
+    meas_sd : measurement sigma, one for all channels or (m,) with NaN =
+        estimate that channel (:func:`channel_noise_sd`); None estimates all.
     order : 3 (white jerk) or 4 (white snap).
-    q_c : process spectral density if known; else tuned by ML.
+    q_c : process spectral density if known (scalar or (d,)); else tuned by ML.
     outlier_z : residuals beyond this many sigmas are rejected as glitches.
     init : (n, d) a first guess of q (e.g. the previous window's), else from
         the measurements.
-    covariance : "rts" (Kalman filter and RTS smoother of the final linearised
-        model) or "batch" (selected inversion of the same posterior precision:
-        the same numbers, cheaper for short live windows).
+    covariance : "banded" (selected inversion of the banded posterior
+        precision; "batch" is the same) or "rts" (Kalman filter and RTS
+        smoother of the final linearised model: the same numbers, slower).
     tune_tol : tolerance of the likelihood search in log spectral density.
     smoothest : of the process densities the data cannot tell apart (log-
         likelihood within 1.92 of its maximum: a 95 % profile interval), take
         the smoothest; False takes the maximum-likelihood one.
+    fixed_label : how a given meas_sd is reported (meas_sd_source).
     """
     t = np.asarray(t, float); y = np.asarray(y, float)
+    if y.ndim == 1:
+        y = y[:, None]
+    sd, src = _noise_levels(y, meas_sd, fixed_label)
+    names = tuple(getattr(model, "names", ())) or tuple(f"y{k}" for k in range(y.shape[1]))
+    kw = dict(order=order, outlier_z=outlier_z, max_iter=max_iter, tune=tune, covariance=covariance,
+              tune_tol=tune_tol, smoothest=smoothest)
+    if isinstance(model, DirectMeasurement) and model.dof > 1:
+        # independent channels: one small problem each, linear in channels
+        qcs = np.broadcast_to(np.asarray(q_c, float), (model.dof,)) if q_c is not None else [None] * model.dof
+        parts = [_smooth(t, y[:, [k]], DirectMeasurement((nm,), angles=model.angles), sd[k:k + 1],
+                         q_c=qcs[k], init=None if init is None else np.asarray(init, float)[:, [k]], **kw)
+                 for k, nm in enumerate(model.names)]
+        d, n = model.dof, t.size
+        cov = np.zeros((n, 3 * d, 3 * d))
+        for k, pt in enumerate(parts):
+            idx = np.array([k, d + k, 2 * d + k])
+            cov[:, idx[:, None], idx[None, :]] = pt["cov"]
+        cat = lambda key: np.concatenate([pt[key] for pt in parts], 1)  # noqa: E731
+        return KinematicEstimate(t, cat("q"), cat("dq"), cat("ddq"), cov, cat("rejected"), cat("missing"),
+                                 np.concatenate([pt["q_c"] for pt in parts]), sd, src, names, order,
+                                 float(sum(pt["loglik"] for pt in parts)), sum(pt["iterations"] for pt in parts),
+                                 int(sum(pt["bridged"] for pt in parts)))
+    r = _smooth(t, y, model, sd, q_c=q_c, init=init, **kw)
+    return KinematicEstimate(t, r["q"], r["dq"], r["ddq"], r["cov"], r["rejected"], r["missing"], r["q_c"],
+                             sd, src, names, order, r["loglik"], r["iterations"], r["bridged"])
+
+
+def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, covariance, tune_tol, smoothest):
+    """The smoother for one coupled problem with noise levels sd (m,) fixed."""
     tau = float(np.median(np.diff(t)))
     pb = _Problem(t, y, model, order, tau)
     d = pb.d
-    fixed_sd = meas_sd is not None
-    sd = float(meas_sd) if fixed_sd else robust_noise_sd(y)
-    if not np.isfinite(sd) or sd <= 0:
-        sd = 1e-3
-    qc = np.full(d, 1e3 if q_c is None else q_c, float)
-    w_base = np.where(pb.missing, 0.0, 1.0)
-    weights = w_base.copy()
+    sd = np.asarray(sd, float)
+    qc = np.broadcast_to(np.asarray(1e3 if q_c is None else q_c, float), (d,)).copy()
+    weights = np.where(pb.missing, 0.0, 1.0)
     zq = _initial_q(y, model, t) if init is None else np.array(init, float)
+    bounds = model.physical_range(np.nanmedian(zq[:, 0])) if hasattr(model, "physical_range") else None
+    if bounds is not None:
+        zq[:, 0] = np.clip(zq[:, 0], *bounds)
     pb.set_coupling(zq)
     m0, P0 = pb.prior(zq[0])
     iters = 0
+    step_tol = 2e-3 * float(np.min(sd))
 
-    def solve(qc_, sd_, lin, w_):
+    def solve(qc_, lin, w_):
         F, Q, Qi, ld = pb.matrices(qc_)
         H, ylin, _ = lin
-        return batch_smooth(F, Q, H, w_ / sd_**2, ylin, m0, P0, Qi=Qi, logdet_Q=ld)
+        return batch_smooth(F, Q, H, w_ / sd**2, ylin, m0, P0, Qi=Qi, logdet_Q=ld)
 
-    def gauss_newton(qc_, sd_, zq_, w_, its=max_iter):
+    def gauss_newton(qc_, zq_, w_, its=max_iter):
         nonlocal iters
         res = None
         for _ in range(its):
             iters += 1
-            res = solve(qc_, sd_, pb.linearise(zq_), w_)
+            res = solve(qc_, pb.linearise(zq_), w_)
             new = res.mean[:, pb.pos]
+            if bounds is not None:
+                # projected Gauss-Newton: the posture stays where the chain closes physically
+                new[:, 0] = np.clip(new[:, 0], *bounds)
             step = np.max(np.abs(new - zq_))
             zq_ = new
             # converged far below the noise: the normal equations of the stiff
-            # white-snap model carry ~1e-5 rad of rounding (the final pass is RTS)
-            if step < 2e-3 * sd_:
+            # white-snap model carry ~1e-5 rad of rounding
+            if step < step_tol:
                 break
         return zq_, res
 
-    def tune_params(qc_, sd_, zq_, w_):
+    def tune_q(qc_, zq_, w_):
         if not tune:
-            return qc_, sd_
-        free_sd = not fixed_sd
-        x0 = np.log(np.concatenate([qc_, [sd_]])) if free_sd else np.log(qc_)
+            return qc_
         lin = pb.linearise(zq_)
-
-        def nll(lx):
-            qv = np.exp(lx[:d]); sv = np.exp(lx[d]) if free_sd else sd_
-            return -solve(qv, sv, lin, w_).loglik
-
-        if x0.size == 1:
+        nll = lambda lx: -solve(np.exp(lx), lin, w_).loglik  # noqa: E731
+        if d == 1:
             r = minimize_scalar(lambda v: nll(np.array([v])), bounds=(np.log(1e-6), np.log(1e12)),
                                 method="bounded", options={"xatol": tune_tol})
             lx, best = np.array([r.x]), r.fun
         else:
-            r = minimize(nll, x0, method="Nelder-Mead", options={"xatol": tune_tol, "fatol": 1e-4, "maxiter": 400})
+            r = minimize(nll, np.log(qc_), method="Nelder-Mead",
+                         options={"xatol": tune_tol, "fatol": 1e-4, "maxiter": 400})
             lx, best = r.x, r.fun
         if smoothest:
             # the likelihood is flat over a range of process densities that differ in how rough
             # the accelerations are: take the smoothest within its 95 % profile interval
             # (log-likelihood within 1.92 of the maximum), scaling all densities together
             lo, hi = -np.log(1e3), 0.0
-            inside = lambda a: nll(np.concatenate([lx[:d] + a, lx[d:]])) <= best + 1.92  # noqa: E731
+            inside = lambda a: nll(lx + a) <= best + 1.92  # noqa: E731
             if not inside(lo):
                 for _ in range(12):
                     mid = 0.5 * (lo + hi)
                     lo, hi = (lo, mid) if inside(mid) else (mid, hi)
-                lx = np.concatenate([lx[:d] + hi, lx[d:]])
+                lx = lx + hi
             else:
-                lx = np.concatenate([lx[:d] + lo, lx[d:]])
-        return np.exp(lx[:d]), (float(np.exp(lx[d])) if free_sd else sd_)
+                lx = lx + lo
+        return np.exp(lx)
+
+    def reject(zq_):
+        hq, _ = model(zq_)
+        r = np.abs(np.nan_to_num(model.residual(y, hq))) / sd
+        rej = (~pb.missing) & (r > outlier_z)
+        return rej, np.where(pb.missing | rej, 0.0, 1.0)
 
     # 1. a first fit, then reweighting against glitches (Student-t, nu = 4)
-    zq, res = gauss_newton(qc, sd, zq, weights)
+    zq, res = gauss_newton(qc, zq, weights)
     if q_c is None:
-        qc, sd = tune_params(qc, sd, zq, weights)
-        zq, res = gauss_newton(qc, sd, zq, weights)
+        qc = tune_q(qc, zq, weights)
+        zq, res = gauss_newton(qc, zq, weights)
     nu = 4.0
     hq, _ = model(zq)
-    clean = np.nanmax(np.abs(model.residual(y, hq))) < outlier_z * sd if np.isfinite(y).any() else True
+    clean = np.nanmax(np.abs(model.residual(y, hq)) / sd) < outlier_z if np.isfinite(y).any() else True
     for _ in range(0 if clean else 8):
         hq, _ = model(zq)
         r = model.residual(y, hq) / sd
@@ -249,38 +351,36 @@ def smooth_chain(t, y, model, *, meas_sd: float | None = None, order: int = 3,
         if np.max(np.abs(new_w - weights)) < 1e-3:
             break
         weights = new_w
-        zq, res = gauss_newton(qc, sd, zq, weights, its=10)
-    # 2. reject glitches outright, then tune the noise on the clean samples
-    hq, _ = model(zq)
-    r = np.abs(np.nan_to_num(model.residual(y, hq))) / sd
-    rejected = (~pb.missing) & (r > outlier_z)
-    weights = np.where(pb.missing | rejected, 0.0, 1.0)
+        zq, res = gauss_newton(qc, zq, weights, its=10)
+    # 2. reject glitches outright, then tune on the clean samples
+    rejected, weights = reject(zq)
     if not clean or rejected.any():
-        zq, res = gauss_newton(qc, sd, zq, weights)
-    if q_c is None or not fixed_sd:
-        qc, sd = tune_params(qc, sd, zq, weights)
-        zq, res = gauss_newton(qc, sd, zq, weights)
-        hq, _ = model(zq)
-        r = np.abs(np.nan_to_num(model.residual(y, hq))) / sd
-        rejected = (~pb.missing) & (r > outlier_z)
-        weights = np.where(pb.missing | rejected, 0.0, 1.0)
-        zq, res = gauss_newton(qc, sd, zq, weights)
-    # 3. covariances from the RTS smoother of the final linearised model
-    F, Q, _, _ = pb.matrices(qc)
+        zq, res = gauss_newton(qc, zq, weights)
+    if q_c is None and tune:
+        qc = tune_q(qc, zq, weights)
+        zq, res = gauss_newton(qc, zq, weights)
+        rejected, weights = reject(zq)
+        zq, res = gauss_newton(qc, zq, weights)
+    # 3. means and covariances of the final linearised model
     H, ylin, _ = pb.linearise(zq)
-    if covariance == "batch":
-        res = solve(qc, sd, (H, ylin, None), weights)
-        mean_z, cov_z, loglik = res.mean, res.marginals(), res.loglik
-    else:
-        R = np.where(weights > 0, sd**2, np.inf)
+    if covariance == "rts":
+        F, Q, _, _ = pb.matrices(qc)
+        R = np.where(weights > 0, 1.0, np.inf) * sd**2
         yv = np.where(weights > 0, ylin, np.nan)
         rts = rts_smooth(F, Q, H, R, yv, m0, P0)
         mean_z, cov_z, loglik = rts.mean, rts.cov, rts.loglik
+    elif covariance in ("banded", "batch"):
+        res = solve(qc, (H, ylin, None), weights)
+        mean_z, cov_z, loglik = res.mean, res.marginals(), res.loglik
+    else:
+        raise ValueError(f"covariance must be 'banded' or 'rts', not {covariance!r}")
     x = mean_z * pb.D
+    if bounds is not None:
+        x[:, 0] = np.clip(x[:, 0], *bounds)
     Px = cov_z * pb.D[None, :, None] * pb.D[None, None, :]
     p = order
     idx = np.concatenate([np.arange(d) * p + j for j in range(3)])   # (q.., dq.., ddq..)
-    cov = Px[:, idx][:, :, idx]
-    return KinematicEstimate(t, x[:, np.arange(d) * p], x[:, np.arange(d) * p + 1],
-                             x[:, np.arange(d) * p + 2], cov, rejected, pb.missing, qc, sd,
-                             fixed_sd, order, loglik, iters)
+    return {"q": x[:, np.arange(d) * p], "dq": x[:, np.arange(d) * p + 1], "ddq": x[:, np.arange(d) * p + 2],
+            "cov": Px[:, idx][:, :, idx], "rejected": rejected, "missing": pb.missing, "q_c": qc,
+            "loglik": float(loglik), "iterations": iters,
+            "bridged": int(np.sum(pb.missing | rejected))}

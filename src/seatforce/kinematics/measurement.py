@@ -24,6 +24,15 @@ class _ChainMeasurement:
     def dof(self) -> int:
         return 1 if self.seat_on else 2
 
+    def physical_range(self, near):
+        """(lo, hi) of theta1 where the chain closes physically, nearest the
+        posture ``near`` (rad); None with the seat contact off (two degrees of
+        freedom: the thigh is free) or when it closes nowhere."""
+        if not self.seat_on or not np.isfinite(near):
+            return None
+        from ..model.chain import physical_range
+        return physical_range(self.body, self.chair, float(near))
+
     def coupling(self, q):
         """Process-noise mixing of the degrees of freedom at postures q (n, d):
         (n, d, d).  With the seat contact off, theta2 moves as the closed

@@ -241,6 +241,55 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
     return out
 
 
+def physical_intervals(body: Body, chair: Chair, *, grid: int = 1441) -> np.ndarray:
+    """Intervals of theta1 (rad) where the chain closes physically with the seat
+    contact on (:func:`valid_closure`: B on the thigh, C on the torso), (k, 2),
+    found on a grid of shank angles in (0, pi) and refined by bisection."""
+    g = np.linspace(0.05, np.pi - 0.05, grid)
+    ok = _valid_at(g, body, chair)
+    if not ok.any():
+        return np.zeros((0, 2))
+    edges = np.flatnonzero(np.diff(ok.astype(int)))
+    starts = [0] if ok[0] else []
+    ends = []
+    for e in edges:
+        (starts if not ok[e] else ends).append(e + 1 if not ok[e] else e)
+    if ok[-1]:
+        ends.append(grid - 1)
+
+    def refine(a, b):      # a valid, b invalid: the boundary between them
+        for _ in range(30):
+            mid = 0.5 * (a + b)
+            a, b = (mid, b) if _valid_at(np.array([mid]), body, chair)[0] else (a, mid)
+        return a
+    out = []
+    for a, b in zip(starts, ends):
+        lo = g[a] if a == 0 else refine(g[a], g[a - 1])
+        hi = g[b] if b == grid - 1 else refine(g[b], g[b + 1])
+        out.append((lo, hi))
+    return np.array(out)
+
+
+def _valid_at(theta1, body, chair):
+    th = np.asarray(theta1, float)[:, None]
+    st = chain_state(th, np.zeros_like(th), np.zeros_like(th), body, chair)
+    return valid_closure(st, body)
+
+
+def physical_range(body: Body, chair: Chair, near: float) -> tuple[float, float] | None:
+    """The interval of physical postures (theta1, rad) nearest ``near``, shrunk
+    by a hair (1e-4 rad) so that its ends are strictly physical; None when the
+    chain closes nowhere."""
+    iv = physical_intervals(body, chair)
+    if iv.size == 0:
+        return None
+    dist = np.where((iv[:, 0] <= near) & (near <= iv[:, 1]), 0.0,
+                    np.minimum(np.abs(iv[:, 0] - near), np.abs(iv[:, 1] - near)))
+    lo, hi = iv[int(np.argmin(dist))]
+    eps = min(1e-4, 0.25 * (hi - lo))
+    return float(lo + eps), float(hi - eps)
+
+
 HEAD_TOP_FACTOR = 1.6
 """The top of the head is about 1.6 torso (hip-shoulder) lengths from the hip
 (de Leva 1996: MSHO-MIDH 515 mm, C7 88 mm above, head 243 mm): the seat-back
