@@ -291,6 +291,29 @@ def _simulate(args) -> int:
     return 0
 
 
+def _smooth(args) -> int:
+    import os
+    from ..io.smoothed import parse_sd, read_channels, write_smoothed
+    from ..kinematics.channels import smooth_channels
+    out = Path(args.output)
+    if out.exists() and os.path.samefile(out, args.input) or out.resolve() == Path(args.input).resolve():
+        raise TrialError(f"-o {args.output}", "is the input file: choose another output")
+    if out.is_dir():
+        raise TrialError(f"-o {args.output}", "is a directory")
+    t, names, y = read_channels(args.input)
+    sd = parse_sd(args.sd, names)
+    try:
+        res = smooth_channels(t, y, names, noise_sd=sd)
+    except ValueError as exc:
+        raise TrialError(args.input, f"cannot smooth: {exc}") from None
+    write_smoothed(out, res)
+    for k, c in enumerate(names):
+        _say(f"{c}: noise sd {res.noise_sd[k]:.4g} ({res.noise_source[k]}); {int(res.missing[k])} missing and "
+             f"{int(res.rejected[k])} rejected as glitches, {int(res.missing[k] + res.rejected[k])} samples bridged")
+    _say(f"wrote {args.output}: {t.size} rows, {len(names)} channels")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="seatforce", description="Forces of a seated person's body on the chair.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -380,6 +403,13 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("--episodes", type=int, default=None)
             sp.add_argument("--seed", type=int, default=0)
         sp.set_defaults(func=_sts)
+
+    sm = sub.add_parser("smooth", help="smooth the channels of a CSV (value, rates, accelerations, 95 % bands)")
+    sm.add_argument("input", help="CSV with a time column and numeric channels")
+    sm.add_argument("-o", "--output", required=True, help="CSV to write")
+    sm.add_argument("--sd", action="append", metavar="COLUMN=VALUE", default=[],
+                    help="fix a channel's noise sd (its unit); others are estimated")
+    sm.set_defaults(func=_smooth)
 
     s = sub.add_parser("simulate", help="write a synthetic trial with known truth")
     s.add_argument("output", help="trial directory to create")

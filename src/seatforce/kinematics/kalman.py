@@ -13,8 +13,8 @@ linear in channels.
 Estimation (docs/kinematics.md gives the reasons):
 1. Noise level sigma_c of each channel: fixed by the caller (trial.toml,
    ``--sd``), else estimated from the channel's own high-frequency content
-   (:func:`channel_noise_sd`: median absolute third difference, floored by
-   the channel's quantisation step and by 1e-6 of its spread), never by
+   (:func:`channel_noise_sd`: its robust content above the motion's band,
+   floored by its quantisation step and by 1e-6 of its spread), never by
    maximum likelihood (coloured noise drives the likelihood's noise level to
    zero on real recordings).
 2. Gauss-Newton iterations on the whole trajectory (an iterated extended
@@ -33,6 +33,7 @@ Estimation (docs/kinematics.md gives the reasons):
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +44,6 @@ from .rts import rts_smooth
 from .measurement import DirectMeasurement
 from .statespace import block_model, scaling
 
-HF_METHOD = "estimated: high-frequency content (median absolute 3rd difference)"
 QUANT_METHOD = "estimated: floor at the channel's quantisation step / sqrt(12)"
 
 
@@ -83,34 +83,65 @@ class KinematicEstimate:
         return not any(s.startswith("estimated") for s in self.meas_sd_source)
 
 
-def channel_noise_sd(y) -> tuple[np.ndarray, tuple[str, ...]]:
+MOTION_BAND_HZ = 4.0
+"""Above this frequency a channel's content is taken as noise when its noise
+level is estimated.  Seated pushes, rocking and sit-to-stand stay well below
+it; walking markers are usually low-passed at 6 Hz (Winter 2009, ch. 3), and
+on the real leg2d-walking recording the band 4 Hz, by counting the skin-motion
+content at 4-6 Hz as noise too, brings the hip moment to the reference
+analysis (docs/kinematics.md).  Faster motions: give the noise level."""
+
+
+def channel_noise_sd(y, t=None, *, band_hz: float = MOTION_BAND_HZ) -> tuple[np.ndarray, tuple[str, ...]]:
     """Noise level of each channel of y (n, m) from its own high-frequency content.
 
-    A smooth motion's third differences at camera rates are mostly noise, and
-    var(d^3 y) = 20 sigma^2 for white noise: sigma = 1.4826 MAD(d^3 y) / sqrt(20),
-    robust to glitches (MAD) and blind to drift (a polynomial trend has no third
-    difference).  It never reaches zero: it is floored by the channel's
-    quantisation (smallest step between samples / sqrt(12)) and by 1e-6 of its
-    spread.  Returns sigma (m,) (NaN for a channel with < 5 usable differences)
-    and where each came from.
+    The content above ``band_hz`` (what a zero-lag 4th-order Butterworth
+    low-pass at band_hz removes, gaps bridged linearly for the filter only) is
+    taken as noise: sigma = 1.4826 MAD(residual) / sqrt(1 - 2 band/fs), exact
+    for white noise, and for coloured noise (skin motion, filtered IMU angles)
+    far above the sample-to-sample scatter that maximum likelihood collapses
+    to; robust to glitches (MAD), blind to drift.  At low sample rates
+    (fs < 4 band_hz) or without times, the median absolute third difference
+    (var(d^3 y) = 20 sigma^2 for white noise) is used instead.  Never zero:
+    floored by the channel's quantisation (smallest step / sqrt(12)) and by
+    1e-6 of its spread.  Returns sigma (m,) (NaN for a channel with too few
+    samples) and where each came from.
     """
     y = np.atleast_2d(np.asarray(y, float))
+    n = y.shape[0]
+    fs = None
+    if t is not None and n > 1:
+        fs = 1.0 / float(np.median(np.diff(np.asarray(t, float))))
+    spectral = fs is not None and fs >= 4 * band_hz and n >= 30
+    if spectral:
+        from scipy.signal import butter, sosfiltfilt
+        sos = butter(4, band_hz / (0.5 * fs), output="sos")
+        gain = np.sqrt(1.0 - 2.0 * band_hz / fs)
     sd = np.full(y.shape[1], np.nan)
     src = []
     for c, col in enumerate(y.T):
-        d3 = np.diff(col, 3)
-        d3 = d3[np.isfinite(d3)]
-        if d3.size < 5:
+        ok = np.isfinite(col)
+        if ok.sum() < 8:
             src.append("estimated: too few samples")
             continue
-        hf = 1.4826 * np.median(np.abs(d3 - np.median(d3))) / np.sqrt(20.0)
+        if spectral:
+            idx = np.arange(n)
+            filled = np.interp(idx, idx[ok], col[ok])
+            r = (filled - sosfiltfilt(sos, filled))[ok]
+            est = 1.4826 * np.median(np.abs(r - np.median(r))) / gain
+            how = f"estimated: content above {band_hz:g} Hz (robust)"
+        else:
+            d3 = np.diff(col, 3)
+            d3 = d3[np.isfinite(d3)]
+            est = 1.4826 * np.median(np.abs(d3 - np.median(d3))) / np.sqrt(20.0) if d3.size >= 5 else 0.0
+            how = "estimated: median absolute 3rd difference"
         steps = np.abs(np.diff(col))
         steps = steps[np.isfinite(steps) & (steps > 0)]
         quant = steps.min() / np.sqrt(12.0) if steps.size else 0.0
-        v = col[np.isfinite(col)]
+        v = col[ok]
         spread = 1e-6 * max(float(np.subtract(*np.percentile(v, [75, 25]))), float(np.abs(v).max()), 1e-12)
-        sd[c] = max(hf, quant, spread)
-        src.append(HF_METHOD if hf >= max(quant, spread) else QUANT_METHOD)
+        sd[c] = max(est, quant, spread)
+        src.append(how if est >= max(quant, spread) else QUANT_METHOD)
     return sd, tuple(src)
 
 
@@ -190,12 +221,27 @@ def _initial_q(y, model, t) -> np.ndarray:
     return q
 
 
-def _noise_levels(y, meas_sd, fixed_label):
+def _stand_out(y, sd, z, *, half: int = 3):
+    """Samples farther than z sigmas from the median of their 2 half + 1
+    neighbours (a first guess of tracking glitches: a smooth motion stays
+    within a fraction of a sigma of its running median at camera rates)."""
+    n = y.shape[0]
+    if n < 2 * half + 1:
+        return np.zeros(y.shape, bool)
+    pad = np.pad(y, ((half, half), (0, 0)), mode="edge")
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1, axis=0)   # (n, m, w)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)     # all-NaN windows inside long gaps
+        med = np.nanmedian(win, axis=-1)
+    return np.abs(np.nan_to_num(y - med)) > z * sd
+
+
+def _noise_levels(t, y, meas_sd, fixed_label):
     """Per-channel sigma (m,) and sources from the caller's meas_sd (None,
     scalar, or (m,) with NaN = estimate) and the data."""
     m = y.shape[1]
     given = np.full(m, np.nan) if meas_sd is None else np.broadcast_to(np.asarray(meas_sd, float), (m,)).copy()
-    est, est_src = channel_noise_sd(y)
+    est, est_src = channel_noise_sd(y, t)
     sd = np.where(np.isfinite(given), given, est)
     src = tuple(fixed_label if np.isfinite(g) else e for g, e in zip(given, est_src))
     if np.any(np.isfinite(given) & (given <= 0)):
@@ -237,7 +283,7 @@ def smooth_chain(t, y, model, *, meas_sd=None, order: int = 3,
     t = np.asarray(t, float); y = np.asarray(y, float)
     if y.ndim == 1:
         y = y[:, None]
-    sd, src = _noise_levels(y, meas_sd, fixed_label)
+    sd, src = _noise_levels(t, y, meas_sd, fixed_label)
     names = tuple(getattr(model, "names", ())) or tuple(f"y{k}" for k in range(y.shape[1]))
     kw = dict(order=order, outlier_z=outlier_z, max_iter=max_iter, tune=tune, covariance=covariance,
               tune_tol=tune_tol, smoothest=smoothest)
@@ -336,7 +382,9 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
         rej = (~pb.missing) & (r > outlier_z)
         return rej, np.where(pb.missing | rej, 0.0, 1.0)
 
-    # 1. a first fit, then reweighting against glitches (Student-t, nu = 4)
+    # 1. a first fit without the samples that stand out of their running median,
+    # then reweighting against glitches (Student-t, nu = 4)
+    weights = np.where(_stand_out(y, sd, outlier_z), 0.0, weights)
     zq, res = gauss_newton(qc, zq, weights)
     if q_c is None:
         qc = tune_q(qc, zq, weights)

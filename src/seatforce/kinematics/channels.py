@@ -1,0 +1,78 @@
+"""The default smoother as a tool on its own (``seatforce smooth``): any set of
+independent numeric channels sampled at common times, each smoothed by the
+Kalman smoother of :mod:`.kalman` (white-jerk motion model, per-channel noise
+level, glitches rejected, gaps bridged), with values, first and second time
+derivatives and their central 95 % bands."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kalman import smooth_chain
+from .measurement import DirectMeasurement
+
+Z95 = 1.959963984540054
+
+
+@dataclass(frozen=True)
+class SmoothedChannels:
+    """Smoothed channels at the input times.
+
+    t : (n,) s.  names : (m,) channel names.  value, d1, d2 : (n, m) value and
+    its first and second time derivatives (unit of the channel per s, s^2).
+    sd, sd_d1, sd_d2 : (n, m) their posterior standard deviations.
+    noise_sd : (m,) measurement noise of each channel; noise_source : (m,)
+    where it came from.  missing, rejected : (m,) samples absent in the input
+    and rejected as glitches, per channel (both bridged by the smoother).
+    q_c : (m,) process spectral densities.
+    """
+
+    t: np.ndarray
+    names: tuple[str, ...]
+    value: np.ndarray
+    d1: np.ndarray
+    d2: np.ndarray
+    sd: np.ndarray
+    sd_d1: np.ndarray
+    sd_d2: np.ndarray
+    noise_sd: np.ndarray
+    noise_source: tuple[str, ...]
+    missing: np.ndarray
+    rejected: np.ndarray
+    q_c: np.ndarray
+
+    def band(self, which: str = "value"):
+        """Central 95 % band (lo, hi), each (n, m), of "value", "d1" or "d2"."""
+        x = getattr(self, which)
+        s = {"value": self.sd, "d1": self.sd_d1, "d2": self.sd_d2}[which]
+        return x - Z95 * s, x + Z95 * s
+
+
+def smooth_channels(t, y, names, *, noise_sd=None, fixed_label: str = "--sd") -> SmoothedChannels:
+    """Smooth independent channels y (n, m) sampled at times t (n,).
+
+    Parameters
+    ----------
+    t : (n,) strictly increasing times (s).
+    y : (n, m) values, NaN = missing.
+    names : (m,) channel names.
+    noise_sd : None, one sd for all channels, or (m,) with NaN = estimate
+        (units of each channel).
+    fixed_label : how a given noise level is reported.
+    """
+    t = np.asarray(t, float)
+    y = np.atleast_2d(np.asarray(y, float))
+    names = tuple(names)
+    if y.shape != (t.size, len(names)):
+        raise ValueError(f"y must be ({t.size}, {len(names)}), got {y.shape}")
+    for k, nm in enumerate(names):
+        if np.isfinite(y[:, k]).sum() < 6:
+            raise ValueError(f"channel {nm!r} has {int(np.isfinite(y[:, k]).sum())} samples, needs at least 6")
+    est = smooth_chain(t, y, DirectMeasurement(names, angles=False), meas_sd=noise_sd, fixed_label=fixed_label)
+    m = len(names)
+    var = np.diagonal(est.cov, axis1=1, axis2=2)
+    sd = np.sqrt(np.clip(var, 0.0, None))
+    return SmoothedChannels(t, names, est.q, est.dq, est.ddq, sd[:, :m], sd[:, m:2 * m], sd[:, 2 * m:],
+                            np.asarray(est.meas_sd, float), est.meas_sd_source,
+                            est.missing.sum(0), est.rejected.sum(0), np.asarray(est.q_c, float))
