@@ -127,22 +127,33 @@ def output_rows(meas: Measurements) -> np.ndarray:
     return np.flatnonzero(keep)
 
 
+CLOSURE_TOLERANCE = 0.02
+"""How far (fraction of the segment's length) the seat edge B or the seat-back
+edge C may lie beyond the thigh or torso before a trial is refused: the
+smoothers keep their postures physical, so only data that no physical posture
+comes near (e.g. three measured angles of another chair) get that far."""
+
+
 def _check_closure(state: ChainState, trial: Trial, t, seat_on) -> None:
     L2, L3 = trial.config.body.L[1], trial.config.body.L[2]
     where = f"{trial.config.path}: geometry"
     bad = ~np.isfinite(state.theta).all(1)
     if bad.any():
-        i = np.flatnonzero(bad)[0]
-        raise TrialError(where, f"the chain cannot close at t = {t[i]:.4g} s: no posture of the "
-                         f"segments and chair fits the measured angle")
-    checks = (("the seat edge B", "thigh", state.s_B, L2, seat_on),
-              ("the seat-back edge C", "torso", state.s_C, HEAD_TOP_FACTOR * L3, np.ones_like(seat_on)))
-    for edge, seg, s, top, on in checks:
-        out = on & ((s <= 0) | (s > top))
+        i = np.flatnonzero(bad)
+        raise TrialError(where, f"the chain cannot close at {i.size} frames (t = {t[i[0]]:.4g} .. {t[i[-1]]:.4g} s): "
+                         "no posture of the segments and chair fits the measured angle")
+    checks = (("the seat edge B", "thigh", state.s_B, L2, L2, seat_on),
+              ("the seat-back edge C", "torso", state.s_C, HEAD_TOP_FACTOR * L3, L3, np.ones_like(seat_on)))
+    for edge, seg, s, top, length, on in checks:
+        beyond = np.where(on, np.maximum(-s, s - top), -np.inf)
+        out = beyond > CLOSURE_TOLERANCE * length
         if out.any():
-            i = np.flatnonzero(out)[0]
-            raise TrialError(where, f"the chain cannot close at t = {t[i]:.4g} s: {edge} lies "
-                             f"{s[i]:.3f} m along the {seg} from its lower joint, outside 0..{top:.3f} m")
+            i = np.flatnonzero(out)
+            k = i[np.argmax(beyond[i])]
+            raise TrialError(where, f"the chain cannot close at {i.size} frames (t = {t[i[0]]:.4g} .. "
+                             f"{t[i[-1]]:.4g} s): {edge} lies up to {beyond[k] * 1000:.0f} mm beyond the {seg} "
+                             f"(at t = {t[k]:.4g} s it is {s[k]:.3f} m along it from its lower joint, "
+                             f"outside 0..{top:.3f} m)")
 
 
 def seat_contact(trial: Trial, meas: Measurements, rows) -> tuple[bool, str]:
@@ -201,9 +212,10 @@ def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, 
             j = next(k for k in CASE2_PREFERENCE if meas.available[k])
             off = np.abs(state.theta[:, j] - sm[:, j, 0])
             if (off > np.radians(0.05)).any():
-                notes.append(f"{int((off > np.radians(0.05)).sum())} frames: the smoothed {ANGLE_COLUMNS[j]} "
-                             f"lies up to {np.degrees(off.max()):.2f} deg beyond every closed posture; "
-                             "the nearest is used")
+                i = np.flatnonzero(off > np.radians(0.05))
+                notes.append(f"{i.size} frames (t = {t[i[0]]:.4g} .. {t[i[-1]]:.4g} s): the smoothed "
+                             f"{ANGLE_COLUMNS[j]} lies up to {np.degrees(off.max()):.2f} deg beyond every physical "
+                             "posture (B on the thigh, C on the torso); the nearest is used")
         return state, None, notes, {"smoother": smoother, "missing": missing}, None
     # Kalman smoother on every kinematic sample (before time zero too), through the chain
     if meas.source in ("markers", "video"):

@@ -10,22 +10,36 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.body import Body, Chair
-from ..model.chain import ChainState, chain_state, independent_from_angle, second_derivative_1dof
+from ..model.chain import (ChainState, chain_state, independent_from_angle, physical_intervals,
+                           second_derivative_1dof)
 
 CASE2_PREFERENCE = (1, 0, 2)
 """Which measured angle drives the chain when not all are used: theta2 first,
 as in the paper's Fig. 9, then theta1, then theta3."""
 
 
+J_MIN_CASE2 = 0.05
+"""Smallest |d theta_j / d theta1| the paper's case 2 divides by (rad/rad)."""
+
+
 def chain_from_one_angle(j: int, th, dth, ddth, body: Body, chair: Chair) -> ChainState:
     """Closed chain (seat contact on) from theta_j and its two derivatives, each (n,)."""
     th1 = independent_from_angle(th, j, body, chair)
     if j == 0:
+        # the nearest physical posture (B on the thigh, C on the torso)
+        iv = physical_intervals(body, chair)
+        if iv.size:
+            lo, hi = iv[:, 0][:, None], iv[:, 1][:, None]
+            cand = np.clip(th1[None, :], lo, hi)
+            th1 = np.where(np.isfinite(th1), cand[np.argmin(np.abs(cand - th1[None, :]), 0), np.arange(th1.size)], th1)
         d1, dd1 = dth, ddth
     else:
         J, Hs = second_derivative_1dof(th1, body, chair)
-        d1 = dth / J[:, j]
-        dd1 = (ddth - Hs[:, j] * d1**2) / J[:, j]
+        # near an extremum of theta_j(theta1) the measured angle says little about theta1:
+        # its rates are not divided by a vanishing slope (at most J_MIN_CASE2 times the measured one's)
+        Jj = np.where(J[:, j] >= 0, 1.0, -1.0) * np.maximum(np.abs(J[:, j]), J_MIN_CASE2)
+        d1 = dth / Jj
+        dd1 = (ddth - Hs[:, j] * d1**2) / Jj
     return chain_state(th1[:, None], d1[:, None], dd1[:, None], body, chair)
 
 

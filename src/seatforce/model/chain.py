@@ -226,13 +226,18 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
     if not good.any():
         return out
     x, tm = out[good], theta_meas[good]
+    # each root stays inside the physical interval it was found in (B on the thigh, C on the torso)
+    iv = physical_intervals(body, chair)
+    which = np.argmax((iv[:, :1] <= x[None, :] + 1e-9) & (x[None, :] - 1e-9 <= iv[:, 1:]), axis=0)
+    lo, hi = iv[which, 0] + 1e-6, iv[which, 1] - 1e-6
+    x = np.clip(x, lo, hi)
     for _ in range(iters):
         th, J = dependent_angles(x[:, None], body, chair)
         r = th[:, index] - tm
         Jj = J[:, index, 0]
         # Gauss-Newton on r^2: at an extremum (J -> 0) it stops at the nearest posture
         step = r * Jj / (Jj**2 + 1e-12)
-        x = x - np.clip(step, -0.05, 0.05)
+        x = np.clip(x - np.clip(step, -0.05, 0.05), lo, hi)
         if np.all(np.abs(step) < 1e-14):
             break
     th, _ = dependent_angles(x[:, None], body, chair)

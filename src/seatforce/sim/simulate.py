@@ -54,7 +54,7 @@ class SimOptions:
     gap_frames: tuple[int, int] = (4, 12)
     outliers: int = 0
     outlier_deg: tuple[float, float] = (3.0, 8.0)
-    one_angle: bool = False
+    one_angle: bool | str = False          # True or "theta2": only theta2 measured; "theta1": only theta1
     markers: bool = False
     body: Body = DEFAULT_BODY
     chair: Chair = DEFAULT_CHAIR
@@ -177,7 +177,8 @@ def simulate(opts: SimOptions = SimOptions()) -> SimTrial:
     for v in markers.values():
         v[bad] = np.nan
     if opts.one_angle:
-        angles[:, [0, 2]] = np.nan
+        keep = _one_angle_index(opts.one_angle)
+        angles[:, [k for k in range(3) if k != keep]] = np.nan
 
     truth = {"time": t}
     for k in range(3):
@@ -193,6 +194,16 @@ def simulate(opts: SimOptions = SimOptions()) -> SimTrial:
     for nm, v in true_pts.items():
         truth[f"{nm}_x"], truth[f"{nm}_y"] = v[:, 0], v[:, 1]
     return SimTrial(opts, t, angles, markers, tf, force, truth)
+
+
+def _one_angle_index(one_angle) -> int:
+    """Which angle a one-angle trial measures: True = theta2 (the paper's Fig. 9)."""
+    if one_angle is True:
+        return 1
+    names = ("theta1", "theta2", "theta3")
+    if one_angle not in names:
+        raise ValueError(f"one_angle must be True or one of {names}, not {one_angle!r}")
+    return names.index(one_angle)
 
 
 def _toml_value(v) -> str:
@@ -234,7 +245,7 @@ def write_trial(sim: SimTrial, directory) -> None:
         write_table(d / "markers.csv", cols)
     else:
         cols = {"time": sim.t_frames}
-        keep = (1,) if sim.options.one_angle else (0, 1, 2)
+        keep = (_one_angle_index(sim.options.one_angle),) if sim.options.one_angle else (0, 1, 2)
         for k in keep:
             cols[f"theta{k + 1}"] = sim.angles[:, k]
         write_table(d / "angles.csv", cols)
