@@ -15,6 +15,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import SUITE, coverage, materialise, negative_normals, nrmse  # noqa: E402
+from seatforce.sim import SimOptions, simulate, write_trial  # noqa: E402
 from seatforce.pipeline import identify  # noqa: E402
 from seatforce.io.errors import TrialError  # noqa: E402
 
@@ -106,6 +107,58 @@ def bench_smoother(trials):
               f"{fmt(bk):>22s} @{butter[1]:4.0f} Hz{ratio:7.2f}{secs:9.2f}")
     print(f"acceleration RMSE ratio kalman / best of (poly4, hindsight Butterworth): "
           f"median {np.median(ratios):.2f}, worst {np.max(ratios):.2f}")
+    _bench_smoother_speed_and_case2()
+
+
+def _bench_smoother_speed_and_case2():
+    """Speed of the smoother (noise tuning included) and the paper's case 2 from one angle."""
+    from dataclasses import replace
+    from seatforce.io import load_trial
+    from seatforce.kinematics.channels import smooth_channels
+    from seatforce.sim import DEFAULT_BODY
+    shared = Path(__file__).resolve().parents[1].parent / "shared"
+    raw_path = shared / "data" / "leg2d-walking" / "rawdata.txt"
+    if raw_path.is_file():
+        with open(raw_path) as fh:
+            names = fh.readline().lstrip("% ").split()
+        raw = np.genfromtxt(raw_path, skip_header=1)
+        t0 = time.perf_counter()
+        res = smooth_channels(raw[:, 0], raw[:, 1:13], names[1:13])
+        dt = time.perf_counter() - t0
+        mm = res.noise_sd * 1e3
+        print(f"leg2d-walking: 12 marker coordinates x {raw.shape[0]} frames smoothed in {dt:.2f} s; "
+              f"noise sd {mm.min():.2f} .. {mm.max():.2f} mm; {int(res.rejected.sum())} rejected")
+    rng = np.random.default_rng(0)
+    t = np.arange(6000) / 100.0
+    Y = np.stack([np.sin((0.3 + 0.1 * k) * 2 * np.pi * t) for k in range(6)], 1) + rng.normal(0, 0.01, (6000, 6))
+    t0 = time.perf_counter()
+    smooth_channels(t, Y, tuple(f"c{k}" for k in range(6)))
+    print(f"6000 frames x 6 channels smoothed (noise and process density tuned) in {time.perf_counter() - t0:.2f} s")
+    body = replace(DEFAULT_BODY, thigh=replace(DEFAULT_BODY.thigh, length_m=0.42))
+    import tempfile
+    root = Path(tempfile.mkdtemp(prefix="seatforce-case2-"))
+    print("case 2 (thigh 1.4 deg at rest, 0.42 m thigh, 0.5 deg noise): nRMSE / coverage, default and paper")
+    for kind in ("thrust", "rocking"):
+        for one in (True, "theta1"):
+            for seed in (1, 2, 3):
+                sim = simulate(SimOptions(kind=kind, seed=seed, one_angle=one, body=body))
+                d = root / f"{kind}-{one}-{seed}"
+                write_trial(sim, d)
+                tr = load_trial(d)
+                cells = []
+                for method, sm in (("qp", "kalman"), ("exact", "poly4")):
+                    try:
+                        ident = identify(tr, method=method, smoother=sm)
+                    except TrialError as exc:
+                        cells.append(f"refused: {exc.problem[:40]}")
+                        continue
+                    e, _ = nrmse(ident.x, sim.truth, sim.truth["time"], ident.time)
+                    c = coverage(ident.lo, ident.hi, sim.truth, sim.truth["time"], ident.time)[0] \
+                        if ident.lo is not None else float("nan")
+                    beyond = sum("beyond every physical posture" in w for w in ident.report["warnings"])
+                    cells.append(f"{e:.3f} / {c:.2f}" + (" (reports angle beyond)" if beyond else ""))
+                label = "theta2" if one is True else one
+                print(f"  {kind:8s} {label:7s} seed {seed}: default {cells[0]:>14s}   poly4 {cells[1]}")
 
 
 def bench_raw():
