@@ -22,6 +22,7 @@ Checked against dense numpy in tests/test_linalg.py.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import cho_solve_banded, cholesky_banded
@@ -38,22 +39,34 @@ def matvec(D, O, x):
     return y if x.ndim == 3 else y[..., 0]
 
 
+@lru_cache(maxsize=32)
+def _band_index(n: int, b: int):
+    """Flat positions in the banded array of D's upper triangles and of O, and
+    the (i, j) picks from the blocks (cached per shape)."""
+    u = 2 * b - 1
+    N = n * b
+    i, j = np.triu_indices(b)
+    cols = (np.arange(n)[:, None] * b + j[None, :]).ravel()
+    rows = np.broadcast_to(u + i - j, (n, i.size)).ravel()
+    flat_d = rows * N + cols
+    i2, j2 = (a.ravel() for a in np.meshgrid(np.arange(b), np.arange(b), indexing="ij"))
+    cols = (np.arange(1, n)[:, None] * b + j2[None, :]).ravel()
+    rows = np.broadcast_to(u + i2 - j2 - b, (max(n - 1, 0), i2.size)).ravel()
+    flat_o = rows * N + cols
+    return flat_d, (i, j), flat_o, (i2, j2)
+
+
 def banded(D, O) -> np.ndarray:
     """Upper banded storage (u + 1, n b) of the block-tridiagonal A, u = 2b - 1."""
     D, O = np.asarray(D, float), np.asarray(O, float)
     n, b, _ = D.shape
     u = 2 * b - 1
-    ab = np.zeros((u + 1, n * b))
-    i, j = np.triu_indices(b)
-    cols = (np.arange(n)[:, None] * b + j[None, :]).ravel()
-    rows = np.broadcast_to(u + i - j, (n, i.size)).ravel()
-    ab[rows, cols] = D[:, i, j].ravel()
+    ab = np.zeros((u + 1) * n * b)
+    flat_d, (i, j), flat_o, (i2, j2) = _band_index(n, b)
+    ab[flat_d] = D[:, i, j].ravel()
     if n > 1:
-        i2, j2 = (a.ravel() for a in np.meshgrid(np.arange(b), np.arange(b), indexing="ij"))
-        cols = (np.arange(1, n)[:, None] * b + j2[None, :]).ravel()
-        rows = np.broadcast_to(u + i2 - j2 - b, (n - 1, i2.size)).ravel()
-        ab[rows, cols] = O[:, i2, j2].ravel()
-    return ab
+        ab[flat_o] = O[:, i2, j2].ravel()
+    return ab.reshape(u + 1, n * b)
 
 
 def _banded_matvec(ab, x):

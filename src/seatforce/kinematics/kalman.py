@@ -241,7 +241,10 @@ def _noise_levels(t, y, meas_sd, fixed_label):
     scalar, or (m,) with NaN = estimate) and the data."""
     m = y.shape[1]
     given = np.full(m, np.nan) if meas_sd is None else np.broadcast_to(np.asarray(meas_sd, float), (m,)).copy()
-    est, est_src = channel_noise_sd(y, t)
+    if np.all(np.isfinite(given)):
+        est, est_src = given, ("",) * m
+    else:
+        est, est_src = channel_noise_sd(y, t)
     sd = np.where(np.isfinite(given), given, est)
     src = tuple(fixed_label if np.isfinite(g) else e for g, e in zip(given, est_src))
     if np.any(np.isfinite(given) & (given <= 0)):

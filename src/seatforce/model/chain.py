@@ -16,6 +16,7 @@ Appendix 1 written without its division by X_2 (singular at vertical links).
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -247,6 +248,20 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
 
 
 def physical_intervals(body: Body, chair: Chair, *, grid: int = 1441) -> np.ndarray:
+    """Intervals of theta1 where the chain closes physically (cached per body and chair):
+    see :func:`_physical_intervals`."""
+    try:
+        return _physical_intervals_cached(body, chair, grid).copy()
+    except TypeError:          # an unhashable body or chair
+        return _physical_intervals(body, chair, grid)
+
+
+@lru_cache(maxsize=64)
+def _physical_intervals_cached(body, chair, grid):
+    return _physical_intervals(body, chair, grid)
+
+
+def _physical_intervals(body: Body, chair: Chair, grid: int) -> np.ndarray:
     """Intervals of theta1 (rad) where the chain closes physically with the seat
     contact on (:func:`valid_closure`: B on the thigh, C on the torso), (k, 2),
     found on a grid of shank angles in (0, pi) and refined by bisection."""

@@ -60,6 +60,7 @@ class SimOptions:
     chair: Chair = DEFAULT_CHAIR
     mu_offset: tuple[float, float] = (0.0, 0.0)
     amplitude_deg: float = 18.0
+    rest_theta1_deg: float = 80.0          # shank angle at rest (80 deg: the thigh 1.4 deg from horizontal)
     seat_mode: str | None = None          # written to trial.toml; default from kind
     name: str | None = None
 
@@ -78,7 +79,7 @@ class SimTrial:
 
 def _profile(opts: SimOptions, rng):
     """theta1 profile, its extension amplitude (rad, negative), duration, thigh lift."""
-    th1_0 = math.radians(80.0)
+    th1_0 = math.radians(opts.rest_theta1_deg)
     A = -math.radians(opts.amplitude_deg)
     k = opts.kind
     if k == "push":
