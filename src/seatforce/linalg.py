@@ -17,6 +17,10 @@ A matrix A of n x n blocks of size b is given by its diagonal blocks
   X -> A_k + W_k X W_k^T: log2(n) batched numpy steps, no per-block loop.
 - :func:`matvec`: A x for x (n, b) or (n, b, r).
 
+The LAPACK calls run with one BLAS thread (threadpoolctl): the blocks are
+small, and OpenBLAS's threads on a loaded machine made one banded factor of
+210 x 12 x 12 blocks take 27 ms (median; up to 3.5 s) instead of 0.2 ms.
+
 Checked against dense numpy in tests/test_linalg.py.
 """
 from __future__ import annotations
@@ -26,6 +30,18 @@ from functools import lru_cache
 
 import numpy as np
 from scipy.linalg import cho_solve_banded, cholesky_banded
+
+
+_CONTROLLER = None
+
+
+def _one_thread():
+    """A context in which BLAS runs single-threaded."""
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        from threadpoolctl import ThreadpoolController
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
 
 
 def matvec(D, O, x):
@@ -103,9 +119,10 @@ class Factor:
         r = np.asarray(r, float)
         shape = r.shape
         rhs = r.reshape(self.n * self.b, -1) if r.ndim == 3 else r.reshape(-1)
-        x = cho_solve_banded((self.c, False), rhs)
-        for _ in range(refine):
-            x = x + cho_solve_banded((self.c, False), rhs - _banded_matvec(self.ab, x))
+        with _one_thread():
+            x = cho_solve_banded((self.c, False), rhs)
+            for _ in range(refine):
+                x = x + cho_solve_banded((self.c, False), rhs - _banded_matvec(self.ab, x))
         return x.reshape(shape)
 
     def blocks(self):
@@ -166,7 +183,8 @@ def cholesky(D, O) -> Factor:
     Raises numpy.linalg.LinAlgError when the matrix is not positive definite."""
     D = np.asarray(D, float)
     ab = banded(D, O)
-    c = cholesky_banded(ab, lower=False)
+    with _one_thread():
+        c = cholesky_banded(ab, lower=False)
     return Factor(c, ab, D.shape[0], D.shape[1])
 
 

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
+from ..linalg import cholesky
 from .batch import batch_smooth
 from .rts import rts_smooth
 from .measurement import DirectMeasurement
@@ -311,7 +312,67 @@ def smooth_chain(t, y, model, *, meas_sd=None, order: int = 3,
                              sd, src, names, order, r["loglik"], r["iterations"], r["bridged"])
 
 
-def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, covariance, tune_tol, smoothest):
+def _laplace_marginals(res, model, y, zq, w, *, eps: float = 1e-5):
+    """Posterior covariances from the full Hessian of the log posterior at the
+    estimate (Laplace), not Gauss-Newton's: for one degree of freedom the
+    curvature term -sum_c w r_c h_c'' is added to each sample's information
+    on q, which stays >= 0.  Where a measured angle is insensitive (an extremum
+    of theta_j(theta1)) and the data lie beyond it, this widens the band that
+    the linearisation would claim too narrow."""
+    if zq.shape[1] != 1 or isinstance(model, DirectMeasurement):
+        return res.marginals()
+    hq, J = model(zq)
+    h2 = (model(zq + eps)[1] - model(zq - eps)[1])[:, :, 0] / (2 * eps)
+    r = np.nan_to_num(model.residual(y, hq))
+    info_gn = np.sum(w * J[:, :, 0] ** 2, 1)
+    info = np.maximum(info_gn - np.sum(w * r * h2, 1), 0.0)
+    D = res.D.copy()
+    D[:, 0, 0] += info - info_gn
+    try:
+        return cholesky(D, res.O).inverse_blocks()
+    except np.linalg.LinAlgError:
+        return res.marginals()
+
+
+def _mirror_variance(model, q, var_q, bounds, *, z: float = 1.959963984540054, grid: int = 2001):
+    """Extra variance of q (n,) where one measured angle cannot tell q from its
+    mirror image across an extremum of h (theta2 of a near-horizontal thigh):
+    when the extremum's value lies inside the measurement-space band
+    |h(q) - h(q_e)| < z |h'(q)| sd, the band of q is widened to reach the
+    mirrored posture q' (h(q') = h(q) on the other side, or the end of the
+    physical postures): var += ((q - q') / z)^2."""
+    lo, hi = bounds
+    g = np.linspace(lo, hi, grid)
+    hg = model(g[:, None])[0][:, 0]
+    dh = np.diff(hg)
+    ext = np.flatnonzero(dh[:-1] * dh[1:] <= 0) + 1
+    extra = np.zeros_like(q)
+    if ext.size == 0:
+        return extra
+    hq, J = model(q[:, None])
+    hq, Jq = hq[:, 0], J[:, 0, 0]
+    near = ext[np.argmin(np.abs(g[ext][None, :] - q[:, None]), axis=1)]
+    amb = np.abs(hq - hg[near]) < z * np.abs(Jq) * np.sqrt(np.maximum(var_q, 0.0))
+    edges = np.concatenate([[0], ext, [grid - 1]])
+    for e in np.unique(near[amb]):
+        k = int(np.flatnonzero(edges == e)[0])
+        rows = np.flatnonzero(amb & (near == e))
+        for side_lo, side_hi, sel in ((edges[k - 1], e, q[rows] > g[e]), (e, edges[k + 1], q[rows] <= g[e])):
+            # samples on one side of the extremum mirror into the segment on the other
+            r = rows[sel]
+            if r.size == 0:
+                continue
+            seg = np.arange(side_lo, side_hi + 1)
+            order = np.argsort(hg[seg])
+            hs, gs = hg[seg][order], g[seg][order]
+            far = g[side_lo] if side_hi == e else g[side_hi]     # the physical end on that side
+            mirror = np.where((hq[r] >= hs[0]) & (hq[r] <= hs[-1]), np.interp(hq[r], hs, gs), far)
+            extra[r] = ((q[r] - mirror) / z) ** 2
+    return extra
+
+
+def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, covariance, tune_tol, smoothest,
+            laplace=True):
     """The smoother for one coupled problem with noise levels sd (m,) fixed."""
     tau = float(np.median(np.diff(t)))
     pb = _Problem(t, y, model, order, tau)
@@ -422,13 +483,16 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
         mean_z, cov_z, loglik = rts.mean, rts.cov, rts.loglik
     elif covariance in ("banded", "batch"):
         res = solve(qc, (H, ylin, None), weights)
-        mean_z, cov_z, loglik = res.mean, res.marginals(), res.loglik
+        mean_z, loglik = res.mean, res.loglik
+        cov_z = _laplace_marginals(res, model, y, zq, weights / sd**2) if laplace else res.marginals()
     else:
         raise ValueError(f"covariance must be 'banded' or 'rts', not {covariance!r}")
     x = mean_z * pb.D
+    Px = cov_z * pb.D[None, :, None] * pb.D[None, None, :]
     if bounds is not None:
         x[:, 0] = np.clip(x[:, 0], *bounds)
-    Px = cov_z * pb.D[None, :, None] * pb.D[None, None, :]
+        if y.shape[1] == 1 and d == 1:
+            Px[:, 0, 0] += _mirror_variance(model, x[:, 0], Px[:, 0, 0], bounds)
     p = order
     idx = np.concatenate([np.arange(d) * p + j for j in range(3)])   # (q.., dq.., ddq..)
     return {"q": x[:, np.arange(d) * p], "dq": x[:, np.arange(d) * p + 1], "ddq": x[:, np.arange(d) * p + 2],
