@@ -173,3 +173,45 @@ def test_bands_of_the_smoother_cover_the_truth():
         z = (np.stack([est.q, est.dq, est.ddq])[j][:, 0] - sim.truth[name]) / np.sqrt(est.cov[:, j, j])
         cover = np.mean(np.abs(z) < 1.96)
         assert 0.9 < cover <= hi, (name, cover)
+
+
+def test_banded_covariances_equal_the_rts_smoother_on_the_chain():
+    sim, _ = _sim_angles(seed=8)
+    m = AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2))
+    a = smooth_chain(sim.t_frames, sim.angles, m, meas_sd=math.radians(0.5), covariance="banded")
+    b = smooth_chain(sim.t_frames, sim.angles, m, meas_sd=math.radians(0.5), covariance="rts")
+    np.testing.assert_allclose(a.q, b.q, atol=1e-6)
+    np.testing.assert_allclose(a.ddq, b.ddq, rtol=1e-4, atol=1e-3)
+    for k in range(3):
+        np.testing.assert_allclose(a.cov[:, k, k], b.cov[:, k, k], rtol=1e-4)
+
+
+def test_given_noise_wins_per_channel_and_nan_is_estimated():
+    sim, _ = _sim_angles(seed=9, angle_sd_deg=0.8)
+    m = AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2))
+    sd = np.array([math.radians(0.3), np.nan, np.nan])
+    est = smooth_chain(sim.t_frames, sim.angles, m, meas_sd=sd, fixed_label="trial.toml")
+    assert est.meas_sd[0] == math.radians(0.3)
+    assert est.meas_sd_source[0] == "trial.toml"
+    assert all(s.startswith("estimated") for s in est.meas_sd_source[1:])
+    np.testing.assert_allclose(np.degrees(est.meas_sd[1:]), 0.8, rtol=0.15)
+    assert est.channels == ("theta1", "theta2", "theta3") and not est.meas_sd_fixed
+    one = smooth_chain(sim.t_frames, sim.angles, m, meas_sd=math.radians(0.5))
+    assert one.meas_sd_fixed and one.meas_sd.shape == (3,)
+
+
+def test_one_insensitive_angle_keeps_the_physical_branch_with_an_honest_band():
+    from dataclasses import replace
+    from seatforce.model.chain import physical_range
+    body = replace(BODY, thigh=replace(BODY.thigh, length_m=0.42))
+    sim = simulate(SimOptions(kind="thrust", seed=1, one_angle=True, body=body, rest_theta1_deg=88.0))
+    m = AngleMeasurement(body, CHAIR, columns=(1,))
+    est = smooth_chain(sim.t_frames, sim.angles[:, [1]], m, meas_sd=math.radians(0.5))
+    lo, hi = physical_range(body, CHAIR, 1.4)
+    assert np.all((est.q[:, 0] >= lo) & (est.q[:, 0] <= hi))
+    err = est.q[:, 0] - sim.truth["theta1"]
+    sd = np.sqrt(est.cov[:, 0, 0])
+    assert np.mean(np.abs(err) <= 1.96 * sd) >= 0.85
+    # near the extremum (thigh horizontal at rest) the band is wide; mid-extension it is narrow
+    rest, moving = sim.truth["theta1"] > np.radians(87.0), sim.truth["theta1"] < np.radians(75.0)
+    assert np.median(sd[rest]) > 4 * np.median(sd[moving])

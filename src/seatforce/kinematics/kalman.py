@@ -30,6 +30,9 @@ Estimation (docs/kinematics.md gives the reasons):
 5. Means and covariances of (q, dq, ddq) at every sample from the same banded
    factor (selected inversion, :mod:`seatforce.linalg`); ``covariance="rts"``
    runs the Kalman filter and RTS smoother (:mod:`.rts`) instead, the same numbers.
+   With one measured angle, where it cannot tell the posture from its mirror
+   image across an extremum of theta_j(theta1), the band of theta1 is widened
+   to reach the mirrored physical posture (:func:`_mirror_variance`).
 """
 from __future__ import annotations
 
@@ -39,7 +42,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
 
-from ..linalg import cholesky
 from .batch import batch_smooth
 from .rts import rts_smooth
 from .measurement import DirectMeasurement
@@ -312,28 +314,6 @@ def smooth_chain(t, y, model, *, meas_sd=None, order: int = 3,
                              sd, src, names, order, r["loglik"], r["iterations"], r["bridged"])
 
 
-def _laplace_marginals(res, model, y, zq, w, *, eps: float = 1e-5):
-    """Posterior covariances from the full Hessian of the log posterior at the
-    estimate (Laplace), not Gauss-Newton's: for one degree of freedom the
-    curvature term -sum_c w r_c h_c'' is added to each sample's information
-    on q, which stays >= 0.  Where a measured angle is insensitive (an extremum
-    of theta_j(theta1)) and the data lie beyond it, this widens the band that
-    the linearisation would claim too narrow."""
-    if zq.shape[1] != 1 or isinstance(model, DirectMeasurement):
-        return res.marginals()
-    hq, J = model(zq)
-    h2 = (model(zq + eps)[1] - model(zq - eps)[1])[:, :, 0] / (2 * eps)
-    r = np.nan_to_num(model.residual(y, hq))
-    info_gn = np.sum(w * J[:, :, 0] ** 2, 1)
-    info = np.maximum(info_gn - np.sum(w * r * h2, 1), 0.0)
-    D = res.D.copy()
-    D[:, 0, 0] += info - info_gn
-    try:
-        return cholesky(D, res.O).inverse_blocks()
-    except np.linalg.LinAlgError:
-        return res.marginals()
-
-
 def _mirror_variance(model, q, var_q, bounds, *, z: float = 1.959963984540054, grid: int = 2001):
     """Extra variance of q (n,) where one measured angle cannot tell q from its
     mirror image across an extremum of h (theta2 of a near-horizontal thigh):
@@ -371,8 +351,7 @@ def _mirror_variance(model, q, var_q, bounds, *, z: float = 1.959963984540054, g
     return extra
 
 
-def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, covariance, tune_tol, smoothest,
-            laplace=True):
+def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, covariance, tune_tol, smoothest):
     """The smoother for one coupled problem with noise levels sd (m,) fixed."""
     tau = float(np.median(np.diff(t)))
     pb = _Problem(t, y, model, order, tau)
@@ -483,8 +462,7 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
         mean_z, cov_z, loglik = rts.mean, rts.cov, rts.loglik
     elif covariance in ("banded", "batch"):
         res = solve(qc, (H, ylin, None), weights)
-        mean_z, loglik = res.mean, res.loglik
-        cov_z = _laplace_marginals(res, model, y, zq, weights / sd**2) if laplace else res.marginals()
+        mean_z, cov_z, loglik = res.mean, res.marginals(), res.loglik
     else:
         raise ValueError(f"covariance must be 'banded' or 'rts', not {covariance!r}")
     x = mean_z * pb.D
