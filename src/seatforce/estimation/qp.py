@@ -32,6 +32,7 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
+from ..linalg import matvec
 from ..model.dynamics import IDX
 from .results import BOUND_NAMES, SEAT_BOUNDS, SolverReport, SolverStatus
 
@@ -114,10 +115,7 @@ class QPSolution:
 
 def hess_mult(D, B, x):
     """H x for the block-tridiagonal H of :func:`hessian_blocks`; x (n, 12)."""
-    y = np.einsum("nij,nj->ni", D, x)
-    y[:-1] += np.einsum("nij,nj->ni", B, x[1:])
-    y[1:] += np.einsum("nji,nj->ni", B, x[:-1])
-    return y
+    return matvec(D, B, x)
 
 
 class ForceQP:
