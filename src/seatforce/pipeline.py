@@ -423,6 +423,6 @@ def _kinematics_report(kin: dict, meas: Measurements, est) -> KinematicsReport:
         channels = tuple(ChannelNoise(c, float(v) * scale, unit, str(s)) for c, v, s in zip(names, sd, src))
     return KinematicsReport(
         smoother=kin.get("smoother", ""), source=meas.source, channels=channels,
-        missing=int(kin.get("missing", 0)), bridged=int(kin.get("bridged", kin.get("missing", 0) if est is not None else 0)),
+        missing=int(kin.get("missing", 0)), bridged=int(kin.get("bridged_samples", 0)),
         rejected=int(kin.get("rejected_glitches", 0)), video_frames_missing=meas.video_frames_missing,
         process_density=tuple(float(v) for v in kin.get("q_c", ())), order=kin.get("order"))
