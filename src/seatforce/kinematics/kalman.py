@@ -100,7 +100,7 @@ def channel_noise_sd(y, t=None, *, band_hz: float = MOTION_BAND_HZ) -> tuple[np.
 
     The content above ``band_hz`` (what a zero-lag 4th-order Butterworth
     low-pass at band_hz removes, gaps bridged linearly for the filter only) is
-    taken as noise: sigma = 1.4826 MAD(residual) / sqrt(1 - 2 band/fs), exact
+    taken as noise: sigma = 1.4826 MAD(residual) / sqrt(mean (1 - |H|^2)^2), exact
     for white noise, and for coloured noise (skin motion, filtered IMU angles)
     far above the sample-to-sample scatter that maximum likelihood collapses
     to; robust to glitches (MAD), blind to drift.  At low sample rates
@@ -117,9 +117,12 @@ def channel_noise_sd(y, t=None, *, band_hz: float = MOTION_BAND_HZ) -> tuple[np.
         fs = 1.0 / float(np.median(np.diff(np.asarray(t, float))))
     spectral = fs is not None and fs >= 4 * band_hz and n >= 30
     if spectral:
-        from scipy.signal import butter, sosfiltfilt
+        from scipy.signal import butter, sosfiltfilt, sosfreqz
         sos = butter(4, band_hz / (0.5 * fs), output="sos")
-        gain = np.sqrt(1.0 - 2.0 * band_hz / fs)
+        # white noise keeps the fraction mean((1 - |H|^2)^2) of its variance in the residual
+        # of the zero-lag (forward-backward, response |H|^2) filter
+        _, resp = sosfreqz(sos, worN=4096)
+        gain = np.sqrt(np.mean((1.0 - np.abs(resp) ** 2) ** 2))
     sd = np.full(y.shape[1], np.nan)
     src = []
     for c, col in enumerate(y.T):
