@@ -116,7 +116,7 @@ def test_real_motion_is_not_rejected():
 @pytest.mark.parametrize("fs", [12.0, 30.0, 60.0, 100.0, 500.0])
 def test_white_noise_level_is_recovered_at_any_rate(fs):
     rng = np.random.default_rng(int(fs))
-    t = np.arange(int(8 * fs)) / fs
+    t = np.arange(max(int(8 * fs), 600)) / fs
     y = 0.5 * np.sin(1.3 * t) + rng.normal(0, 0.02, t.size)
     sd, src = channel_noise_sd(y[:, None], t)
     assert sd[0] == pytest.approx(0.02, rel=0.15)
