@@ -122,18 +122,20 @@ def _bench_smoother_speed_and_case2():
         with open(raw_path) as fh:
             names = fh.readline().lstrip("% ").split()
         raw = np.genfromtxt(raw_path, skip_header=1)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = smooth_channels(raw[:, 0], raw[:, 1:13], names[1:13])
-        dt = time.perf_counter() - t0
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
         mm = res.noise_sd * 1e3
-        print(f"leg2d-walking: 12 marker coordinates x {raw.shape[0]} frames smoothed in {dt:.2f} s; "
+        print(f"leg2d-walking: 12 marker coordinates x {raw.shape[0]} frames smoothed in {dt:.2f} s "
+              f"(CPU {dc:.2f} s); "
               f"noise sd {mm.min():.2f} .. {mm.max():.2f} mm; {int(res.rejected.sum())} rejected")
     rng = np.random.default_rng(0)
     t = np.arange(6000) / 100.0
     Y = np.stack([np.sin((0.3 + 0.1 * k) * 2 * np.pi * t) for k in range(6)], 1) + rng.normal(0, 0.01, (6000, 6))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     smooth_channels(t, Y, tuple(f"c{k}" for k in range(6)))
-    print(f"6000 frames x 6 channels smoothed (noise and process density tuned) in {time.perf_counter() - t0:.2f} s")
+    print(f"6000 frames x 6 channels smoothed (noise and process density tuned) in {time.perf_counter() - t0:.2f} s "
+          f"(CPU {time.process_time() - c0:.2f} s)")
     body = replace(DEFAULT_BODY, thigh=replace(DEFAULT_BODY.thigh, length_m=0.42))
     import tempfile
     root = Path(tempfile.mkdtemp(prefix="seatforce-case2-"))

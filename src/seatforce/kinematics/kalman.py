@@ -394,14 +394,23 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
                 break
         return zq_, res
 
+    ml_prev = None      # the previous maximum-likelihood log density (one dof): the next search starts there
+
     def tune_q(qc_, zq_, w_):
+        nonlocal ml_prev
         if not tune:
             return qc_
         lin = pb.linearise(zq_)
         nll = lambda lx: -solve(np.exp(lx), lin, w_).loglik  # noqa: E731
         if d == 1:
-            r = minimize_scalar(lambda v: nll(np.array([v])), bounds=(np.log(1e-6), np.log(1e12)),
+            full = (np.log(1e-6), np.log(1e12))
+            lo_b, hi_b = full if ml_prev is None else (max(full[0], ml_prev - 3.0), min(full[1], ml_prev + 3.0))
+            r = minimize_scalar(lambda v: nll(np.array([v])), bounds=(lo_b, hi_b),
                                 method="bounded", options={"xatol": tune_tol})
+            if ml_prev is not None and min(r.x - lo_b, hi_b - r.x) < 10 * tune_tol:   # at an edge: search it all
+                r = minimize_scalar(lambda v: nll(np.array([v])), bounds=full,
+                                    method="bounded", options={"xatol": tune_tol})
+            ml_prev = float(r.x)
             lx, best = np.array([r.x]), r.fun
         else:
             r = minimize(nll, np.log(qc_), method="Nelder-Mead",
