@@ -157,7 +157,7 @@ def _bench_smoother_speed_and_case2():
                     e, _ = nrmse(ident.x, sim.truth, sim.truth["time"], ident.time)
                     c = coverage(ident.lo, ident.hi, sim.truth, sim.truth["time"], ident.time)[0] \
                         if ident.lo is not None else float("nan")
-                    beyond = sum("beyond every physical posture" in w for w in ident.report["warnings"])
+                    beyond = sum("beyond every physical posture" in w for w in ident.report.warnings)
                     cells.append(f"{e:.3f} / {c:.2f}" + (" (reports angle beyond)" if beyond else ""))
                 label = "theta2" if one is True else one
                 print(f"  {kind:8s} {label:7s} seed {seed}: default {cells[0]:>14s}   poly4 {cells[1]}")

@@ -39,7 +39,7 @@ def test_one_angle_trials_identify(tmp_path, kind, one):
     paper = identify(trial, method="exact", smoother="poly4")
     assert np.all(paper.state.s_B < BODY.L[1])
     if one is True:
-        assert any("beyond every physical posture" in w for w in paper.report["warnings"])
+        assert any("beyond every physical posture" in w for w in paper.report.warnings)
 
 
 def test_physical_intervals_bound_the_valid_closures():

@@ -215,10 +215,10 @@ class _Problem:
         return m0, np.diag(sd**2)
 
 
-def _initial_q(y, model, t) -> np.ndarray:
+def _initial_q(y, model, t, sd=None) -> np.ndarray:
     """A first guess of q from the measurements sample by sample (the model's
-    ``initial``), gaps interpolated."""
-    q = np.array(model.initial(y), float)
+    ``initial``, given the noise levels sd (m,)), gaps interpolated."""
+    q = np.array(model.initial(y, sd=sd), float)
     for k in range(model.dof):
         ok = np.isfinite(q[:, k])
         if ok.sum() == 0:
@@ -362,7 +362,7 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
     sd = np.asarray(sd, float)
     qc = np.broadcast_to(np.asarray(1e3 if q_c is None else q_c, float), (d,)).copy()
     weights = np.where(pb.missing, 0.0, 1.0)
-    zq = _initial_q(y, model, t) if init is None else np.array(init, float)
+    zq = _initial_q(y, model, t, sd) if init is None else np.array(init, float)
     bounds = model.physical_range(np.nanmedian(zq[:, 0])) if hasattr(model, "physical_range") else None
     if bounds is not None:
         zq[:, 0] = np.clip(zq[:, 0], *bounds)
@@ -376,22 +376,54 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
         H, ylin, _ = lin
         return batch_smooth(F, Q, H, w_ / sd**2, ylin, m0, P0, Qi=Qi, logdet_Q=ld)
 
+    P0i = np.linalg.inv(P0)
+    x_last = None       # the last Gauss-Newton iterate, the whole (scaled) state (n, s)
+
+    def objective(xz, qc_, w_):
+        """The nonlinear MAP objective of the scaled state xz: prior, process and
+        the measurements through the chain (the weights w_)."""
+        F, _, Qi, _ = pb.matrices(qc_)
+        r0 = xz[0] - m0
+        wk = xz[1:] - np.einsum("nij,nj->ni", F, xz[:-1])
+        hq, _ = model(xz[:, pb.pos])
+        v = np.nan_to_num(model.residual(y, hq)) / sd
+        return float(r0 @ P0i @ r0 + np.einsum("ni,nij,nj->", wk, Qi, wk) + np.sum(w_ * v**2))
+
+    def project(xz):
+        if bounds is not None:
+            # projected Gauss-Newton: the posture stays where the chain closes physically
+            xz[:, pb.pos[0]] = np.clip(xz[:, pb.pos[0]], *bounds)
+        return xz
+
     def gauss_newton(qc_, zq_, w_, its=max_iter):
-        nonlocal iters
+        """Gauss-Newton from the postures zq_ (and the last iterate's whole
+        state): each step the linearised MAP solution, shortened (halving) until
+        the nonlinear objective does not rise, so that near an extremum of the
+        measured angle, where the linearisation says little, the state does not
+        jump to a worse, mirrored posture."""
+        nonlocal iters, x_last
         res = None
+        cur = None if x_last is None else x_last.copy()
         for _ in range(its):
             iters += 1
             res = solve(qc_, pb.linearise(zq_), w_)
-            new = res.mean[:, pb.pos]
-            if bounds is not None:
-                # projected Gauss-Newton: the posture stays where the chain closes physically
-                new[:, 0] = np.clip(new[:, 0], *bounds)
-            step = np.max(np.abs(new - zq_))
-            zq_ = new
+            new = project(res.mean.copy())
+            if cur is not None:
+                f0 = objective(cur, qc_, w_)
+                alpha = 1.0
+                while True:
+                    cand = project(cur + alpha * (new - cur))
+                    if objective(cand, qc_, w_) <= f0 * (1 + 1e-12) + 1e-12 or alpha < 1 / 64:
+                        break
+                    alpha *= 0.5
+                new = cand
+            step = np.max(np.abs(new[:, pb.pos] - zq_))
+            zq_, cur = new[:, pb.pos], new
             # converged far below the noise: the normal equations of the stiff
             # white-snap model carry ~1e-5 rad of rounding
             if step < step_tol:
                 break
+        x_last = cur
         return zq_, res
 
     ml_prev = None      # the previous maximum-likelihood log density (one dof): the next search starts there
@@ -477,6 +509,9 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
         mean_z, cov_z, loglik = res.mean, res.marginals(), res.loglik
     else:
         raise ValueError(f"covariance must be 'banded' or 'rts', not {covariance!r}")
+    if x_last is not None:
+        # the last Gauss-Newton iterate (the final linear solve's mean when converged)
+        mean_z = x_last
     x = mean_z * pb.D
     Px = cov_z * pb.D[None, :, None] * pb.D[None, None, :]
     if bounds is not None:

@@ -69,16 +69,18 @@ class AngleMeasurement(_ChainMeasurement):
     def residual(self, y, hq):
         return np.angle(np.exp(1j * (y - hq)))
 
-    def initial(self, y):
+    def initial(self, y, sd=None):
         """q sample by sample: theta1 (and theta2) where measured, else theta1
-        from the one measured angle through the chain."""
+        from the one measured angle through the chain (its branch chosen over
+        the whole series, misfits scaled by the noise sd (m,), rad)."""
         from ..model.chain import independent_from_angle
         cols = list(self.columns)
         q = np.full((y.shape[0], self.dof), np.nan)
         if 0 in cols:
             q[:, 0] = y[:, cols.index(0)]
         else:
-            q[:, 0] = independent_from_angle(y[:, 0], cols[0], self.body, self.chair)
+            kw = {} if sd is None else {"sd": float(np.asarray(sd, float).ravel()[0])}
+            q[:, 0] = independent_from_angle(y[:, 0], cols[0], self.body, self.chair, **kw)
         if self.dof == 2:
             q[:, 1] = y[:, cols.index(1)]
         return q
@@ -109,7 +111,7 @@ class MarkerMeasurement(_ChainMeasurement):
     def residual(self, y, hq):
         return y - hq
 
-    def initial(self, y):
+    def initial(self, y, sd=None):
         """theta1 = ankle -> knee, theta2 = knee -> hip, sample by sample."""
         A = self.chair.A
         q = np.full((y.shape[0], self.dof), np.nan)
@@ -143,5 +145,5 @@ class DirectMeasurement:
     def residual(self, y, hq):
         return np.angle(np.exp(1j * (y - hq))) if self.angles else y - hq
 
-    def initial(self, y):
+    def initial(self, y, sd=None):
         return np.array(y, float)

@@ -169,12 +169,19 @@ def second_derivative_1dof(theta1, body: Body, chair: Chair):
 
 THETA1_REFERENCE = np.radians(80.0)
 """A typical seated shank angle: where one measured angle has two closed
-postures (theta3 has an extremum), the first sample takes the one nearer this,
-and later samples the one nearer their predecessor."""
+postures all along (theta2 at rest near a horizontal thigh), the path nearer
+this is taken."""
+
+BRANCH_STEP = 0.05
+"""The largest sample-to-sample change of the shank angle (rad) a motion makes
+in the branch choice of :func:`independent_from_angle` (3 rad/s at 60 Hz):
+a jump to the mirror posture (0.2..0.5 rad near a horizontal thigh) costs as
+much as ((jump - 0.05) / 0.05)^2 sigmas squared of misfit."""
 
 
 def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
-                           grid: int = 1441, iters: int = 40, tol: float = np.inf):
+                           grid: int = 1441, iters: int = 40, tol: float = np.inf,
+                           sd: float = np.radians(1.0)):
     """theta1 of the closed chain (seat contact on) from one measured angle.
 
     Parameters
@@ -185,15 +192,23 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
         reaches (noise past an extremum of theta_j(theta1)) gets the nearest
         posture; further away it gets NaN.  The default takes the nearest
         posture always: the caller reports how far it was.
+    sd : noise of the measured angle (rad), the scale of the misfit of a
+        posture that does not reach the measured angle in the branch choice.
 
     Returns
     -------
     theta1 : (n,), NaN where no closed configuration has (nearly) that angle.
 
     All preimages are bracketed on a grid of shank angles where the chain
-    closes physically (B between knee and hip, C on the torso); the branch is
-    kept continuous in time (the first sample takes the one nearest
-    THETA1_REFERENCE), and each root is polished by Newton's method.
+    closes physically (B between knee and hip, C on the torso), with the
+    extrema of theta_j(theta1) and the ends of the physical postures as
+    candidates for a measured angle beyond them.  The branch is the path through
+    the candidates of least cost (Viterbi): the misfit ((theta_j - measured) /
+    sd)^2 of each sample plus, for a change of theta1 beyond BRANCH_STEP per
+    sample, ((change - BRANCH_STEP) / BRANCH_STEP)^2, so a posture stuck at the end of the physical postures while the
+    measured angle moves away, or a jump to the mirror image at rest, loses to
+    the continuous path that fits; ties go to the path nearest THETA1_REFERENCE.
+    Each root is polished by Newton's method.
     """
     theta_meas = np.asarray(theta_meas, float)
     if index == 0:
@@ -210,19 +225,19 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
     ext = interior[(gt[interior] - gt[interior - 1]) * (gt[interior + 1] - gt[interior]) <= 0]
     ends = np.flatnonzero(ok)[[0, -1]] if ok.any() else np.array([], int)
     special = np.concatenate([ext, ends])
-    prev = THETA1_REFERENCE
-    for i, tm in enumerate(theta_meas):
+    cands, costs = [], []
+    for tm in theta_meas:
         if not np.isfinite(tm):
+            cands.append(np.zeros(0)); costs.append(np.zeros(0))
             continue
         f = gt - tm
         cross = np.flatnonzero(pair & (np.sign(f[:-1]) != np.sign(f[1:])))
         f0, f1 = f[cross], f[cross + 1]
         roots = g[cross] + (g[cross + 1] - g[cross]) * f0 / (f0 - f1)
         near = special[np.abs(f[special]) < tol] if np.isfinite(tol) else special
-        cand = np.concatenate([roots, g[near]])
-        if cand.size == 0:
-            continue
-        out[i] = prev = cand[np.argmin(np.abs(cand - prev))]
+        cands.append(np.concatenate([roots, g[near]]))
+        costs.append(np.concatenate([np.zeros(roots.size), (f[near] / sd) ** 2]))
+    out[:] = _least_cost_path(cands, costs)
     good = np.isfinite(out)
     if not good.any():
         return out
@@ -244,6 +259,38 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
     th, _ = dependent_angles(x[:, None], body, chair)
     x[~(np.abs(th[:, index] - tm) <= tol)] = np.nan
     out[good] = x
+    return out
+
+
+def _least_cost_path(cands, costs) -> np.ndarray:
+    """The candidate of each sample on the path of least total cost (Viterbi):
+    node costs plus ((|theta_i - theta_k| - s) / s)^2 for a change beyond
+    s = BRANCH_STEP (i - k) between consecutive samples i > k that have
+    candidates (a motion's own changes are free, jumps are not);
+    the first sample's candidates also pay a hair for their distance from
+    THETA1_REFERENCE (ties).  NaN for samples without candidates."""
+    n = len(cands)
+    out = np.full(n, np.nan)
+    idx = [i for i in range(n) if cands[i].size]
+    if not idx:
+        return out
+    back = []
+    first = idx[0]
+    acc = costs[first] + 1e-6 * (cands[first] - THETA1_REFERENCE) ** 2
+    prev_i = first
+    for i in idx[1:]:
+        gap = BRANCH_STEP * (i - prev_i)
+        step = (np.maximum(np.abs(cands[i][:, None] - cands[prev_i][None, :]) - gap, 0.0) / gap) ** 2
+        tot = acc[None, :] + step
+        b = np.argmin(tot, axis=1)
+        acc = tot[np.arange(b.size), b] + costs[i]
+        back.append(b)
+        prev_i = i
+    k = int(np.argmin(acc))
+    for pos in range(len(idx) - 1, -1, -1):
+        out[idx[pos]] = cands[idx[pos]][k]
+        if pos:
+            k = int(back[pos - 1][k])
     return out
 
 
