@@ -317,29 +317,27 @@ def smooth_chain(t, y, model, *, meas_sd=None, order: int = 3,
                              sd, src, names, order, r["loglik"], r["iterations"], r["bridged"])
 
 
-def _mirror_variance(model, q, var_q, bounds, *, z: float = 1.959963984540054, grid: int = 2001):
-    """Extra variance of q (n,) where one measured angle cannot tell q from its
-    mirror image across an extremum of h (theta2 of a near-horizontal thigh):
-    when the extremum's value lies inside the measurement-space band
-    |h(q) - h(q_e)| < z |h'(q)| sd, the band of q is widened to reach the
-    mirrored posture q' (h(q') = h(q) on the other side, or the end of the
-    physical postures): var += ((q - q') / z)^2."""
+def _mirror_postures(model, q, bounds, *, grid: int = 2001):
+    """The mirror image of each posture q (n,) across the nearest extremum of
+    the one measured angle h(theta1) inside the physical postures ``bounds``:
+    q' on the other side of the extremum with h(q') = h(q), or the physical end
+    on that side when h never gets back there.  Returns (mirror (n,), NaN
+    where h has no extremum; h(q) (n,); h'(q) (n,); h at the extremum (n,))."""
     lo, hi = bounds
     g = np.linspace(lo, hi, grid)
     hg = model(g[:, None])[0][:, 0]
     dh = np.diff(hg)
     ext = np.flatnonzero(dh[:-1] * dh[1:] <= 0) + 1
-    extra = np.zeros_like(q)
-    if ext.size == 0:
-        return extra
     hq, J = model(q[:, None])
     hq, Jq = hq[:, 0], J[:, 0, 0]
+    mirror = np.full_like(q, np.nan)
+    if ext.size == 0:
+        return mirror, hq, Jq, np.full_like(q, np.nan)
     near = ext[np.argmin(np.abs(g[ext][None, :] - q[:, None]), axis=1)]
-    amb = np.abs(hq - hg[near]) < z * np.abs(Jq) * np.sqrt(np.maximum(var_q, 0.0))
     edges = np.concatenate([[0], ext, [grid - 1]])
-    for e in np.unique(near[amb]):
+    for e in np.unique(near):
         k = int(np.flatnonzero(edges == e)[0])
-        rows = np.flatnonzero(amb & (near == e))
+        rows = np.flatnonzero(near == e)
         for side_lo, side_hi, sel in ((edges[k - 1], e, q[rows] > g[e]), (e, edges[k + 1], q[rows] <= g[e])):
             # samples on one side of the extremum mirror into the segment on the other
             r = rows[sel]
@@ -349,9 +347,29 @@ def _mirror_variance(model, q, var_q, bounds, *, z: float = 1.959963984540054, g
             order = np.argsort(hg[seg])
             hs, gs = hg[seg][order], g[seg][order]
             far = g[side_lo] if side_hi == e else g[side_hi]     # the physical end on that side
-            mirror = np.where((hq[r] >= hs[0]) & (hq[r] <= hs[-1]), np.interp(hq[r], hs, gs), far)
-            extra[r] = ((q[r] - mirror) / z) ** 2
-    return extra
+            mirror[r] = np.where((hq[r] >= hs[0]) & (hq[r] <= hs[-1]), np.interp(hq[r], hs, gs), far)
+    return mirror, hq, Jq, hg[near]
+
+
+def _mirror_variance(model, q, var_q, bounds, *, z: float = 1.959963984540054):
+    """Extra variance of q (n,) where one measured angle cannot tell q from its
+    mirror image across an extremum of h (theta2 of a near-horizontal thigh):
+    when the extremum's value lies inside the measurement-space band
+    |h(q) - h(q_e)| < z |h'(q)| sd, the band of q is widened to reach the
+    mirrored posture q' (:func:`_mirror_postures`): var += ((q - q') / z)^2."""
+    mirror, hq, Jq, h_ext = _mirror_postures(model, q, bounds)
+    amb = np.isfinite(mirror) & (np.abs(hq - h_ext) < z * np.abs(Jq) * np.sqrt(np.maximum(var_q, 0.0)))
+    return np.where(amb, ((q - np.where(amb, mirror, q)) / z) ** 2, 0.0)
+
+
+def _side_runs(q, mirror):
+    """Maximal runs (start, stop) of consecutive samples on one side of their
+    extremum (the side: q above or below the midpoint of q and its mirror)."""
+    side = np.where(np.isfinite(mirror), np.sign(q - mirror), 0.0)
+    cut = np.flatnonzero(np.diff(side) != 0) + 1
+    starts = np.concatenate([[0], cut])
+    stops = np.concatenate([cut, [q.size]])
+    return [(int(a), int(b)) for a, b in zip(starts, stops) if side[a] != 0]
 
 
 def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, covariance, tune_tol, smoothest):
@@ -379,11 +397,12 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
     P0i = np.linalg.inv(P0)
     x_last = None       # the last Gauss-Newton iterate, the whole (scaled) state (n, s)
 
-    def objective(xz, qc_, w_):
-        """The nonlinear MAP objective of the scaled state xz: prior, process and
-        the measurements through the chain (the weights w_)."""
+    def objective(xz, qc_, w_, prior=True):
+        """The nonlinear MAP objective of the scaled state xz: prior (of the
+        first state, unless ``prior`` is False), process and the measurements
+        through the chain (the weights w_)."""
         F, _, Qi, _ = pb.matrices(qc_)
-        r0 = xz[0] - m0
+        r0 = (xz[0] - m0) if prior else np.zeros(pb.s)
         wk = xz[1:] - np.einsum("nij,nj->ni", F, xz[:-1])
         hq, _ = model(xz[:, pb.pos])
         v = np.nan_to_num(model.residual(y, hq)) / sd
@@ -425,6 +444,36 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
                 break
         x_last = cur
         return zq_, res
+
+    def branch_search(qc_, zq_, w_, *, rounds: int = 3, tries: int = 6):
+        """One measured angle with an extremum inside the physical postures (theta2
+        near a horizontal thigh): a run of samples may sit on the mirror side of
+        the extremum (at rest the angle cannot tell), from where Gauss-Newton
+        does not come back.  Each of the longest runs on one side is flipped to
+        its mirror postures and refitted; the fit of the lowest objective
+        (process and measurements) is kept, a few rounds."""
+        nonlocal x_last, m0
+        if bounds is None or y.shape[1] != 1 or d != 1 or x_last is None:
+            return zq_
+        best = (objective(x_last, qc_, w_, prior=False), zq_, x_last, m0)
+        for _ in range(rounds):
+            mirror = _mirror_postures(model, best[1][:, 0], bounds)[0]
+            runs = _side_runs(best[1][:, 0], mirror)
+            if len(runs) < 2:
+                break
+            improved = False
+            for a, b in sorted(runs, key=lambda r: r[0] - r[1])[:tries]:
+                z_try = best[1].copy()
+                z_try[a:b, 0] = mirror[a:b]
+                x_last, m0 = None, pb.prior(z_try[0])[0]
+                z_new, _ = gauss_newton(qc_, z_try, w_)
+                f = objective(x_last, qc_, w_, prior=False)
+                if f < best[0] - 1e-6 * max(1.0, abs(best[0])):
+                    best, improved = (f, z_new, x_last, m0), True
+            if not improved:
+                break
+        _, zq_, x_last, m0 = best
+        return zq_
 
     ml_prev = None      # the previous maximum-likelihood log density (one dof): the next search starts there
 
@@ -476,6 +525,7 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
     if q_c is None:
         qc = tune_q(qc, zq, weights)
         zq, res = gauss_newton(qc, zq, weights)
+    zq = branch_search(qc, zq, weights)
     nu = 4.0
     hq, _ = model(zq)
     clean = np.nanmax(np.abs(model.residual(y, hq)) / sd) < outlier_z if np.isfinite(y).any() else True
@@ -496,6 +546,7 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
         zq, res = gauss_newton(qc, zq, weights)
         rejected, weights = reject(zq)
         zq, res = gauss_newton(qc, zq, weights)
+    zq = branch_search(qc, zq, weights)
     # 3. means and covariances of the final linearised model
     H, ylin, _ = pb.linearise(zq)
     if covariance == "rts":
