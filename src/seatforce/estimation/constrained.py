@@ -147,7 +147,7 @@ def _slip_labels(ds, on, v):
 
 def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, seat_on, *,
                     closed: bool, opts: EstimationOptions = EstimationOptions(),
-                    bands: bool = True, qp: ForceQP | None = None) -> ForceEstimate:
+                    bands: bool = True, qp: ForceQP | None = None, P_exempt=None) -> ForceEstimate:
     """Constrained estimate of the twelve quantities with bands.
 
     Parameters
@@ -160,6 +160,9 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     seat_on : (n,) bool, thigh on B.
     closed : whether the kinematics close the chain at B (d = 1) or not (d = 2).
     qp : a ForceQP of matching size to reuse (structure built once).
+    P_exempt : (n, 3d, 3d) the part of P_state that ``opts.kin_var_scale``
+        leaves as it is (the smoother's insensitive-angle frames), or None: the
+        band uses s P_state + (1 - s) P_exempt.
     """
     n = t.size
     seat_on = np.asarray(seat_on, bool)
@@ -216,8 +219,13 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     Dp = pinned(D)
     fac = cholesky(Dp, B)
     if opts.kin_var_scale != 1.0:
-        Tb = _terms(q, dq, ddq, P_state * opts.kin_var_scale, xbar, y, y_var, body, chair, seat_on,
-                    closed, dt, opts, ds_var=ds_var * opts.kin_var_scale, base=(st, T.M, T.rhs), J_eom=J_eom)[0]
+        s = opts.kin_var_scale
+        P_band = s * P_state if P_exempt is None else s * P_state + (1.0 - s) * P_exempt
+        Js = state_jacobian(q, dq, ddq, body, chair, seat_on=closed, fn=lambda c: np.stack([c.ds_B, c.ds_C], 1)) \
+            if P_exempt is not None else None
+        ds_band = (ds_var * s if Js is None else np.einsum("nij,njk,nik->ni", Js, P_band, Js))
+        Tb = _terms(q, dq, ddq, P_band, xbar, y, y_var, body, chair, seat_on,
+                    closed, dt, opts, ds_var=ds_band, base=(st, T.M, T.rhs), J_eom=J_eom)[0]
         Db = pinned(hessian_blocks(Tb)[0])
         Sig = inverse_blocks(Db, B)
     else:

@@ -85,17 +85,22 @@ class MeasuredForces:
 class KinematicRows:
     """Smoothed independent coordinates of the chain at the frames to estimate:
     q, dq, ddq (n, d) and their covariance cov (n, 3d, 3d) ordered
-    (q.., dq.., ddq..); closed : the chain closes at B (d = 1) or not (d = 2)."""
+    (q.., dq.., ddq..); closed : the chain closes at B (d = 1) or not (d = 2);
+    cov_exempt : the part of cov the kinematic calibration must not shrink
+    (``KinematicEstimate.cov_exempt``), or None."""
 
     q: np.ndarray
     dq: np.ndarray
     ddq: np.ndarray
     cov: np.ndarray
     closed: bool
+    cov_exempt: np.ndarray | None = None
 
     @classmethod
     def from_estimate(cls, est, rows, *, closed: bool) -> "KinematicRows":
-        return cls(est.q[rows], est.dq[rows], est.ddq[rows], est.cov[rows], closed)
+        ex = getattr(est, "cov_exempt", None)
+        return cls(est.q[rows], est.dq[rows], est.ddq[rows], est.cov[rows], closed,
+                   None if ex is None else ex[rows])
 
     @classmethod
     def from_state(cls, state, *, closed: bool) -> "KinematicRows":
@@ -197,7 +202,7 @@ class ForceProblem:
         kinematics and measurements; seat_on (n,) bool."""
         return estimate_forces(np.asarray(t, float), kin.q, kin.dq, kin.ddq, kin.cov, forces.y, forces.var,
                                self.body, self.chair, np.asarray(seat_on, bool), closed=kin.closed,
-                               opts=self.options, bands=self.bands, qp=qp)
+                               opts=self.options, bands=self.bands, qp=qp, P_exempt=kin.cov_exempt)
 
     def exact(self, t, state, F_aN, seat_on) -> ForceEstimate:
         """The paper's method: G2 with the measured F_aN (read at each frame's

@@ -61,7 +61,12 @@ class KinematicEstimate:
     unit: rad or m); meas_sd_source : (m,) where each came from ("trial.toml",
     "--sd", "estimated: ..."); channels : (m,) channel names; order : 3 or 4;
     loglik : of the final model; bridged : samples with no usable measurement
-    (missing or rejected) that the smoother bridged.
+    (missing or rejected) that the smoother bridged.  cov_exempt : (n, 3d, 3d)
+    or None, the part of cov that a calibration of the white-jerk model
+    (``EstimationOptions.kin_var_scale``) must not shrink: the whole covariance
+    of the samples where one measured angle is insensitive to the posture (near
+    an extremum of theta_j(theta1)), where the linearised band is no
+    conservative random-walk band but the only honest width there is.
     """
 
     t: np.ndarray
@@ -79,6 +84,7 @@ class KinematicEstimate:
     loglik: float
     iterations: int
     bridged: int
+    cov_exempt: np.ndarray | None = None
 
     @property
     def meas_sd_fixed(self) -> bool:
@@ -314,7 +320,7 @@ def smooth_chain(t, y, model, *, meas_sd=None, order: int = 3,
                                  int(sum(pt["bridged"] for pt in parts)))
     r = _smooth(t, y, model, sd, q_c=q_c, init=init, **kw)
     return KinematicEstimate(t, r["q"], r["dq"], r["ddq"], r["cov"], r["rejected"], r["missing"], r["q_c"],
-                             sd, src, names, order, r["loglik"], r["iterations"], r["bridged"])
+                             sd, src, names, order, r["loglik"], r["iterations"], r["bridged"], r["cov_exempt"])
 
 
 def _mirror_postures(model, q, bounds, *, grid: int = 2001):
@@ -356,10 +362,18 @@ def _mirror_variance(model, q, var_q, bounds, *, z: float = 1.959963984540054):
     mirror image across an extremum of h (theta2 of a near-horizontal thigh):
     when the extremum's value lies inside the measurement-space band
     |h(q) - h(q_e)| < z |h'(q)| sd, the band of q is widened to reach the
-    mirrored posture q' (:func:`_mirror_postures`): var += ((q - q') / z)^2."""
+    mirrored posture q' (:func:`_mirror_postures`): var += ((q - q') / z)^2.
+    Also returns how insensitive the angle is at each sample, (n,) in 0..1:
+    1 where it is ambiguous so, falling to 0 where the extremum lies twice as
+    far as the band reaches (the part of the covariance exempt from the
+    white-jerk calibration: :class:`KinematicEstimate`)."""
     mirror, hq, Jq, h_ext = _mirror_postures(model, q, bounds)
-    amb = np.isfinite(mirror) & (np.abs(hq - h_ext) < z * np.abs(Jq) * np.sqrt(np.maximum(var_q, 0.0)))
-    return np.where(amb, ((q - np.where(amb, mirror, q)) / z) ** 2, 0.0)
+    reach = z * np.abs(Jq) * np.sqrt(np.maximum(var_q, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(reach > 0, np.abs(hq - h_ext) / reach, np.inf)
+    amb = np.isfinite(mirror) & (ratio < 1.0)
+    exempt = np.where(np.isfinite(mirror), np.clip(2.0 - ratio, 0.0, 1.0), 0.0)
+    return np.where(amb, ((q - np.where(amb, mirror, q)) / z) ** 2, 0.0), exempt
 
 
 def _side_runs(q, mirror):
@@ -482,7 +496,13 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
         if not tune:
             return qc_
         lin = pb.linearise(zq_)
-        nll = lambda lx: -solve(np.exp(lx), lin, w_).loglik  # noqa: E731
+        def nll(lx):
+            try:
+                return -solve(np.exp(lx), lin, w_).loglik
+            except np.linalg.LinAlgError:
+                # a density so small that the banded precision is not numerically
+                # positive definite (its process part ~1/q_c swamps the data): no fit
+                return np.inf
         if d == 1:
             full = (np.log(1e-6), np.log(1e12))
             lo_b, hi_b = full if ml_prev is None else (max(full[0], ml_prev - 3.0), min(full[1], ml_prev + 3.0))
@@ -565,13 +585,17 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
         mean_z = x_last
     x = mean_z * pb.D
     Px = cov_z * pb.D[None, :, None] * pb.D[None, None, :]
+    exempt = None
     if bounds is not None:
         x[:, 0] = np.clip(x[:, 0], *bounds)
         if y.shape[1] == 1 and d == 1:
-            Px[:, 0, 0] += _mirror_variance(model, x[:, 0], Px[:, 0, 0], bounds)
+            extra, frac = _mirror_variance(model, x[:, 0], Px[:, 0, 0], bounds)
+            Px[:, 0, 0] += extra
+            exempt = frac[:, None, None] * Px
     p = order
     idx = np.concatenate([np.arange(d) * p + j for j in range(3)])   # (q.., dq.., ddq..)
     return {"q": x[:, np.arange(d) * p], "dq": x[:, np.arange(d) * p + 1], "ddq": x[:, np.arange(d) * p + 2],
-            "cov": Px[:, idx][:, :, idx], "rejected": rejected, "missing": pb.missing, "q_c": qc,
+            "cov": Px[:, idx][:, :, idx], "rejected": rejected,
+            "cov_exempt": None if exempt is None else exempt[:, idx][:, :, idx], "missing": pb.missing, "q_c": qc,
             "loglik": float(loglik), "iterations": iters,
             "bridged": int(np.sum(pb.missing | rejected))}
