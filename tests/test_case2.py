@@ -51,3 +51,53 @@ def test_physical_intervals_bound_the_valid_closures():
     ok = valid_closure(st, BODY)
     inside = np.any((g[:, None] > iv[:, 0] + 1e-6) & (g[:, None] < iv[:, 1] - 1e-6), axis=1)
     assert np.all(ok[inside])
+
+
+HELD_OUT = [
+    # thigh (m), seat height L_alpha (m), rest theta1 (deg), noise (deg), kind, amplitude (deg), seed:
+    # trials of benchmarks/case2.py that failed before the branch of the one measured angle was
+    # chosen over the whole series (stuck at the end of the physical postures: nRMSE ~0.5)
+    (0.401, 0.45, 75.647, 0.77, "thrust", 11.4, 1011),
+    (0.42, 0.45, 75.204, 0.97, "thrust", 11.7, 1020),
+    # rest at the thigh's most level posture (nRMSE 0.65, then a numerically indefinite refusal)
+    (0.433, 0.47, 91.65, 0.52, "push", 11.8, 1017),
+    # the mirror image of the rest posture is physical (0.45 m thigh): both ends at rest, noisy
+    (0.45, 0.46, 79.346, 0.99, "thrust", 18.9, 1073),
+]
+
+
+@pytest.mark.parametrize("thigh, L_alpha, rest, sd, kind, amp, seed", HELD_OUT)
+def test_theta2_only_trials_keep_the_branch_of_the_motion(tmp_path, thigh, L_alpha, rest, sd, kind, amp, seed):
+    from seatforce.sim import DEFAULT_CHAIR
+    body = replace(DEFAULT_BODY, thigh=replace(DEFAULT_BODY.thigh, length_m=thigh))
+    chair = replace(DEFAULT_CHAIR, L_alpha=L_alpha)
+    sim = simulate(SimOptions(kind=kind, seed=seed, one_angle=True, body=body, chair=chair,
+                              rest_theta1_deg=rest, angle_sd_deg=sd, amplitude_deg=amp))
+    write_trial(sim, tmp_path)
+    trial = load_trial(tmp_path)
+    ident = identify(trial)
+    idx = np.searchsorted(sim.truth["time"], ident.time - 1e-9)
+    err = np.degrees(np.abs(ident.state.theta[:, 0] - sim.truth["theta1"][idx]))
+    assert err.max() < 6.0, err.max()         # never on the mirrored branch (10..30 deg away)
+    e, c = _nrmse_cov(ident, sim)
+    assert e <= 0.12 and c >= 0.85, (e, c)
+    paper = identify(trial, method="exact", smoother="poly4")      # never refused
+    assert np.all((paper.state.s_B > 0) & (paper.state.s_B < body.L[1]))
+
+
+def test_branch_of_one_angle_follows_the_motion_not_the_physical_end():
+    """theta1 from a noisy theta2 series that starts at rest near a horizontal thigh:
+    sample-by-sample continuity went to the mirror side at rest and then stayed at
+    the end of the physical postures (98 deg) through the whole extension."""
+    from seatforce.model.chain import independent_from_angle
+    from seatforce.sim import DEFAULT_CHAIR
+    body = replace(DEFAULT_BODY, thigh=replace(DEFAULT_BODY.thigh, length_m=0.401))
+    chair = replace(DEFAULT_CHAIR, L_alpha=0.45)
+    sim = simulate(SimOptions(kind="thrust", seed=1011, one_angle=True, body=body, chair=chair,
+                              rest_theta1_deg=75.647, angle_sd_deg=0.77, amplitude_deg=11.4))
+    th1 = independent_from_angle(sim.angles[:, 1], 1, body, chair, sd=np.radians(0.77))
+    hi = physical_intervals(body, chair)[0, 1]
+    moving = sim.truth["theta2"] > np.radians(5.0)
+    assert moving.sum() > 20
+    assert np.all(np.abs(th1[moving] - sim.truth["theta1"][moving]) < np.radians(5.0))
+    assert np.all(th1 < hi - np.radians(1.0))
