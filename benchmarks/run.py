@@ -1,7 +1,7 @@
 """seatforce benchmarks: accuracy and speed of every method side by side, on
 simulated trials with known truth.
 
-    python benchmarks/run.py [--only identify]
+    python benchmarks/run.py [--only identify|smoother|case2|raw|live|sts]
 """
 from __future__ import annotations
 
@@ -346,7 +346,7 @@ def bench_sts():
 
 def main(argv=None):
     p = argparse.ArgumentParser()
-    p.add_argument("--only", choices=["identify", "smoother", "raw", "live", "sts"], default=None)
+    p.add_argument("--only", choices=["identify", "smoother", "case2", "raw", "live", "sts"], default=None)
     args = p.parse_args(argv)
     if args.only in (None, "smoother", "identify"):
         print("simulated trials:", ", ".join(SUITE))
@@ -355,6 +355,9 @@ def main(argv=None):
         bench_smoother(trials)
     if args.only in (None, "identify"):
         bench_identify(trials)
+    if args.only in (None, "case2"):
+        import case2     # the paper's case 2 swept over held-out-like one-angle trials
+        case2.main([])
     if args.only in (None, "raw"):
         bench_raw()
     if args.only in (None, "live"):

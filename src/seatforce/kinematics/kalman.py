@@ -323,6 +323,11 @@ def smooth_chain(t, y, model, *, meas_sd=None, order: int = 3,
                              sd, src, names, order, r["loglik"], r["iterations"], r["bridged"], r["cov_exempt"])
 
 
+MIRROR_MIN_RAD = 0.05
+"""A run of samples whose mirror postures all lie nearer than this (rad) is not
+tried on the other side of the extremum (the smoother's band covers both)."""
+
+
 def _mirror_postures(model, q, bounds, *, grid: int = 2001):
     """The mirror image of each posture q (n,) across the nearest extremum of
     the one measured angle h(theta1) inside the physical postures ``bounds``:
@@ -459,12 +464,13 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
         x_last = cur
         return zq_, res
 
-    def branch_search(qc_, zq_, w_, *, rounds: int = 3, tries: int = 6):
+    def branch_search(qc_, zq_, w_, *, rounds: int = 2, tries: int = 4):
         """One measured angle with an extremum inside the physical postures (theta2
         near a horizontal thigh): a run of samples may sit on the mirror side of
         the extremum (at rest the angle cannot tell), from where Gauss-Newton
         does not come back.  Each of the longest runs on one side is flipped to
-        its mirror postures and refitted; the fit of the lowest objective
+        its mirror postures (when they lie more than MIRROR_MIN_RAD away) and
+        refitted; the fit of the lowest objective
         (process and measurements) is kept, a few rounds."""
         nonlocal x_last, m0
         if bounds is None or y.shape[1] != 1 or d != 1 or x_last is None:
@@ -476,17 +482,22 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
             if len(runs) < 2:
                 break
             improved = False
-            for a, b in sorted(runs, key=lambda r: r[0] - r[1])[:tries]:
+            # runs whose mirror lies near (wandering across the extremum at rest) change nothing
+            far = [r for r in runs if np.max(np.abs(best[1][r[0]:r[1], 0] - mirror[r[0]:r[1]])) > MIRROR_MIN_RAD]
+            for a, b in sorted(far, key=lambda r: r[0] - r[1])[:tries]:
                 z_try = best[1].copy()
                 z_try[a:b, 0] = mirror[a:b]
                 x_last, m0 = None, pb.prior(z_try[0])[0]
-                z_new, _ = gauss_newton(qc_, z_try, w_)
+                z_new, _ = gauss_newton(qc_, z_try, w_, its=10)
                 f = objective(x_last, qc_, w_, prior=False)
                 if f < best[0] - 1e-6 * max(1.0, abs(best[0])):
                     best, improved = (f, z_new, x_last, m0), True
             if not improved:
                 break
+        changed = best[1] is not zq_
         _, zq_, x_last, m0 = best
+        if changed:
+            zq_, _ = gauss_newton(qc_, zq_, w_)
         return zq_
 
     ml_prev = None      # the previous maximum-likelihood log density (one dof): the next search starts there
