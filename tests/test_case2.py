@@ -101,3 +101,25 @@ def test_branch_of_one_angle_follows_the_motion_not_the_physical_end():
     assert moving.sum() > 20
     assert np.all(np.abs(th1[moving] - sim.truth["theta1"][moving]) < np.radians(5.0))
     assert np.all(th1 < hi - np.radians(1.0))
+
+
+def test_exempt_kinematic_covariance_is_not_calibrated():
+    """The band with the whole smoother covariance exempt equals the band without
+    the calibration (kin_var_scale = 1); with nothing exempt, the calibrated one."""
+    from seatforce.estimation.constrained import EstimationOptions, estimate_forces
+    from seatforce.sim import DEFAULT_CHAIR
+    sim = simulate(SimOptions(kind="thrust", seed=3, duration=1.2))
+    tr = sim.truth
+    t = tr["time"]
+    q, dq, ddq = (tr[k][:, None] for k in ("theta1", "dtheta1", "ddtheta1"))
+    P = np.broadcast_to(np.diag([1e-4, 1e-2, 1.0]), (t.size, 3, 3)).copy()
+    y, y_var = tr["F_aN"], np.full(t.size, 25.0)
+    on = np.ones(t.size, bool)
+    args = (t, q, dq, ddq, P, y, y_var, DEFAULT_BODY, DEFAULT_CHAIR, on)
+    plain = estimate_forces(*args, closed=True, opts=EstimationOptions(kin_var_scale=1.0))
+    exempt = estimate_forces(*args, closed=True, P_exempt=P)
+    scaled = estimate_forces(*args, closed=True)
+    none = estimate_forces(*args, closed=True, P_exempt=np.zeros_like(P))
+    np.testing.assert_allclose(exempt.sd, plain.sd, rtol=1e-6)
+    np.testing.assert_allclose(none.sd, scaled.sd, rtol=1e-6)
+    assert np.mean(scaled.sd < plain.sd - 1e-9) > 0.5       # the calibration does shrink
