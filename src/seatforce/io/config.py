@@ -28,8 +28,9 @@ _SECTIONS = {
     "segments": ("shank", "thigh", "torso"), "chair": _CHAIR_KEYS + ("mu_sd",),
     "seat_contact": ("mode",), "noise": ("angle_sd_deg", "marker_sd_m", "force_sd_N"),
     "forceplate": ("rate_hz", "gain_N_per_count", "offset_counts", "dbc"),
-    "camera": ("homography", "led_roi"), "data": ("angles", "markers", "footrest", "forceplate", "video"),
-    "markers": None,
+    "camera": ("homography", "led_roi"),
+    "data": ("angles", "markers", "footrest", "forceplate", "video", "c3d", "trc", "mot"),
+    "markers": None, "lab": None,
 }
 
 
@@ -79,6 +80,7 @@ class TrialConfig:
     markers: tuple[MarkerSpec, ...]
     body_from: str                      # "segments" | "subject" | "subject+segments"
     warnings: tuple[str, ...] = field(default=())
+    lab: "LabMap | None" = None         # [lab]: how to read a C3D or TRC+MOT recording
 
 
 def load_config(path) -> TrialConfig:
@@ -277,7 +279,7 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
     data_t = r.table(raw, "data", required=False) or {}
     r.unknown(data_t, "data", _SECTIONS["data"])
     files = {"angles": "angles.csv", "markers": "markers.csv", "footrest": "footrest.csv",
-             "forceplate": "forceplate.log", "video": None}
+             "forceplate": "forceplate.log", "video": None, "c3d": None, "trc": None, "mot": None}
     for k, v in data_t.items():
         if k in files:
             if not isinstance(v, str) or not v:
@@ -296,5 +298,151 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
         hi = _int_triplet(r, spec["hsv_hi"], f"[markers.{mname}] hsv_hi", 179)
         markers.append(MarkerSpec(mname, lo, hi))
 
+    lab = lab_section(r, raw, files, roles=SEATED_ROLES, forces=("footrest",))
     return TrialConfig(where, name, body, chair, mode, noise, fp, cam, files, tuple(markers),
-                       body_from, tuple(r.warnings))
+                       body_from, tuple(r.warnings), lab)
+
+
+# ---------------------------------------------------------------- [lab]
+
+SEATED_ROLES = ("knee", "hip", "shoulder")
+STS_ROLES = ("ankle", "knee", "hip", "shoulder")
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+@dataclass(frozen=True)
+class ForceMap:
+    """Which channels give one measured force (names of C3D analog channels or
+    MOT columns; a leading '-' negates a channel).
+
+    F_aN, F_aT : the footrest's normal and tangential force directly (N); or
+    force : three channels, the force on the body along the lab's x, y, z (N);
+    cop : three channels, its point of application in lab coordinates (m).
+    """
+
+    F_aN: str | None = None
+    F_aT: str | None = None
+    force: tuple[str, str, str] | None = None
+    cop: tuple[str, str, str] | None = None
+
+
+@dataclass(frozen=True)
+class LabMap:
+    """A validated ``[lab]`` table: the lab frame to the sagittal plane.
+
+    forward : the lab axis (index 0-2) and sign along which the person faces
+        (seated: the chair's -x; sit-to-stand: +x); up : the lab's vertical.
+    origin : the chair's origin (seated: B; sit-to-stand: the ankle) as lab
+        coordinates (m), or a marker label (its median position), or None
+        (sit-to-stand: the ankle marker).
+    markers : model role (knee, hip, ...) -> marker label in the file.
+    forces : "footrest" | "feet" | "seat" -> ForceMap.
+    """
+
+    where: str
+    forward_axis: int
+    forward_sign: float
+    up_axis: int
+    up_sign: float
+    origin: tuple[float, float, float] | str | None
+    markers: dict[str, str]
+    forces: dict[str, ForceMap]
+
+
+def _axis(r: "_Reader", t: dict, key: str):
+    v = t.get(key)
+    if v is None:
+        raise TrialError(r.where, f"missing key {key} in [lab] (a lab axis such as \"+x\" or \"-y\")")
+    if not isinstance(v, str) or not (1 <= len(v) <= 2) or v[-1].lower() not in _AXES \
+            or (len(v) == 2 and v[0] not in "+-"):
+        r.fail(f"[lab] {key}", f'must be a lab axis "+x", "-x", "+y", "-y", "+z" or "-z", got {v!r}')
+    return _AXES[v[-1].lower()], -1.0 if v[0] == "-" else 1.0
+
+
+def _channel_triple(r: "_Reader", v, label: str):
+    if not isinstance(v, list) or len(v) != 3 or not all(isinstance(x, str) and x.lstrip("-") for x in v):
+        r.fail(label, f"must be three channel names [x, y, z] (a leading '-' negates), got {v!r}")
+    return tuple(v)
+
+
+def _force_map(r: "_Reader", name: str, v) -> ForceMap:
+    label = f"[lab] {name}"
+    if not isinstance(v, dict):
+        r.fail(label, "must be a table, e.g. { force = [\"Fx1\", \"Fy1\", \"Fz1\"] }")
+    known = ("F_aN", "F_aT", "force", "cop") if name == "footrest" else ("force", "cop")
+    for k in v:
+        if k not in known:
+            r.fail(f"{label} {k}", f"unknown key (expected {', '.join(known)})")
+    for k in ("F_aN", "F_aT"):
+        if k in v and (not isinstance(v[k], str) or not v[k].lstrip("-")):
+            r.fail(f"{label} {k}", f"must be a channel name, got {v[k]!r}")
+    fm = ForceMap(v.get("F_aN"), v.get("F_aT"),
+                  _channel_triple(r, v["force"], f"{label} force") if "force" in v else None,
+                  _channel_triple(r, v["cop"], f"{label} cop") if "cop" in v else None)
+    if (fm.force is None) == (fm.F_aN is None):
+        r.fail(label, "needs either force = [x, y, z]" + (" or F_aN (and F_aT)" if name == "footrest" else "")
+               + ", not both")
+    if fm.F_aT is not None and fm.F_aN is None:
+        r.fail(f"{label} F_aT", "needs F_aN beside it")
+    return fm
+
+
+def parse_lab(r: "_Reader", t, *, roles, forces) -> LabMap:
+    """Validate a ``[lab]`` table (see :class:`LabMap`); ``roles``: the marker
+    roles the model needs; ``forces``: the force tables it may name."""
+    if not isinstance(t, dict):
+        r.fail("[lab]", "must be a table")
+    known = ("forward", "up", "origin", "origin_m", "markers") + tuple(forces)
+    for k in t:
+        if k not in known:
+            r.fail(f"[lab] {k}", f"unknown key (expected {', '.join(known)})")
+    fwd = _axis(r, t, "forward")
+    up = _axis(r, t, "up")
+    if fwd[0] == up[0]:
+        r.fail("[lab] up", f"must be another lab axis than forward ({t['forward']!r})")
+    if "origin" in t and "origin_m" in t:
+        r.fail("[lab] origin", "give origin (a marker label) or origin_m (coordinates), not both")
+    origin = None
+    if "origin_m" in t:
+        o = t["origin_m"]
+        if (not isinstance(o, list) or len(o) != 3
+                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in o)):
+            r.fail("[lab] origin_m", f"must be three numbers (lab coordinates in metres), got {o!r}")
+        origin = tuple(float(x) for x in o)
+    elif "origin" in t:
+        if not isinstance(t["origin"], str) or not t["origin"]:
+            r.fail("[lab] origin", f"must be a marker label, got {t['origin']!r}")
+        origin = t["origin"]
+    elif "ankle" not in roles:
+        raise TrialError(r.where, "missing key origin (a marker label) or origin_m (lab coordinates of B) in [lab]")
+    mk = t.get("markers")
+    if mk is None:
+        raise TrialError(r.where, f"missing key markers in [lab] ({', '.join(roles)} -> marker labels)")
+    if not isinstance(mk, dict):
+        r.fail("[lab] markers", "must be a table {role = \"label\"}")
+    for k, v in mk.items():
+        if k not in roles:
+            r.fail(f"[lab] markers.{k}", f"unknown role (expected {', '.join(roles)})")
+        if not isinstance(v, str) or not v:
+            r.fail(f"[lab] markers.{k}", f"must be a marker label, got {v!r}")
+    for role in roles:
+        if role not in mk:
+            raise TrialError(r.where, f"missing key {role} in [lab] markers")
+    fm = {name: _force_map(r, name, t[name]) for name in forces if name in t}
+    return LabMap(r.where, fwd[0], fwd[1], up[0], up[1], origin, dict(mk), fm)
+
+
+def lab_section(r: "_Reader", raw: dict, files: dict, *, roles, forces) -> LabMap | None:
+    """``[lab]`` and the lab files of ``[data]`` (c3d, or trc with an optional
+    mot): checked together."""
+    has_c3d, has_trc, has_mot = (files.get(k) is not None for k in ("c3d", "trc", "mot"))
+    if has_c3d and (has_trc or has_mot):
+        r.fail("[data] c3d", "give a c3d file, or a trc with a mot, not both")
+    t = raw.get("lab")
+    if t is None:
+        if has_c3d or has_trc or has_mot:
+            raise TrialError(r.where, "missing section [lab] (needed to read the lab files named in [data])")
+        return None
+    if not (has_c3d or has_trc or has_mot):
+        r.warnings.append(f"{r.where}: [lab] given but [data] names no c3d, trc or mot file; [lab] ignored")
+    return parse_lab(r, t, roles=roles, forces=forces)

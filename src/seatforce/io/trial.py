@@ -66,6 +66,36 @@ def read_footrest(path) -> Table:
     return read_table(path, allowed=lambda h: h == "F_aN", required=("F_aN",), what="F_aN")
 
 
+def lab_tables(d: Path, cfg: TrialConfig) -> tuple[Table | None, Table | None]:
+    """markers.csv and footrest.csv in memory from the C3D, or the TRC and MOT,
+    that ``[data]`` names, mapped by ``[lab]`` (None where there is none)."""
+    lab, files = cfg.lab, cfg.files
+    if lab is None:
+        return None, None
+    from .lab import chair_forces, chair_markers, read_c3d, read_storage, read_trc
+
+    def named(key):
+        if files.get(key) is None:
+            return None
+        p = d / files[key]
+        if not p.is_file():
+            raise TrialError(f"{cfg.path}: [data] {key}", f"no such file {p}")
+        return p
+
+    rec = storage = None
+    if (p := named("c3d")) is not None:
+        rec = read_c3d(p)
+    elif (p := named("trc")) is not None:
+        rec = read_trc(p)
+    if (p := named("mot")) is not None:
+        storage = read_storage(p).signals()
+    markers = chair_markers(rec, lab, BODY_MARKERS) if rec is not None else None
+    force = None
+    if "footrest" in lab.forces:
+        force = chair_forces(rec, storage, lab, cfg.chair.footrest)
+    return markers, force
+
+
 def load_trial(directory) -> Trial:
     """Read and validate a trial directory; raises TrialError."""
     d = Path(directory)
@@ -81,11 +111,16 @@ def load_trial(directory) -> Trial:
         return p if p.exists() else None
 
     angles = markers = footrest = None
-    if (p := present("angles")) is not None:
+    lab_markers, lab_force = lab_tables(d, cfg)
+    if lab_markers is not None:       # a C3D or TRC named in [data] is what the user asked for
+        markers = lab_markers
+    elif (p := present("angles")) is not None:
         angles = read_angles(p)
     elif (p := present("markers")) is not None:
         markers = read_markers(p)
-    if (p := present("footrest")) is not None:
+    if lab_force is not None:
+        footrest = lab_force
+    elif (p := present("footrest")) is not None:
         footrest = read_footrest(p)
     video = None
     if files.get("video"):
@@ -100,5 +135,5 @@ def load_trial(directory) -> Trial:
                 break
     log = present("forceplate")
     if angles is None and markers is None and video is None:
-        raise TrialError(d, f"no kinematics: none of {files['angles']}, {files['markers']} or a video")
+        raise TrialError(d, f"no kinematics: none of {files['angles']}, {files['markers']}, a lab file or a video")
     return Trial(str(d), cfg, angles, markers, footrest, video, None if log is None else str(log))

@@ -1,0 +1,155 @@
+"""Lab recordings: C3D, TRC and MOT readers, [lab] mapping, round trips."""
+import math
+
+import numpy as np
+import pytest
+
+from seatforce import QUANTITIES
+from seatforce.cli.main import main
+from seatforce.io.config import load_config
+from seatforce.io.lab import chair_forces, read_c3d, read_storage, read_trc, write_c3d, write_storage, write_trc
+from seatforce.io.trial import load_trial
+from seatforce.sim.lab import LabFrame, c3d_held, footrest_vector, write_lab_trial
+from seatforce.sim.simulate import SimOptions, simulate, write_trial
+
+from conftest import read_truth
+
+
+def _nrmse(f, truth):
+    return np.array([np.sqrt(np.nanmean((f[q] - truth[q]) ** 2)) / np.ptp(truth[q]) for q in QUANTITIES
+                     if np.ptp(truth[q]) > 0])
+
+
+@pytest.fixture(scope="module")
+def seated_pair(tmp_path_factory):
+    d = tmp_path_factory.mktemp("lab")
+    sim = c3d_held(simulate(SimOptions(kind="thrust", duration=2.0, fps=100.0, markers=True, seed=3)))
+    write_trial(sim, d / "csv")
+    write_lab_trial(sim, d / "c3d", fmt="c3d")
+    sim2 = simulate(SimOptions(kind="thrust", duration=2.0, markers=True, seed=4))
+    write_trial(sim2, d / "csv2")
+    write_lab_trial(sim2, d / "trc", fmt="trc")
+    return d
+
+
+@pytest.mark.parametrize("ref,lab", [("csv", "c3d"), ("csv2", "trc")])
+def test_identify_from_lab_files_equals_csv(seated_pair, ref, lab):
+    d = seated_pair
+    assert not list((d / lab).glob("*.csv"))[1:] and [p.name for p in (d / lab).glob("*.csv")] == ["truth.csv"]
+    for t in (ref, lab):
+        assert main(["identify", str(d / t), "-o", str(d / f"{t}.forces.csv"), "--no-bands"]) == 0
+    fa, fb = read_truth(d / f"{ref}.forces.csv"), read_truth(d / f"{lab}.forces.csv")
+    truth = read_truth(d / ref / "truth.csv")
+    na, nb = _nrmse(fa, truth), _nrmse(fb, truth)
+    assert np.all(np.abs(na - nb) <= 1e-6 * na)
+    assert max(np.nanmax(np.abs(fa[q] - fb[q])) for q in QUANTITIES) < 1e-3
+
+
+def test_lab_markers_map_to_the_chair_frame(seated_pair):
+    d = seated_pair
+    a, b = load_trial(d / "csv"), load_trial(d / "c3d")
+    for c in ("knee_x", "knee_y", "hip_x", "shoulder_y"):
+        np.testing.assert_allclose(b.markers.columns[c], a.markers.columns[c], atol=1e-9)
+    np.testing.assert_allclose(b.footrest.columns["F_aN"], a.footrest.columns["F_aN"], atol=1e-6)
+    assert b.markers.path.endswith("trial.c3d")
+
+
+def test_c3d_units_rates_and_missing(tmp_path):
+    t = np.arange(5) / 50.0
+    p = np.arange(15, dtype=float).reshape(5, 3) / 10
+    p[2] = np.nan
+    write_c3d(tmp_path / "a.c3d", t, {"M1": p}, analog_rate=200.0, analog={"F": np.arange(20.0)}, unit="mm")
+    rec = read_c3d(tmp_path / "a.c3d")
+    np.testing.assert_allclose(rec.t_markers, t)
+    np.testing.assert_allclose(rec.marker("M1")[[0, 1, 3, 4]], p[[0, 1, 3, 4]], rtol=1e-6)
+    assert np.isnan(rec.marker("M1")[2]).all()
+    assert rec.analog.t.size == 20 and rec.analog.t[1] == pytest.approx(1 / 200.0)
+    assert rec.analog.units["F"] == "N"
+    write_c3d(tmp_path / "b.c3d", t, {"M1": p}, unit="m")
+    np.testing.assert_allclose(read_c3d(tmp_path / "b.c3d").marker("M1")[0], p[0], rtol=1e-6)
+
+
+def test_trc_and_mot_round_trip_and_opensim_reads_them(tmp_path):
+    t = np.arange(6) / 60.0
+    p = np.random.default_rng(0).normal(size=(6, 3))
+    p[3, :] = np.nan
+    write_trc(tmp_path / "m.trc", t, {"A": p, "B": 2 * p})
+    rec = read_trc(tmp_path / "m.trc")
+    np.testing.assert_allclose(rec.marker("B"), 2 * p, rtol=1e-9)
+    write_storage(tmp_path / "f.mot", {"time": t, "x": t ** 2})
+    st = read_storage(tmp_path / "f.mot")
+    assert st.labels == ("time", "x")
+    np.testing.assert_allclose(st.data[:, 1], t ** 2)
+    osim = pytest.importorskip("opensim")
+    tab = osim.TimeSeriesTable(str(tmp_path / "f.mot"))
+    assert tab.getNumRows() == 6 and list(tab.getColumnLabels()) == ["x"]
+    trc = osim.TimeSeriesTableVec3(str(tmp_path / "m.trc"))
+    assert list(trc.getColumnLabels()) == ["A", "B"]
+    v = trc.getDependentColumn("B")[1]
+    np.testing.assert_allclose([v[0] / 1e3, v[1] / 1e3, v[2] / 1e3], 2 * p[1], rtol=1e-9)
+
+
+def test_footrest_force_vector_resolves_along_the_footrest(tmp_path):
+    frame = LabFrame(forward="-x", up="+y")
+    thf = math.radians(20.0)
+    N, T = np.array([200.0, 150.0]), np.array([30.0, -10.0])
+    v = footrest_vector(N, T, thf, frame)
+    write_storage(tmp_path / "p.mot", {"time": np.array([0.0, 0.01]), "fx": v[:, 0], "fy": v[:, 1], "fz": v[:, 2]})
+    from seatforce.io.config import LabMap, ForceMap
+    lab = LabMap("t", 0, -1.0, 1, 1.0, (0.0, 0.0, 0.0), {}, {"footrest": ForceMap(force=("fx", "fy", "fz"))})
+    tab = chair_forces(None, read_storage(tmp_path / "p.mot").signals(), lab, thf)
+    np.testing.assert_allclose(tab.columns["F_aN"], N)
+    np.testing.assert_allclose(tab.columns["F_aT"], T)
+
+
+def _break(d, old, new):
+    p = d / "trial.toml"
+    s = p.read_text()
+    assert old in s
+    p.write_text(s.replace(old, new))
+
+
+@pytest.mark.parametrize("old,new,msg", [
+    ('knee = "RKNE"', 'knee = "LKNE"', "marker 'LKNE': not in the file"),
+    ('F_aN = "footrest_FN"', 'F_aN = "Fz9"', "channel 'Fz9': not in the file"),
+    ('forward = "+y"', 'forward = "+q"', "[lab] forward: must be a lab axis"),
+    ('up = "+z"', 'up = "-y"', "[lab] up: must be another lab axis"),
+    ('markers = {', 'markerz = {', "[lab] markerz: unknown key"),
+    ('trc = "markers.trc"', 'trc = "nope.trc"', "[data] trc: no such file"),
+    ("[lab]", "[lab_]", "missing section [lab]"),
+])
+def test_lab_errors_are_one_line_exit_2(seated_pair, tmp_path, capsys, old, new, msg):
+    import shutil
+    d = tmp_path / "t"
+    shutil.copytree(seated_pair / "trc", d)
+    _break(d, old, new)
+    assert main(["identify", str(d), "-o", str(tmp_path / "f.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and msg in err[0], err
+    assert not (tmp_path / "f.csv").exists()
+
+
+def test_malformed_lab_files(tmp_path):
+    from seatforce.io.errors import TrialError
+    (tmp_path / "x.c3d").write_bytes(b"not a c3d")
+    with pytest.raises(TrialError, match="not a readable C3D"):
+        read_c3d(tmp_path / "x.c3d")
+    (tmp_path / "x.mot").write_text("a\nendheader\ntime\tq\n0\t1\n0\t2\n")
+    with pytest.raises(TrialError, match="line 5: time not strictly increasing"):
+        read_storage(tmp_path / "x.mot")
+    (tmp_path / "y.mot").write_text("a\nendheader\ntime\tq\n0\tabc\n")
+    with pytest.raises(TrialError, match="line 4, column q: not a number"):
+        read_storage(tmp_path / "y.mot")
+    (tmp_path / "z.trc").write_text("PathFileType\t4\nDataRate\tUnits\n60\tinch\nFrame#\tTime\tA\n\n1\t0\t1\t2\t3\n")
+    with pytest.raises(TrialError, match="unknown length unit 'inch'"):
+        read_trc(tmp_path / "z.trc")
+
+
+def test_config_lab_needs_roles(seated_pair, tmp_path):
+    import shutil
+    from seatforce.io.errors import TrialError
+    d = tmp_path / "t"
+    shutil.copytree(seated_pair / "c3d", d)
+    _break(d, ', shoulder = "RSHO"', "")
+    with pytest.raises(TrialError, match="missing key shoulder in \\[lab\\] markers"):
+        load_config(d / "trial.toml")
