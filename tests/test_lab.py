@@ -153,3 +153,31 @@ def test_config_lab_needs_roles(seated_pair, tmp_path):
     _break(d, ', shoulder = "RSHO"', "")
     with pytest.raises(TrialError, match="missing key shoulder in \\[lab\\] markers"):
         load_config(d / "trial.toml")
+
+
+def test_export_opensim_needs_no_opensim_and_rejects_bad_input(tmp_path, capsys):
+    import xml.etree.ElementTree as ET
+    from conftest import ROOT
+    ex = ROOT / "examples" / "thrust"
+    assert main(["identify", str(ex), "-o", str(tmp_path / "f.csv"), "--no-bands"]) == 0
+    assert main(["export-opensim", str(ex), "-o", str(tmp_path / "s"), "--forces", str(tmp_path / "f.csv")]) == 0
+    names = sorted(p.suffix for p in (tmp_path / "s").iterdir())
+    assert names == [".mot", ".mot", ".osim", ".xml", ".xml"]
+    for p in (tmp_path / "s").glob("*.xml"):
+        ET.parse(p)
+    # a forces.csv with an empty load: one line, exit 2, nothing written
+    lines = (tmp_path / "f.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    row = lines[5].split(",")
+    row[head.index("F_BN")] = ""
+    lines[5] = ",".join(row)
+    (tmp_path / "g.csv").write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    assert main(["export-opensim", str(ex), "-o", str(tmp_path / "t"), "--forces", str(tmp_path / "g.csv")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "row 6, column F_BN: empty" in err[0]
+    assert not (tmp_path / "t").exists()
+    # another session's setup in the folder
+    (tmp_path / "s" / "other.xml").write_text("<OpenSimDocument><InverseDynamicsTool/></OpenSimDocument>")
+    assert main(["export-opensim", str(ex), "-o", str(tmp_path / "s"), "--forces", str(tmp_path / "f.csv")]) == 2
+    assert "already holds another InverseDynamicsTool setup (other.xml)" in capsys.readouterr().err

@@ -280,6 +280,30 @@ def _sts(args) -> int:
     return 0
 
 
+def _export_opensim(args) -> int:
+    from ..io.opensim import export_seated, read_forces
+    from ..io.trial import load_trial
+    trial = load_trial(args.trial)
+    for w in trial.config.warnings:
+        _say(f"warning: {w}")
+    if args.forces:
+        cols = read_forces(args.forces)
+        src = args.forces
+    else:
+        from ..io.outputs import forces_columns
+        from ..pipeline import identify
+        ident = identify(trial, bands=False)
+        cols = forces_columns(ident, bands=False)
+        src = f"seatforce identify ({ident.report['solve']})"
+    files = export_seated(args.output, trial.config, cols)
+    _say(f"{trial.name}: {len(cols['time'])} frames, loads from {src}")
+    _say("OpenSim coordinates: ankle_angle = theta1, knee_angle = theta2 - theta1, hip_angle = theta3 - theta2; "
+         "knee_angle_moment = tau_k, hip_angle_moment = tau_h (ground = the chair frame)")
+    _say(f"wrote {', '.join(p.name for k, p in files.items() if k != 'output')} in {args.output}; "
+         f"run {files['setup'].name} with OpenSim's InverseDynamicsTool to get {files['output'].name}")
+    return 0
+
+
 def _simulate(args) -> int:
     from ..sim.simulate import SimOptions, simulate, write_trial
     opts = SimOptions(kind=args.kind, duration=args.duration, fps=args.fps, seed=args.seed,
@@ -380,6 +404,12 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("--episodes", type=int, default=None)
             sp.add_argument("--seed", type=int, default=0)
         sp.set_defaults(func=_sts)
+
+    eo = sub.add_parser("export-opensim", help="the trial as an OpenSim session: model, motion, loads, ID setup")
+    eo.add_argument("trial", help="trial directory (holds trial.toml)")
+    eo.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write the session into")
+    eo.add_argument("--forces", metavar="forces.csv", help="loads from this forces.csv (default: identify the trial)")
+    eo.set_defaults(func=_export_opensim)
 
     s = sub.add_parser("simulate", help="write a synthetic trial with known truth")
     s.add_argument("output", help="trial directory to create")
