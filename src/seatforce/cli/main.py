@@ -244,21 +244,7 @@ def _sts(args) -> int:
     for w in trial.warnings:
         _say(f"warning: {w}")
     if args.sts_command == "torques":
-        from ..control.run import measured_motion
-        from ..io.csvfiles import write_table
-        tq, meas, _, _, _ = measured_motion(trial)
-        cols = {"time": trial.angles.time}
-        for k in range(3):
-            cols[f"T{k + 1}"] = tq.T[:, k]
-        for k in range(3):
-            cols[f"T{k + 1}_lo"] = tq.lo[:, k]; cols[f"T{k + 1}_hi"] = tq.hi[:, k]
-        if tq.f is not None:
-            cols["support_N"] = tq.f
-        write_table(args.output, cols)
-        rep = tq.report
-        _say(f"{trial.name}: {tq.t.size} frames; noise sd {rep['meas_sd_deg']:.3g} deg ({rep['meas_sd_from']}); "
-             f"{rep['missing']} missing, {rep['rejected_glitches']} glitches rejected; measured J {meas.J:.4g}, "
-             f"mean |T| {meas.mean_abs_T:.1f} N m")
+        _sts_torques(args, trial)
     elif args.sts_command == "learn":
         from tqdm import tqdm
         from ..control.qlearning import QLearningOptions
@@ -302,6 +288,36 @@ def _export_opensim(args) -> int:
     _say(f"wrote {', '.join(p.name for k, p in files.items() if k != 'output')} in {args.output}; "
          f"run {files['setup'].name} with OpenSim's InverseDynamicsTool to get {files['output'].name}")
     return 0
+
+
+def _sts_torques(args, trial) -> None:
+    from ..control.run import measured_motion
+    from ..control.standing import standing_phase
+    from ..io.csvfiles import write_table
+    from ..io.sts import torques_columns
+    tq, _, _, _, _ = measured_motion(trial)
+    an = standing_phase(trial, tq, whole_trial=args.whole_trial)
+    write_table(args.output, torques_columns(trial, tq, an))
+    rep = tq.report
+    if an.seat_off is not None:
+        _say(f"seat-off at {an.seat_off:.3f} s (from the {an.seat_off_from}"
+             + (f": vertical load below 5 % of body weight, {an.report['weight_N']:.0f} N)"
+                if an.seat_off_from == "seat plate" else ": the hip's rise)"))
+    else:
+        _say("seat-off not found (" + ("the seat plate never unloads" if an.seat_off_from == "seat plate"
+                                       else "the hip never rises 1 cm") + "): the whole trial is analysed")
+    phase = "the whole trial" if args.whole_trial or an.seat_off is None else "the standing phase"
+    _say(f"{trial.name}: {tq.t.size} frames, {int(an.phase.sum())} in {phase}; noise sd {rep['meas_sd_deg']:.3g} deg "
+         f"({rep['meas_sd_from']}); {rep['missing']} missing, {rep['rejected_glitches']} glitches rejected; "
+         f"measured J {an.measured.J:.4g}, mean |T| {an.measured.mean_abs_T:.1f} N m over {phase}")
+    if an.residual is not None:
+        r = an.residual
+        if r.get("GRF_x") is None:
+            _say("feet plate: no sample inside the analysed phase to compare with")
+        else:
+            _say(f"feet plate, implied - measured over {r['frames']} frames: RMS GRF_x {r['GRF_x']:.1f} N, "
+                 f"GRF_y {r['GRF_y']:.1f} N" + (f", COP_x {1000 * r['COP_x']:.1f} mm" if r.get("COP_x") is not None
+                                               else ""))
 
 
 def _simulate(args) -> int:
@@ -400,6 +416,9 @@ def build_parser() -> argparse.ArgumentParser:
         sp = stsub.add_parser(name, help=hlp)
         sp.add_argument("trial")
         sp.add_argument("-o", "--output", required=True)
+        if name == "torques":
+            sp.add_argument("--whole-trial", action="store_true",
+                            help="torques and J over the whole trial, not only from seat-off")
         if name == "learn":
             sp.add_argument("--episodes", type=int, default=None)
             sp.add_argument("--seed", type=int, default=0)

@@ -121,10 +121,10 @@ def read_c3d(path) -> LabRecording:
 
 
 def write_c3d(path, t_markers, markers: dict, *, analog_rate=None, analog: dict | None = None,
-              unit: str = "mm") -> None:
+              analog_units: dict | None = None, unit: str = "mm") -> None:
     """Write markers (label -> (n, 3) m, NaN = missing) and analog channels
-    (label -> (k,) N, at ``analog_rate``, an integer multiple of the marker
-    rate) as a C3D file with ezc3d."""
+    (label -> (k,), at ``analog_rate``, an integer multiple of the marker
+    rate; units ``analog_units[label]``, default "N") as a C3D file with ezc3d."""
     import ezc3d
     t_markers = np.asarray(t_markers, float)
     rate = 1.0 / float(np.median(np.diff(t_markers)))
@@ -141,12 +141,12 @@ def write_c3d(path, t_markers, markers: dict, *, analog_rate=None, analog: dict 
         names = list(analog)
         c["parameters"]["ANALOG"]["RATE"]["value"] = [float(analog_rate)]
         c["parameters"]["ANALOG"]["LABELS"]["value"] = tuple(names)
-        c["parameters"]["ANALOG"]["UNITS"]["value"] = tuple("N" for _ in names)
+        c["parameters"]["ANALOG"]["UNITS"]["value"] = tuple((analog_units or {}).get(k, "N") for k in names)
         c["data"]["analogs"] = np.stack([np.asarray(analog[k], float) for k in names])[None]
-    _atomic(path, lambda tmp: c.write(tmp))
+    write_atomic(path, lambda tmp: c.write(tmp))
 
 
-def _atomic(path, write) -> None:
+def write_atomic(path, write) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
@@ -271,7 +271,7 @@ def write_trc(path, t, markers: dict, *, unit: str = "mm") -> None:
 def _write_text(path, text: str) -> None:
     def w(tmp):
         Path(tmp).write_text(text)
-    _atomic(path, w)
+    write_atomic(path, w)
 
 
 # ---------------------------------------------------------------- MOT / STO
@@ -348,6 +348,26 @@ def write_storage(path, columns: dict[str, np.ndarray], *, in_degrees: bool = Fa
     _write_text(path, "\n".join(out) + "\n")
 
 
+def read_lab_files(d, where: str, files: dict) -> tuple[LabRecording | None, Signals | None]:
+    """The C3D (or TRC) and the MOT that ``[data]`` names, relative to the
+    trial folder ``d``: (recording or None, MOT signals or None)."""
+    def named(key):
+        if files.get(key) is None:
+            return None
+        p = Path(d) / files[key]
+        if not p.is_file():
+            raise TrialError(f"{where}: [data] {key}", f"no such file {p}")
+        return p
+
+    rec = None
+    if (p := named("c3d")) is not None:
+        rec = read_c3d(p)
+    elif (p := named("trc")) is not None:
+        rec = read_trc(p)
+    storage = read_storage(p).signals() if (p := named("mot")) is not None else None
+    return rec, storage
+
+
 # ---------------------------------------------------------------- to the chair frame
 
 def lab_to_plane(p, lab, origin) -> np.ndarray:
@@ -400,7 +420,7 @@ def _source(rec: LabRecording | None, storage: Signals | None, path_hint: str) -
     return rec.analog
 
 
-def _force_channel(sig: Signals, label: str) -> np.ndarray:
+def force_channel(sig: Signals, label: str) -> np.ndarray:
     v = sig.get(label)
     name = label.lstrip("-")
     unit = sig.units.get(name, "")
@@ -412,7 +432,7 @@ def _force_channel(sig: Signals, label: str) -> np.ndarray:
 def force_in_plane(sig: Signals, fmap, lab) -> np.ndarray:
     """The force on the body, (k, 2) (forward, up) components, N, from a
     ``force = [x, y, z]`` channel triple (lab axes)."""
-    vec = np.stack([_force_channel(sig, ch) for ch in fmap.force], 1)
+    vec = np.stack([force_channel(sig, ch) for ch in fmap.force], 1)
     return lab_vector_to_plane(vec, lab)
 
 
@@ -438,7 +458,7 @@ def chair_forces(rec: LabRecording | None, storage: Signals | None, lab, footres
         cols["F_aN"] = Fx * s + Fy * c
         cols["F_aT"] = Fx * c - Fy * s
     else:
-        cols["F_aN"] = _force_channel(sig, fmap.F_aN)
+        cols["F_aN"] = force_channel(sig, fmap.F_aN)
         if fmap.F_aT is not None:
-            cols["F_aT"] = _force_channel(sig, fmap.F_aT)
+            cols["F_aT"] = force_channel(sig, fmap.F_aT)
     return Table(sig.path, cols)

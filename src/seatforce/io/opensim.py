@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ..model.body import Segment
-from .lab import _atomic, write_storage
+from .lab import write_atomic, write_storage
 
 VERSION = "40600"
 JOINTS = ("ankle", "knee", "hip")
@@ -219,7 +219,7 @@ def _check_folder(d: Path, setup: str) -> None:
 
 
 def _text(path, text):
-    _atomic(path, lambda tmp: Path(tmp).write_text(text))
+    write_atomic(path, lambda tmp: Path(tmp).write_text(text))
 
 
 SEATED_LINKS = ("shank", "thigh", "torso")

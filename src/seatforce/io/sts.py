@@ -8,12 +8,37 @@ from pathlib import Path
 
 import numpy as np
 
+from ..model.anthropometry import body_from_subject, feet_mass
 from ..model.sts import StsBody
-from .config import _Reader, _segment
+from .config import STS_ROLES, LabMap, _Reader, _segment, lab_section
 from .csvfiles import Table, read_table
 from .errors import TrialError
 
 FORMAT = "seatforce-sts/1"
+
+
+@dataclass(frozen=True)
+class Plate:
+    """A force plate under the body, in the sit-to-stand frame (x forward, y
+    up, origin at the ankle): samples at ``t`` (k,) s; ``force`` (k, 2) N on
+    the body; ``cop`` (k, 2) m, or None where the plate gives no point."""
+
+    path: str
+    t: np.ndarray
+    force: np.ndarray
+    cop: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class StsLab:
+    """What a lab recording adds to a sit-to-stand trial: the plates and the
+    floor's height below the ankle (``floor_y`` m, negative: the lab's
+    up-coordinate 0 is the floor)."""
+
+    path: str
+    feet: Plate | None
+    seat: Plate | None
+    floor_y: float
 
 
 @dataclass(frozen=True)
@@ -27,6 +52,9 @@ class StsTrial:
     angle_sd: float | None
     angles: Table
     warnings: tuple[str, ...] = ()
+    lab: StsLab | None = None
+    feet_mass: float = 0.0              # kg, both feet (from [subject]; 0 with [segments] only)
+    body_from: str = "segments"         # "segments" | "subject" | "subject+segments"
 
 
 def load_sts_trial(directory) -> StsTrial:
@@ -42,7 +70,7 @@ def load_sts_trial(directory) -> StsTrial:
         raise TrialError(path, f"not valid TOML: {exc}") from None
     where = str(path)
     r = _Reader(where)
-    known = {"format", "name", "segments", "support", "sts", "noise", "data", "subject"}
+    known = {"format", "name", "segments", "support", "sts", "noise", "data", "subject", "lab"}
     for k in raw:
         if k not in known:
             r.warnings.append(f"{where}: unknown key or section {k!r} ignored")
@@ -50,11 +78,7 @@ def load_sts_trial(directory) -> StsTrial:
         if "format" not in raw:
             raise TrialError(where, f'missing key format (expected "{FORMAT}")')
         r.fail("format", f'expected "{FORMAT}", got {raw["format"]!r}')
-    seg = r.table(raw, "segments", required=True)
-    for nm in ("shank", "thigh", "hat"):
-        if nm not in seg:
-            raise TrialError(where, f"missing key {nm} in [segments]")
-    body = StsBody(*(_segment(r, seg[nm], nm) for nm in ("shank", "thigh", "hat")))
+    body, body_from, mf = _sts_body(r, raw)
     support = None
     sup = r.table(raw, "support", required=False)
     if sup is not None:
@@ -70,10 +94,138 @@ def load_sts_trial(directory) -> StsTrial:
     noise = r.table(raw, "noise", required=False) or {}
     asd = r.number(noise, "noise", "angle_sd_deg", required=False, positive=True)
     data = r.table(raw, "data", required=False) or {}
-    aname = data.get("angles", "angles.csv")
-    cols = ("phi1", "phi2", "phi3")
-    angles = read_table(d / aname, allowed=lambda h: h in cols, required=cols, what="phi1, phi2, phi3")
+    files = {"angles": "angles.csv", "c3d": None, "trc": None, "mot": None}
+    for k, v in data.items():
+        if k not in files:
+            r.warnings.append(f"{where}: [data] unknown key {k!r} ignored")
+        elif not isinstance(v, str) or not v:
+            r.fail(f"[data] {k}", "must be a file name")
+        else:
+            files[k] = v
+    lab = lab_section(r, raw, files, roles=STS_ROLES, forces=("feet", "seat"))
+    lab_data = None
+    if lab is not None and (files["c3d"] or files["trc"]):
+        angles, lab_data = _lab_recording(d, where, files, lab)
+    else:
+        aname = files["angles"]
+        cols = ("phi1", "phi2", "phi3")
+        angles = read_table(d / aname, allowed=lambda h: h in cols, required=cols, what="phi1, phi2, phi3")
+        if lab is not None and files["mot"]:
+            lab_data = _lab_recording(d, where, files, lab)[1]
     if len(angles) < 8:
-        raise TrialError(d / aname, f"only {len(angles)} rows; a sit-to-stand needs more")
+        raise TrialError(angles.path, f"only {len(angles)} rows; a sit-to-stand needs more")
     return StsTrial(str(d), where, str(raw.get("name", d.name)), body, support, tuple(float(x) for x in rv),
-                    None if asd is None else math.radians(asd), angles, tuple(r.warnings))
+                    None if asd is None else math.radians(asd), angles, tuple(r.warnings), lab_data, mf, body_from)
+
+
+def _sts_body(r: _Reader, raw) -> tuple[StsBody, str, float]:
+    """Body parameters: [segments] shank, thigh, hat, or de Leva from
+    [subject] (the seated model's torso is the HAT), a segment in [segments]
+    overriding the regression; and the feet's mass (from [subject], else 0)."""
+    where = r.where
+    subject = r.table(raw, "subject", required=False)
+    seg = r.table(raw, "segments", required=False)
+    if subject is None and seg is None:
+        raise TrialError(where, "missing section [segments] (or [subject] to derive it)")
+    base, mf = None, 0.0
+    if subject is not None:
+        r.unknown(subject, "subject", ("mass_kg", "height_m", "sex"))
+        mass = r.number(subject, "subject", "mass_kg", positive=True)
+        height = r.number(subject, "subject", "height_m", positive=True)
+        if "sex" not in subject:
+            raise TrialError(where, "missing key sex in [subject]")
+        if subject["sex"] not in ("male", "female"):
+            r.fail("[subject] sex", f'must be "male" or "female", got {subject["sex"]!r}')
+        b = body_from_subject(mass, height, subject["sex"])
+        base = {"shank": b.shank, "thigh": b.thigh, "hat": b.torso}
+        mf = feet_mass(mass, subject["sex"])
+    segs = {}
+    if seg is not None:
+        r.unknown(seg, "segments", ("shank", "thigh", "hat"))
+        for nm in ("shank", "thigh", "hat"):
+            if nm in seg:
+                segs[nm] = _segment(r, seg[nm], nm)
+            elif base is None:
+                raise TrialError(where, f"missing key {nm} in [segments]")
+    if base is None:
+        return StsBody(segs["shank"], segs["thigh"], segs["hat"]), "segments", 0.0
+    body = StsBody(*(segs.get(nm, base[nm]) for nm in ("shank", "thigh", "hat")))
+    return body, "subject+segments" if segs else "subject", mf
+
+
+def _lab_recording(d: Path, where: str, files: dict, lab: LabMap) -> tuple[Table | None, StsLab]:
+    """phi1..3 from the ankle, knee, hip and shoulder markers (MODEL.md
+    section 2: absolute, from +x = forward, counter-clockwise) and the plates."""
+    from .lab import (LENGTH_UNITS, force_channel, lab_to_plane, lab_vector_to_plane, origin_of,
+                      read_lab_files, sts_markers)
+
+    rec, storage = read_lab_files(d, where, files)
+    angles = None
+    if rec is not None:
+        origin = origin_of(rec, lab) if lab.origin is not None else None
+        if origin is None:
+            a = rec.marker(lab.markers["ankle"])
+            if not np.isfinite(a).all(1).any():
+                raise TrialError(f"{rec.path}: marker {lab.markers['ankle']!r}", "never seen: cannot place the ankle")
+            origin = np.nanmedian(a, 0)
+        pts = sts_markers(rec, lab, STS_ROLES, origin)
+        cols = {"time": rec.t_markers}
+        for k, (lo, hi) in enumerate(zip(STS_ROLES[:3], STS_ROLES[1:])):
+            v = pts[hi] - pts[lo]
+            phi = np.mod(np.arctan2(v[:, 1], v[:, 0]), 2 * np.pi)
+            ok = np.isfinite(phi)
+            phi[ok] = np.unwrap(phi[ok])
+            cols[f"phi{k + 1}"] = phi
+        angles = Table(rec.path, cols)
+        floor_y = float(-(lab.up_sign * origin[lab.up_axis]))
+    else:
+        floor_y = 0.0
+    sig = storage if storage is not None else (rec.analog if rec is not None else None)
+
+    def plate(name):
+        fm = lab.forces.get(name)
+        if fm is None:
+            return None
+        if sig is None:
+            raise TrialError(f"{where}: [lab] {name}", "no analog channels or mot file to read the plate from")
+        F = lab_vector_to_plane(np.stack([force_channel(sig, ch) for ch in fm.force], 1), lab)
+        cop = None
+        if fm.cop is not None:
+            pc = []
+            for ch in fm.cop:
+                unit = sig.units.get(ch.lstrip("-"), "")
+                if unit and unit not in LENGTH_UNITS:
+                    raise TrialError(f"{sig.path}: channel {ch.lstrip('-')!r}",
+                                     f"unit {unit!r} is not a length (expected m or mm)")
+                pc.append(sig.get(ch) * LENGTH_UNITS.get(unit, 1.0))
+            o = origin if rec is not None else np.zeros(3)
+            cop = lab_to_plane(np.stack(pc, 1), lab, o)
+        return Plate(sig.path, sig.t, F, cop)
+    return angles, StsLab(rec.path if rec is not None else sig.path, plate("feet"), plate("seat"), floor_y)
+
+
+def torques_columns(trial: StsTrial, tq, an) -> dict[str, np.ndarray]:
+    """Columns of ``sts torques`` output: time, T1..T3 and their bands (empty
+    outside the analysed phase), support_N (with a support), the smoothed
+    angles, rates and accelerations, the ground reaction force and centre of
+    pressure the model implies, the feet plate's measured ones beside them,
+    and ``standing`` (1 in the analysed phase, else 0)."""
+    ph = an.phase
+    cols = {"time": trial.angles.time}
+    for k in range(3):
+        cols[f"T{k + 1}"] = np.where(ph, tq.T[:, k], np.nan)
+    for k in range(3):
+        cols[f"T{k + 1}_lo"] = np.where(ph, tq.lo[:, k], np.nan)
+        cols[f"T{k + 1}_hi"] = np.where(ph, tq.hi[:, k], np.nan)
+    if tq.f is not None:
+        cols["support_N"] = np.where(ph, tq.f, np.nan)
+    for name, arr in (("phi", tq.phi), ("dphi", tq.dphi), ("ddphi", tq.ddphi)):
+        for k in range(3):
+            cols[f"{name}{k + 1}"] = arr[:, k]
+    cols["GRF_x"], cols["GRF_y"], cols["COP_x"] = an.grf[:, 0], an.grf[:, 1], an.cop_x
+    if an.grf_measured is not None:
+        cols["GRF_x_measured"], cols["GRF_y_measured"] = an.grf_measured[:, 0], an.grf_measured[:, 1]
+        if an.cop_measured is not None:
+            cols["COP_x_measured"] = an.cop_measured
+    cols["standing"] = ph.astype(float)
+    return cols

@@ -72,23 +72,8 @@ def lab_tables(d: Path, cfg: TrialConfig) -> tuple[Table | None, Table | None]:
     lab, files = cfg.lab, cfg.files
     if lab is None:
         return None, None
-    from .lab import chair_forces, chair_markers, read_c3d, read_storage, read_trc
-
-    def named(key):
-        if files.get(key) is None:
-            return None
-        p = d / files[key]
-        if not p.is_file():
-            raise TrialError(f"{cfg.path}: [data] {key}", f"no such file {p}")
-        return p
-
-    rec = storage = None
-    if (p := named("c3d")) is not None:
-        rec = read_c3d(p)
-    elif (p := named("trc")) is not None:
-        rec = read_trc(p)
-    if (p := named("mot")) is not None:
-        storage = read_storage(p).signals()
+    from .lab import chair_forces, chair_markers, read_lab_files
+    rec, storage = read_lab_files(d, cfg.path, files)
     markers = chair_markers(rec, lab, BODY_MARKERS) if rec is not None else None
     force = None
     if "footrest" in lab.forces:

@@ -128,3 +128,9 @@ def body_from_subject(mass_kg: float, height_m: float, sex: str) -> Body:
     I_T = sum(p[2] + p[0] * (p[1] - com_T) ** 2 for p in parts)
     torso = Segment(m_T, L_tr, com_T, I_T)
     return Body(shank, thigh, torso)
+
+
+def feet_mass(mass_kg: float, sex: str) -> float:
+    """Mass of both feet (kg), de Leva (1996) Table 4: not part of the three
+    links, but weighing on a force plate under them."""
+    return 2 * DE_LEVA_1996[sex]["foot"].mass * mass_kg

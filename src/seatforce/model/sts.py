@@ -170,3 +170,55 @@ def cost_J(t, phi, T, target, r):
 def mean_abs_torque(T) -> float:
     """Mean over time and the three joints of |T_i| (the paper's 35.8 / 35.5 N m)."""
     return float(np.mean(np.abs(T)))
+
+
+def segment_points(phi, dphi, ddphi, body: StsBody):
+    """Joint and centre-of-mass kinematics of the sit-to-stand chain (ankle at
+    the origin, MODEL.md section 2).
+
+    Returns
+    -------
+    joints : (n, 4, 2) ankle, knee, hip, shoulder positions (m);
+    com, com_acc : (n, 3, 2) CoM positions (m) and accelerations (m/s^2) of
+    shank, thigh, HAT.
+    """
+    phi, dphi, ddphi = (np.atleast_2d(np.asarray(a, float)) for a in (phi, dphi, ddphi))
+    n = phi.shape[0]
+    u = np.stack([np.cos(phi), np.sin(phi)], -1)                    # (n, 3, 2)
+    up = np.stack([-np.sin(phi), np.cos(phi)], -1)
+    acc_u = ddphi[..., None] * up - (dphi**2)[..., None] * u        # d2/dt2 of u_i
+    joints = np.zeros((n, 4, 2))
+    jacc = np.zeros((n, 4, 2))
+    for k in range(3):
+        joints[:, k + 1] = joints[:, k] + body.l[k] * u[:, k]
+        jacc[:, k + 1] = jacc[:, k] + body.l[k] * acc_u[:, k]
+    com = joints[:, :3] + body.d[None, :, None] * u
+    com_acc = jacc[:, :3] + body.d[None, :, None] * acc_u
+    return joints, com, com_acc
+
+
+def ground_reaction(phi, dphi, ddphi, body: StsBody, T1, *, feet_mass: float = 0.0, floor_y: float = 0.0,
+                    support=None, f=None):
+    """The ground reaction force and centre of pressure the model implies.
+
+    The feet are at rest on the floor: the ground pushes on them with
+    GRF = sum m_i (a_i - g) - F_support + m_feet g (their weight taken at the
+    ankle), and its point on the floor (height ``floor_y`` from the ankle, m)
+    balances the ankle torque T1 that the feet exert on the shank:
+    x_COP = (T1 + floor_y GRF_x) / GRF_y.
+
+    Returns
+    -------
+    grf : (n, 2) N (x forward, y up); cop_x : (n,) m from the ankle.
+    """
+    _, _, acc = segment_points(phi, dphi, ddphi, body)
+    grf = np.einsum("i,nik->nk", body.m, acc)
+    grf[:, 1] += (body.m.sum() + feet_mass) * G
+    if support is not None and f is not None:
+        phi = np.atleast_2d(phi)
+        tip = np.stack([(body.l * np.cos(phi)).sum(1), (body.l * np.sin(phi)).sum(1)], 1)
+        d = np.asarray(support, float) - tip
+        grf -= np.asarray(f)[:, None] * d / np.linalg.norm(d, axis=1)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cop = (np.asarray(T1) + floor_y * grf[:, 0]) / grf[:, 1]
+    return grf, cop

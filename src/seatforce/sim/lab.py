@@ -125,3 +125,145 @@ def footrest_vector(F_aN, F_aT, footrest_rad: float, frame: LabFrame) -> np.ndar
     f, _, u, _, lat = frame.axes()
     v[:, lat] = 0.0
     return v
+
+
+# ---------------------------------------------------------------- sit-to-stand
+
+STS_LABELS = {"ankle": "RANK", "knee": "RKNE", "hip": "RGTR", "shoulder": "RSHO"}
+STS_FRAME = LabFrame(forward="+y", up="+z", origin_m=(0.30, 0.90, 0.08), lateral_m=0.30)
+"""The ankle 8 cm above the floor (the lab's z = 0)."""
+
+
+@dataclass(frozen=True)
+class StsLabOptions:
+    """A sit-to-stand recorded in a lab: a trunk lean while seated, seat-off
+    at ``seat_off_s``, the rise to standing, a short stand.  The seat carries
+    ``seat_share`` of the body's vertical load until it is unloaded over the
+    last ``unload_s`` before seat-off."""
+
+    mass_kg: float = 72.0
+    height_m: float = 1.76
+    sex: str = "male"
+    fps: float = 100.0
+    force_rate: float = 1000.0
+    seat_off_s: float = 0.8
+    rise_s: float = 1.6
+    stand_s: float = 0.6
+    seat_share: float = 0.6
+    unload_s: float = 0.3
+    marker_sd_m: float = 0.002
+    force_sd_N: float = 5.0
+    cop_sd_m: float = 0.002
+    seed: int = 0
+    frame: LabFrame = STS_FRAME
+
+
+def simulate_sts_lab(opts: StsLabOptions = StsLabOptions()):
+    """Markers, plates and truth of a lab sit-to-stand (dicts of arrays).
+
+    Returns
+    -------
+    markers : label -> (n, 3) m lab; t : (n,); analog : label -> (k,) at
+    force_rate (feet plate force Fx1..Fz1 N and COP Cx1..Cz1 m, seat plate
+    Fx2..Fz2 N, all on the body, lab axes); truth : columns at the frames.
+    """
+    from ..model.anthropometry import body_from_subject, feet_mass
+    from ..model.sts import StsBody, ground_reaction, inverse_dynamics, segment_points
+    from .motion import Profile
+    rng = np.random.default_rng(opts.seed)
+    b = body_from_subject(opts.mass_kg, opts.height_m, opts.sex)
+    body = StsBody(b.shank, b.thigh, b.torso)
+    mf = feet_mass(opts.mass_kg, opts.sex)
+    T_end = opts.seat_off_s + opts.rise_s + opts.stand_s
+    so, ri = opts.seat_off_s, opts.rise_s
+    lean = math.radians(35.0)
+    profs = [Profile(math.radians(80.0)).step(so, so + ri, math.radians(10.0)),
+             Profile(math.radians(175.0)).step(so, so + ri, -math.radians(85.0)),
+             Profile(math.radians(90.0)).step(0.1, so, -lean).step(so + 0.2 * ri, so + ri, lean)]
+
+    def motion(tt):
+        q = [p(tt) for p in profs]
+        return tuple(np.stack([q[k][j] for k in range(3)], 1) for j in range(3))
+    n = int(round(T_end * opts.fps))
+    t = np.arange(n) / opts.fps
+    ratio = int(round(opts.force_rate / opts.fps))
+    tf = np.arange(n * ratio) / opts.force_rate
+    floor_y = -opts.frame.origin_m[2]
+    out = {}
+    for key, tt in (("frames", t), ("force", tf)):
+        phi, dphi, ddphi = motion(tt)
+        T = inverse_dynamics(phi, dphi, ddphi, body)
+        grf, cop = ground_reaction(phi, dphi, ddphi, body, T[:, 0], feet_mass=mf, floor_y=floor_y)
+        # while seated the seat carries a share of the vertical load, unloading towards seat-off
+        w = opts.seat_share * (1.0 - _ramp(tt, so - opts.unload_s, so))
+        seat = np.zeros_like(grf)
+        seat[:, 1] = w * grf[:, 1]
+        feet = grf - seat
+        out[key] = (phi, dphi, ddphi, T, grf, cop, feet, seat)
+    phi, dphi, ddphi, T, grf, cop, _, _ = out["frames"]
+    joints, _, _ = segment_points(phi, dphi, ddphi, body)
+    markers = {}
+    for j, role in enumerate(("ankle", "knee", "hip", "shoulder")):
+        p = joints[:, j] + rng.normal(0, opts.marker_sd_m, (n, 2))
+        markers[STS_LABELS[role]] = opts.frame.to_lab(p[:, 0], p[:, 1])
+    _, _, _, _, _, copf, feetf, seatf = out["force"]
+    fr = opts.frame
+    f_ax, _, u_ax, _, lat = fr.axes()
+
+    def vec(F):
+        v = fr.to_lab(F[:, 0], F[:, 1]) - np.asarray(fr.origin_m)
+        v[:, lat] = 0.0
+        return v + rng.normal(0, opts.force_sd_N, v.shape)
+    fv, sv = vec(feetf), vec(seatf)
+    cv = fr.to_lab(copf + rng.normal(0, opts.cop_sd_m, copf.shape), np.full(copf.size, floor_y))
+    cv[:, u_ax] = 0.0                                # on the floor
+    analog = {}
+    for k, ax in enumerate("xyz"):
+        analog[f"F{ax}1"] = fv[:, k]
+    for k, ax in enumerate("xyz"):
+        analog[f"C{ax}1"] = cv[:, k]
+    for k, ax in enumerate("xyz"):
+        analog[f"F{ax}2"] = sv[:, k]
+    truth = {"time": t}
+    for k in range(3):
+        truth[f"phi{k + 1}"] = phi[:, k]
+    for k in range(3):
+        truth[f"T{k + 1}"] = T[:, k]
+    truth["GRF_x"], truth["GRF_y"], truth["COP_x"] = grf[:, 0], grf[:, 1], cop
+    truth["seat_off"] = np.full(n, so)
+    return t, markers, analog, truth
+
+
+def _ramp(t, t0, t1):
+    from .motion import smoothstep
+    return smoothstep(t, t0, t1)[0]
+
+
+def write_sts_lab_trial(directory, opts: StsLabOptions = StsLabOptions(), *, seat_plate: bool = True,
+                        feet_plate: bool = True) -> None:
+    """A sit-to-stand trial as a lab records it: trial.toml with [subject] only
+    (no [segments]), [data] c3d and [lab]; trial.c3d (markers in mm at fps,
+    plates at force_rate); truth.csv."""
+    t, markers, analog, truth = simulate_sts_lab(opts)
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    keep = {}
+    if feet_plate:
+        keep.update({k: v for k, v in analog.items() if k.endswith("1")})
+    if seat_plate:
+        keep.update({k: v for k, v in analog.items() if k.endswith("2")})
+    write_c3d(d / "trial.c3d", t, markers, analog_rate=opts.force_rate, analog=keep or None,
+              analog_units={k: "m" for k in keep if k.startswith("C")})
+    fr = opts.frame
+    q = lambda v: f'"{v}"'  # noqa: E731
+    lines = ['format = "seatforce-sts/1"', 'name = "sim_sts_lab"', "", "[subject]",
+             f"mass_kg = {opts.mass_kg!r}", f"height_m = {opts.height_m!r}", f'sex = "{opts.sex}"', "",
+             "[sts]", "r = [1e-05, 1e-05, 1e-05]", "", "[data]", 'c3d = "trial.c3d"', "", "[lab]",
+             f"forward = {q(fr.forward)}", f"up = {q(fr.up)}",
+             "markers = { " + ", ".join(f"{k} = {q(v)}" for k, v in STS_LABELS.items()) + " }"]
+    if feet_plate:
+        lines.append('feet = { force = ["Fx1", "Fy1", "Fz1"], cop = ["Cx1", "Cy1", "Cz1"] }')
+    if seat_plate:
+        lines.append('seat = { force = ["Fx2", "Fy2", "Fz2"] }')
+    (d / "trial.toml").write_text("\n".join(lines) + "\n")
+    write_table(d / "truth.csv", truth)
