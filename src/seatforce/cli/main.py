@@ -320,6 +320,29 @@ def _sts_torques(args, trial) -> None:
                                                else ""))
 
 
+def _sts_export(args) -> int:
+    from ..control.run import measured_motion
+    from ..control.standing import standing_phase
+    from ..io.opensim import export_sts
+    from ..io.sts import load_sts_trial
+    trial = load_sts_trial(args.trial)
+    for w in trial.warnings:
+        _say(f"warning: {w}")
+    tq, _, _, _, _ = measured_motion(trial)
+    an = standing_phase(trial, tq, whole_trial=args.whole_trial)
+    t = trial.angles.time
+    rows = np.flatnonzero(an.phase)
+    files = export_sts(args.output, trial.name, trial.body, t, tq.phi, support=trial.support, f=tq.f,
+                       time_range=(float(t[rows[0]]), float(t[rows[-1]])))
+    _say(f"{trial.name}: {t.size} frames; inverse dynamics over {t[rows[0]]:.3f}..{t[rows[-1]]:.3f} s"
+         + (f" (from seat-off, {an.seat_off_from})" if an.seat_off is not None and not args.whole_trial else ""))
+    _say("OpenSim coordinates: ankle_angle = phi1, knee_angle = phi2 - phi1, hip_angle = phi3 - phi2; "
+         "ankle/knee/hip_angle_moment = T1/T2/T3 (ground: x forward, y up, origin at the ankle)")
+    _say(f"wrote {', '.join(p.name for k, p in files.items() if k != 'output')} in {args.output}; "
+         f"run {files['setup'].name} with OpenSim's InverseDynamicsTool to get {files['output'].name}")
+    return 0
+
+
 def _simulate(args) -> int:
     from ..sim.simulate import SimOptions, simulate, write_trial
     opts = SimOptions(kind=args.kind, duration=args.duration, fps=args.fps, seed=args.seed,
@@ -423,6 +446,12 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("--episodes", type=int, default=None)
             sp.add_argument("--seed", type=int, default=0)
         sp.set_defaults(func=_sts)
+    sx = stsub.add_parser("export-opensim", help="the trial as an OpenSim session: model, motion, ID setup")
+    sx.add_argument("trial")
+    sx.add_argument("-o", "--output", required=True, metavar="DIR")
+    sx.add_argument("--whole-trial", action="store_true", help="inverse dynamics over the whole trial, "
+                    "not only from seat-off")
+    sx.set_defaults(func=_sts_export)
 
     eo = sub.add_parser("export-opensim", help="the trial as an OpenSim session: model, motion, loads, ID setup")
     eo.add_argument("trial", help="trial directory (holds trial.toml)")

@@ -164,7 +164,7 @@ def setup_xml(name: str, model: str, coordinates: str, loads: str | None, t0: fl
 
 
 def write_session(directory, name: str, links, ankle_xy, t, theta, loads: list[Load] | None, *,
-                  ground_points=None) -> dict[str, Path]:
+                  ground_points=None, time_range=None) -> dict[str, Path]:
     """Write the session into ``directory``: ``<name>.osim``, ``<name>_motion.mot``
     (coordinates, rad), ``<name>_loads.xml`` + ``<name>_loads.mot`` (when there
     are loads) and ``<name>_id_setup.xml`` (writes ``<name>_id.sto``).
@@ -200,7 +200,7 @@ def write_session(directory, name: str, links, ankle_xy, t, theta, loads: list[L
         _text(files["loads"], loads_xml(f"{name}_loads", loads, str(files["loads_data"])))
         loads_name = str(files["loads"])
     _text(files["setup"], setup_xml(f"{name}_id", str(files["model"]), str(files["motion"]), loads_name,
-                                    float(t[0]), float(t[-1]), files["output"].name, str(d)))
+                                    *(time_range or (float(t[0]), float(t[-1]))), files["output"].name, str(d)))
     return files
 
 
@@ -266,9 +266,17 @@ def export_seated(directory, config, cols) -> dict[str, Path]:
                                         "chair_C": tuple(chair.C)})
 
 
-def export_sts(directory, name: str, body, t, phi, *, support_load=None) -> dict[str, Path]:
-    """The sit-to-stand session: ankle pinned at ground's origin, ``phi``
-    (n, 3) absolute angles (rad); ``support_load``: a :class:`Load` on the HAT."""
+def export_sts(directory, name: str, body, t, phi, *, support=None, f=None, time_range=None) -> dict[str, Path]:
+    """The sit-to-stand session: ankle pinned at ground's origin (MODEL.md
+    section 2: x forward, y up), ``phi`` (n, 3) absolute angles (rad); with a
+    walker handle ``support`` = (X_Q, Y_Q) m, its pull ``f`` (n,) N on the
+    HAT's tip as an external load; ``time_range``: the ID setup's (s)."""
     links = tuple(Link(n, s, m) for n, s, m in zip(STS_LINKS, body.segments, TIP_MARKERS))
-    return write_session(directory, session_name(name), links, (0.0, 0.0), t, phi,
-                         [support_load] if support_load is not None else None)
+    loads = None
+    if support is not None and f is not None:
+        phi = np.asarray(phi, float)
+        tip = np.stack([(body.l * np.cos(phi)).sum(1), (body.l * np.sin(phi)).sum(1)], 1)
+        d = np.asarray(support, float) - tip
+        pull = np.asarray(f, float)[:, None] * d / np.linalg.norm(d, axis=1)[:, None]
+        loads = [Load("support", "hat", pull, tip)]
+    return write_session(directory, session_name(name), links, (0.0, 0.0), t, phi, loads, time_range=time_range)
