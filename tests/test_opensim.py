@@ -90,3 +90,18 @@ def test_exported_model_geometry_and_mot_files_read_by_opensim(seated):
     for marker, p in (("knee", st.knee[0]), ("hip", st.hip[0])):
         loc = model.getMarkerSet().get(marker).getLocationInGround(state)
         np.testing.assert_allclose([loc.get(0), loc.get(1), loc.get(2)], [p[0], p[1], 0.0], atol=1e-9)
+
+
+def test_opensim_inverse_dynamics_gives_the_sit_to_stand_torques_back(tmp_path, monkeypatch):
+    d = sample("sample_sts")
+    assert main(["sts", "torques", str(d), "-o", str(tmp_path / "t.csv")]) == 0
+    assert main(["sts", "export-opensim", str(d), "-o", str(tmp_path / "s")]) == 0
+    f = read_truth(tmp_path / "t.csv")
+    t, col = _run_id(tmp_path / "s", tmp_path / "x", monkeypatch)
+    ph = f["standing"] == 1
+    np.testing.assert_allclose(t, f["time"][ph], atol=1e-6)     # the ID runs over the standing phase
+    for word, q in (("ankle", "T1"), ("knee", "T2"), ("hip", "T3")):
+        rms = _rms(col(word) - f[q][ph])
+        print(f"OpenSim ID vs sts torques: {q} ({word}) RMS {rms:.2e} N m")
+        assert rms <= 0.5
+    assert _rms(f["T2"][ph]) > 10.0

@@ -156,6 +156,32 @@ def _segment(r: _Reader, t, name: str) -> Segment:
     return Segment(m, L, c, inertia)
 
 
+def subject_keys(r: _Reader, subject: dict) -> tuple[float, float, str]:
+    """[subject] mass_kg, height_m and sex, validated."""
+    r.unknown(subject, "subject", _SECTIONS["subject"])
+    mass = r.number(subject, "subject", "mass_kg", positive=True)
+    height = r.number(subject, "subject", "height_m", positive=True)
+    if "sex" not in subject:
+        raise TrialError(r.where, "missing key sex in [subject]")
+    sex = subject["sex"]
+    if sex not in ("male", "female"):
+        r.fail("[subject] sex", f'must be "male" or "female", got {sex!r}')
+    return mass, height, sex
+
+
+def segment_tables(r: _Reader, segments: dict | None, names, *, have_subject: bool) -> dict[str, Segment]:
+    """The segments [segments] gives (all of ``names`` needed without [subject])."""
+    segs = {}
+    if segments is not None:
+        r.unknown(segments, "segments", names)
+        for nm in names:
+            if nm in segments:
+                segs[nm] = _segment(r, segments[nm], nm)
+            elif not have_subject:
+                raise TrialError(r.where, f"missing key {nm} in [segments]")
+    return segs
+
+
 def _int_triplet(r: _Reader, v, label: str, hi: int):
     if (not isinstance(v, list) or len(v) != 3
             or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
@@ -186,23 +212,9 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
         raise TrialError(where, "missing section [segments] (or [subject] to derive it)")
     base = None
     if subject is not None:
-        r.unknown(subject, "subject", _SECTIONS["subject"])
-        mass = r.number(subject, "subject", "mass_kg", positive=True)
-        height = r.number(subject, "subject", "height_m", positive=True)
-        if "sex" not in subject:
-            raise TrialError(where, "missing key sex in [subject]")
-        sex = subject["sex"]
-        if sex not in ("male", "female"):
-            r.fail("[subject] sex", f'must be "male" or "female", got {sex!r}')
+        mass, height, sex = subject_keys(r, subject)
         base = body_from_subject(mass, height, sex)
-    segs = {}
-    if segments is not None:
-        r.unknown(segments, "segments", _SECTIONS["segments"])
-        for nm in ("shank", "thigh", "torso"):
-            if nm in segments:
-                segs[nm] = _segment(r, segments[nm], nm)
-            elif base is None:
-                raise TrialError(where, f"missing key {nm} in [segments]")
+    segs = segment_tables(r, segments, _SECTIONS["segments"], have_subject=base is not None)
     if base is None:
         body, body_from = Body(segs["shank"], segs["thigh"], segs["torso"]), "segments"
     else:

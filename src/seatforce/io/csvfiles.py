@@ -130,14 +130,25 @@ def write_table(path, columns: dict[str, np.ndarray]) -> None:
         c = np.char.mod("%.10g", a).astype(object)
         c[~np.isfinite(a)] = ""
         text_cols.append(c)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
+    def write(tmp):
+        with open(tmp, "w", newline="") as fh:
             fh.write(",".join(names) + "\n")
             rows = zip(*text_cols) if text_cols else iter(())
             fh.writelines(",".join(r) + "\n" for r in rows)
-            del n
+    del n
+    write_atomic(path, write)
+
+
+def write_atomic(path, write: Callable[[str], None]) -> None:
+    """Write a file atomically: ``write(tmp)`` fills a temporary file beside
+    ``path``, which is then renamed into place; a failure never leaves a
+    partial output."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes it private; an output is an ordinary file

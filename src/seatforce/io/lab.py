@@ -12,14 +12,12 @@ naming the file and the label or channel.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .csvfiles import Table
+from .csvfiles import Table, write_atomic
 from .errors import TrialError
 
 LENGTH_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "millimeters": 1e-3, "meters": 1.0}
@@ -144,23 +142,6 @@ def write_c3d(path, t_markers, markers: dict, *, analog_rate=None, analog: dict 
         c["parameters"]["ANALOG"]["UNITS"]["value"] = tuple((analog_units or {}).get(k, "N") for k in names)
         c["data"]["analogs"] = np.stack([np.asarray(analog[k], float) for k in names])[None]
     write_atomic(path, lambda tmp: c.write(tmp))
-
-
-def write_atomic(path, write) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 # ---------------------------------------------------------------- TRC

@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from ..model.body import Segment
-from .lab import write_atomic, write_storage
+from .csvfiles import write_atomic
+from .lab import write_storage
 
 VERSION = "40600"
 JOINTS = ("ankle", "knee", "hip")

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..model.anthropometry import body_from_subject, feet_mass
 from ..model.sts import StsBody
-from .config import STS_ROLES, LabMap, _Reader, _segment, lab_section
+from .config import STS_ROLES, LabMap, _Reader, lab_section, segment_tables, subject_keys
 from .csvfiles import Table, read_table
 from .errors import TrialError
 
@@ -129,24 +129,11 @@ def _sts_body(r: _Reader, raw) -> tuple[StsBody, str, float]:
         raise TrialError(where, "missing section [segments] (or [subject] to derive it)")
     base, mf = None, 0.0
     if subject is not None:
-        r.unknown(subject, "subject", ("mass_kg", "height_m", "sex"))
-        mass = r.number(subject, "subject", "mass_kg", positive=True)
-        height = r.number(subject, "subject", "height_m", positive=True)
-        if "sex" not in subject:
-            raise TrialError(where, "missing key sex in [subject]")
-        if subject["sex"] not in ("male", "female"):
-            r.fail("[subject] sex", f'must be "male" or "female", got {subject["sex"]!r}')
-        b = body_from_subject(mass, height, subject["sex"])
+        mass, height, sex = subject_keys(r, subject)
+        b = body_from_subject(mass, height, sex)
         base = {"shank": b.shank, "thigh": b.thigh, "hat": b.torso}
-        mf = feet_mass(mass, subject["sex"])
-    segs = {}
-    if seg is not None:
-        r.unknown(seg, "segments", ("shank", "thigh", "hat"))
-        for nm in ("shank", "thigh", "hat"):
-            if nm in seg:
-                segs[nm] = _segment(r, seg[nm], nm)
-            elif base is None:
-                raise TrialError(where, f"missing key {nm} in [segments]")
+        mf = feet_mass(mass, sex)
+    segs = segment_tables(r, seg, ("shank", "thigh", "hat"), have_subject=base is not None)
     if base is None:
         return StsBody(segs["shank"], segs["thigh"], segs["hat"]), "segments", 0.0
     body = StsBody(*(segs.get(nm, base[nm]) for nm in ("shank", "thigh", "hat")))

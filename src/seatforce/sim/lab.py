@@ -122,7 +122,7 @@ def footrest_vector(F_aN, F_aT, footrest_rad: float, frame: LabFrame) -> np.ndar
     Fx = F_aN * s + F_aT * c
     Fy = F_aN * c - F_aT * s
     v = frame.to_lab(-Fx, Fy) - np.asarray(frame.origin_m)
-    f, _, u, _, lat = frame.axes()
+    lat = frame.axes()[4]
     v[:, lat] = 0.0
     return v
 
@@ -208,7 +208,7 @@ def simulate_sts_lab(opts: StsLabOptions = StsLabOptions()):
         markers[STS_LABELS[role]] = opts.frame.to_lab(p[:, 0], p[:, 1])
     _, _, _, _, _, copf, feetf, seatf = out["force"]
     fr = opts.frame
-    f_ax, _, u_ax, _, lat = fr.axes()
+    _, _, u_ax, _, lat = fr.axes()
 
     def vec(F):
         v = fr.to_lab(F[:, 0], F[:, 1]) - np.asarray(fr.origin_m)
