@@ -134,6 +134,13 @@ def test_malformed_lab_files(tmp_path):
     (tmp_path / "x.c3d").write_bytes(b"not a c3d")
     with pytest.raises(TrialError, match="not a readable C3D"):
         read_c3d(tmp_path / "x.c3d")
+    t = np.arange(200) / 100.0
+    write_c3d(tmp_path / "full.c3d", t, {"M": np.ones((200, 3))}, analog_rate=1000.0, analog={"F": np.zeros(2000)})
+    data = (tmp_path / "full.c3d").read_bytes()
+    assert read_c3d(tmp_path / "full.c3d").t_markers.size == 200
+    (tmp_path / "cut.c3d").write_bytes(data[:len(data) // 2])     # ezc3d alone would read fewer frames
+    with pytest.raises(TrialError, match="header announces 200 frames, the file holds"):
+        read_c3d(tmp_path / "cut.c3d")
     (tmp_path / "x.mot").write_text("a\nendheader\ntime\tq\n0\t1\n0\t2\n")
     with pytest.raises(TrialError, match="line 5: time not strictly increasing"):
         read_storage(tmp_path / "x.mot")
@@ -181,3 +188,25 @@ def test_export_opensim_needs_no_opensim_and_rejects_bad_input(tmp_path, capsys)
     (tmp_path / "s" / "other.xml").write_text("<OpenSimDocument><InverseDynamicsTool/></OpenSimDocument>")
     assert main(["export-opensim", str(ex), "-o", str(tmp_path / "s"), "--forces", str(tmp_path / "f.csv")]) == 2
     assert "already holds another InverseDynamicsTool setup (other.xml)" in capsys.readouterr().err
+
+
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+_MOT = "plate\nversion=1\nnRows=3\nnColumns=2\ninDegrees=no\nendheader\ntime\tF\n0\t1.5\n0.01\t2.5\n0.02\t3.5\n"
+_TRC = ("PathFileType\t4\t(X/Y/Z)\tm.trc\nDataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\n60\t60\t2\t1\tmm\n"
+        "Frame#\tTime\tA\t\t\n\t\tX1\tY1\tZ1\n\n1\t0\t1\t2\t3\n2\t0.1\t4\t5\t6\n")
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(which=st.sampled_from(["mot", "trc"]), pos=st.integers(0, 10_000),
+       cut=st.integers(0, 6), insert=st.text(alphabet="\t\n=x-.e0123456789 nan", max_size=6))
+def test_any_mangled_trc_or_mot_gives_a_clean_error(tmp_path, which, pos, cut, insert):
+    from seatforce.io.errors import TrialError
+    text = _MOT if which == "mot" else _TRC
+    i = pos % (len(text) + 1)
+    p = tmp_path / f"f.{which}"
+    p.write_text(text[:i] + insert + text[i + cut:])
+    try:
+        (read_storage if which == "mot" else read_trc)(p)
+    except TrialError as exc:
+        assert "\n" not in str(exc) and str(p) in str(exc)

@@ -105,6 +105,10 @@ def read_c3d(path) -> LabRecording:
         if res is not None:
             p[np.asarray(res)[0, j, :] < 0] = np.nan
         markers[lab] = p
+    announced = _header_frames(path)
+    if announced is not None and announced != n:
+        raise TrialError(path, f"truncated or inconsistent: its header announces {announced} frames, "
+                         f"the file holds {n}")
     t_m = np.arange(n) / rate
     analog = None
     an = np.asarray(c["data"]["analogs"], float)
@@ -116,6 +120,24 @@ def read_c3d(path) -> LabRecording:
         vals = {lab: an[0, j, :].copy() for j, lab in enumerate(a_labels)}
         analog = Signals(str(path), np.arange(an.shape[2]) / a_rate, vals, dict(zip(a_labels, a_units)))
     return LabRecording(str(path), t_m, markers, analog)
+
+
+def _header_frames(path) -> int | None:
+    """The frame count a C3D header announces (words 4-5: first and last
+    frame, in the processor's byte order), or None where it cannot say (more
+    than 65535 frames)."""
+    import struct
+    with open(path, "rb") as fh:
+        head = fh.read(10)
+        if len(head) < 10 or head[0] < 2:
+            return None
+        fh.seek((head[0] - 1) * 512 + 3)
+        proc = fh.read(1)
+    order = ">" if proc == b"\x56" else "<"     # 86: MIPS (big-endian); 84 Intel, 85 DEC: little-endian
+    first, last = struct.unpack(order + "HH", head[6:10])
+    if last >= 65535 or last < first:
+        return None
+    return last - first + 1
 
 
 def write_c3d(path, t_markers, markers: dict, *, analog_rate=None, analog: dict | None = None,
