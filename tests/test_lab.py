@@ -210,3 +210,17 @@ def test_any_mangled_trc_or_mot_gives_a_clean_error(tmp_path, which, pos, cut, i
         (read_storage if which == "mot" else read_trc)(p)
     except TrialError as exc:
         assert "\n" not in str(exc) and str(p) in str(exc)
+
+
+def test_csv_markers_with_a_mot_plate(seated_pair, tmp_path):
+    import shutil
+    d = tmp_path / "t"
+    shutil.copytree(seated_pair / "csv2", d)
+    (d / "footrest.csv").unlink()
+    shutil.copy(seated_pair / "trc" / "plate.mot", d / "plate.mot")
+    with open(d / "trial.toml", "a") as fh:
+        fh.write('\n[data]\nmot = "plate.mot"\n\n[lab]\nforward = "+y"\nup = "+z"\n'
+                 'footrest = { F_aN = "footrest_FN" }\n')
+    a, b = load_trial(seated_pair / "csv2"), load_trial(d)
+    assert b.markers.path.endswith("markers.csv") and b.footrest.path.endswith("plate.mot")
+    np.testing.assert_allclose(b.footrest.columns["F_aN"], a.footrest.columns["F_aN"], atol=1e-8)

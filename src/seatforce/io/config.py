@@ -399,9 +399,11 @@ def _force_map(r: "_Reader", name: str, v) -> ForceMap:
     return fm
 
 
-def parse_lab(r: "_Reader", t, *, roles, forces) -> LabMap:
+def parse_lab(r: "_Reader", t, *, roles, forces, need_markers: bool = True) -> LabMap:
     """Validate a ``[lab]`` table (see :class:`LabMap`); ``roles``: the marker
-    roles the model needs; ``forces``: the force tables it may name."""
+    roles the model needs; ``forces``: the force tables it may name;
+    ``need_markers``: whether the kinematics come from the lab file (else only
+    the axes and the forces are needed)."""
     if not isinstance(t, dict):
         r.fail("[lab]", "must be a table")
     known = ("forward", "up", "origin", "origin_m", "markers") + tuple(forces)
@@ -425,9 +427,11 @@ def parse_lab(r: "_Reader", t, *, roles, forces) -> LabMap:
         if not isinstance(t["origin"], str) or not t["origin"]:
             r.fail("[lab] origin", f"must be a marker label, got {t['origin']!r}")
         origin = t["origin"]
-    elif "ankle" not in roles:
+    elif "ankle" not in roles and need_markers:
         raise TrialError(r.where, "missing key origin (a marker label) or origin_m (lab coordinates of B) in [lab]")
     mk = t.get("markers")
+    if mk is None and not need_markers:
+        mk = {}
     if mk is None:
         raise TrialError(r.where, f"missing key markers in [lab] ({', '.join(roles)} -> marker labels)")
     if not isinstance(mk, dict):
@@ -438,7 +442,7 @@ def parse_lab(r: "_Reader", t, *, roles, forces) -> LabMap:
         if not isinstance(v, str) or not v:
             r.fail(f"[lab] markers.{k}", f"must be a marker label, got {v!r}")
     for role in roles:
-        if role not in mk:
+        if role not in mk and need_markers:
             raise TrialError(r.where, f"missing key {role} in [lab] markers")
     fm = {name: _force_map(r, name, t[name]) for name in forces if name in t}
     return LabMap(r.where, fwd[0], fwd[1], up[0], up[1], origin, dict(mk), fm)
@@ -457,4 +461,4 @@ def lab_section(r: "_Reader", raw: dict, files: dict, *, roles, forces) -> LabMa
         return None
     if not (has_c3d or has_trc or has_mot):
         r.warnings.append(f"{r.where}: [lab] given but [data] names no c3d, trc or mot file; [lab] ignored")
-    return parse_lab(r, t, roles=roles, forces=forces)
+    return parse_lab(r, t, roles=roles, forces=forces, need_markers=has_c3d or has_trc)
