@@ -98,9 +98,9 @@ def sit_to_stand(d: Path) -> None:
     opts = StsLabOptions(fps=50.0, seat_off_s=0.6, rise_s=1.5, stand_s=0.5, marker_sd_m=0.001)
     for seat in (True, False):
         t = d / f"sts_{seat}"
-        write_sts_lab_trial(t, opts, seat_plate=seat)
+        write_sts_lab_trial(t, opts, seat_plate=seat, truth_file=d / f"truth_{seat}.csv")
         err = _quiet(["sts", "torques", str(t), "-o", str(t) + ".csv"])
-        f, tr = _csv(str(t) + ".csv"), _csv(t / "truth.csv")
+        f, tr = _csv(str(t) + ".csv"), _csv(d / f"truth_{seat}.csv")
         ph = f["standing"] == 1
         e = [np.sqrt(np.mean((f[f"T{k}"][ph] - tr[f"T{k}"][ph]) ** 2)) / np.ptp(tr[f"T{k}"][ph]) for k in (1, 2, 3)]
         print(f"seat plate {'yes' if seat else 'no '} (true seat-off {opts.seat_off_s} s):")

@@ -35,7 +35,7 @@ def seated_pair(tmp_path_factory):
 @pytest.mark.parametrize("ref,lab", [("csv", "c3d"), ("csv2", "trc")])
 def test_identify_from_lab_files_equals_csv(seated_pair, ref, lab):
     d = seated_pair
-    assert not list((d / lab).glob("*.csv"))[1:] and [p.name for p in (d / lab).glob("*.csv")] == ["truth.csv"]
+    assert not list((d / lab).glob("*.csv"))       # no CSV in the lab trial
     for t in (ref, lab):
         assert main(["identify", str(d / t), "-o", str(d / f"{t}.forces.csv"), "--no-bands"]) == 0
     fa, fb = read_truth(d / f"{ref}.forces.csv"), read_truth(d / f"{lab}.forces.csv")
@@ -224,3 +224,15 @@ def test_csv_markers_with_a_mot_plate(seated_pair, tmp_path):
     a, b = load_trial(seated_pair / "csv2"), load_trial(d)
     assert b.markers.path.endswith("markers.csv") and b.footrest.path.endswith("plate.mot")
     np.testing.assert_allclose(b.footrest.columns["F_aN"], a.footrest.columns["F_aN"], atol=1e-8)
+
+
+def test_simulate_lab_and_the_bundled_lab_example(tmp_path):
+    from conftest import ROOT
+    assert main(["simulate-lab", str(tmp_path / "t"), "--format", "trc", "--truth", str(tmp_path / "truth.csv")]) == 0
+    assert sorted(p.name for p in (tmp_path / "t").iterdir()) == ["markers.trc", "plate.mot", "trial.toml"]
+    assert main(["identify", str(tmp_path / "t"), "-o", str(tmp_path / "f.csv"), "--no-bands"]) == 0
+    f, truth = read_truth(tmp_path / "f.csv"), read_truth(tmp_path / "truth.csv")
+    assert np.sqrt(np.mean((f["tau_k"] - truth["tau_k"]) ** 2)) < 0.1 * np.ptp(truth["tau_k"])
+    ex = ROOT / "examples" / "lab_thrust"
+    assert not list(ex.glob("*.csv"))
+    assert main(["identify", str(ex), "-o", str(tmp_path / "g.csv"), "--no-bands"]) == 0

@@ -19,8 +19,9 @@ OPTS = StsLabOptions(fps=50.0, seat_off_s=0.6, rise_s=1.5, stand_s=0.5, marker_s
 @pytest.fixture(scope="module")
 def lab_trials(tmp_path_factory):
     d = tmp_path_factory.mktemp("stslab")
-    write_sts_lab_trial(d / "plates", OPTS)
+    write_sts_lab_trial(d / "plates", OPTS, truth_file=d / "truth.csv")
     write_sts_lab_trial(d / "noseat", OPTS, seat_plate=False)
+    assert not list((d / "plates").glob("*.csv"))
     return d
 
 
@@ -59,7 +60,7 @@ def test_subject_only_gives_de_leva_segments(lab_trials):
     assert tr.feet_mass == pytest.approx(feet_mass(OPTS.mass_kg, OPTS.sex))
     assert tr.body_from == "subject"
     assert tr.lab.floor_y == pytest.approx(-OPTS.frame.origin_m[2], abs=1e-3)   # median ankle marker
-    truth = read_truth(lab_trials / "plates" / "truth.csv")
+    truth = read_truth(lab_trials / "truth.csv")
     for k in (1, 2, 3):   # angles from the markers (2 mm noise)
         err = tr.angles.columns[f"phi{k}"] - truth[f"phi{k}"]
         assert np.sqrt(np.mean(err ** 2)) < np.radians(1.0)
@@ -71,7 +72,7 @@ def test_sts_torques_on_a_c3d_trial(lab_trials, torques_run):
     assert "feet plate, implied - measured" in err
     so = float(err.split("seat-off at ")[1].split(" s")[0])
     assert abs(so - OPTS.seat_off_s) < 0.1
-    truth = read_truth(lab_trials / "plates" / "truth.csv")
+    truth = read_truth(lab_trials / "truth.csv")
     ph = f["standing"] == 1
     assert np.isnan(f["T1"][~ph]).all() and np.isfinite(f["T1"][ph]).all() and np.isnan(f["GRF_y"][~ph]).all()
     for k in (1, 2, 3):

@@ -354,6 +354,26 @@ def _simulate(args) -> int:
     return 0
 
 
+def _simulate_lab(args) -> int:
+    from pathlib import Path as _P
+    truth = _P(args.truth) if args.truth else None
+    if args.sts:
+        from ..sim.lab import StsLabOptions, write_sts_lab_trial
+        write_sts_lab_trial(args.output, StsLabOptions(seed=args.seed, fps=args.fps or 100.0),
+                            seat_plate=not args.no_seat_plate, truth_file=truth)
+        _say(f"wrote sit-to-stand lab trial {args.output} (trial.toml with [subject] only, trial.c3d)")
+        return 0
+    from ..sim.lab import c3d_held, write_lab_trial
+    from ..sim.simulate import SimOptions, simulate
+    fps = args.fps or (100.0 if args.format == "c3d" else 60.0)
+    sim = simulate(SimOptions(kind=args.kind, fps=fps, seed=args.seed, markers=True))
+    if args.format == "c3d":
+        sim = c3d_held(sim)
+    write_lab_trial(sim, args.output, fmt=args.format, truth_file=truth)
+    _say(f"wrote seated lab trial {args.output} ({args.kind}, {args.format}, {sim.t_frames.size} frames)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="seatforce", description="Forces of a seated person's body on the chair.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -470,6 +490,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--one-angle", action="store_true", help="write only theta2")
     s.add_argument("--markers", action="store_true", help="write markers.csv instead of angles.csv")
     s.set_defaults(func=_simulate)
+
+    sl = sub.add_parser("simulate-lab", help="write a synthetic trial as a lab records it (C3D, or TRC + MOT)")
+    sl.add_argument("output", help="trial directory to create")
+    sl.add_argument("--sts", action="store_true", help="a sit-to-stand with feet and seat plates ([subject] only)")
+    sl.add_argument("--format", choices=("c3d", "trc"), default="c3d", help="seated: C3D (default) or TRC + MOT")
+    sl.add_argument("--kind", default="thrust", choices=("push", "thrust", "rocking", "liftoff", "long"))
+    sl.add_argument("--fps", type=float, default=None, help="marker rate (default 100 Hz; 60 Hz for TRC)")
+    sl.add_argument("--seed", type=int, default=0)
+    sl.add_argument("--no-seat-plate", action="store_true", help="sit-to-stand without the seat plate")
+    sl.add_argument("--truth", metavar="FILE.csv", help="also write the truth (outside the trial: no CSV in it)")
+    sl.set_defaults(func=_simulate_lab)
     return p
 
 

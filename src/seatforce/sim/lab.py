@@ -91,10 +91,12 @@ def lab_markers(sim: SimTrial, frame: LabFrame) -> dict[str, np.ndarray]:
     return {MARKER_LABELS[nm]: frame.to_lab(-v[:, 0], v[:, 1]) for nm, v in sim.markers.items()}
 
 
-def write_lab_trial(sim: SimTrial, directory, *, fmt: str = "c3d", frame: LabFrame = LabFrame()) -> None:
+def write_lab_trial(sim: SimTrial, directory, *, fmt: str = "c3d", frame: LabFrame = LabFrame(),
+                    truth_file=None) -> None:
     """Write the trial as a lab recording: trial.toml with [data] and [lab],
     ``trial.c3d`` (fmt "c3d"; use :func:`c3d_held` first) or ``markers.trc``
-    and ``plate.mot`` (fmt "trc"), and truth.csv.  No CSV input file."""
+    and ``plate.mot`` (fmt "trc"); no CSV in the folder (the truth goes to
+    ``truth_file`` when given)."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     mk = lab_markers(sim, frame)
@@ -112,7 +114,8 @@ def write_lab_trial(sim: SimTrial, directory, *, fmt: str = "c3d", frame: LabFra
     else:
         raise ValueError(f"unknown format {fmt!r}")
     (d / "trial.toml").write_text(toml)
-    write_table(d / "truth.csv", sim.truth)
+    if truth_file is not None:
+        write_table(truth_file, sim.truth)
 
 
 def footrest_vector(F_aN, F_aT, footrest_rad: float, frame: LabFrame) -> np.ndarray:
@@ -240,10 +243,11 @@ def _ramp(t, t0, t1):
 
 
 def write_sts_lab_trial(directory, opts: StsLabOptions = StsLabOptions(), *, seat_plate: bool = True,
-                        feet_plate: bool = True) -> None:
+                        feet_plate: bool = True, truth_file=None) -> None:
     """A sit-to-stand trial as a lab records it: trial.toml with [subject] only
     (no [segments]), [data] c3d and [lab]; trial.c3d (markers in mm at fps,
-    plates at force_rate); truth.csv."""
+    plates at force_rate); the truth (time, phi, T, GRF, COP, seat-off) into
+    ``truth_file`` when given, outside the trial."""
     t, markers, analog, truth = simulate_sts_lab(opts)
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
@@ -266,4 +270,5 @@ def write_sts_lab_trial(directory, opts: StsLabOptions = StsLabOptions(), *, sea
     if seat_plate:
         lines.append('seat = { force = ["Fx2", "Fy2", "Fz2"] }')
     (d / "trial.toml").write_text("\n".join(lines) + "\n")
-    write_table(d / "truth.csv", truth)
+    if truth_file is not None:
+        write_table(truth_file, truth)
