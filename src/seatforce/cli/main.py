@@ -310,6 +310,10 @@ def _sts_torques(args, trial) -> None:
     _say(f"{trial.name}: {tq.t.size} frames, {int(an.phase.sum())} in {phase}; noise sd {rep['meas_sd_deg']:.3g} deg "
          f"({rep['meas_sd_from']}); {rep['missing']} missing, {rep['rejected_glitches']} glitches rejected; "
          f"measured J {an.measured.J:.4g}, mean |T| {an.measured.mean_abs_T:.1f} N m over {phase}")
+    for name in ("feet", "seat"):
+        if f"{name}_samples" in an.report:
+            _say(f"{name} plate: {an.report[f'{name}_missing']} of {an.report[f'{name}_samples']} samples missing"
+                 " (left out, not filled)")
     if an.residual is not None:
         r = an.residual
         if r.get("GRF_x") is None:

@@ -127,4 +127,9 @@ def standing_phase(trial, tq, *, whole_trial: bool = False) -> StandingAnalysis:
                 okc = ok & np.isfinite(c_meas)
                 res["COP_x"] = float(np.sqrt(np.mean((cop[okc] - c_meas[okc]) ** 2))) if okc.any() else None
     report = {"weight_N": weight, "floor_y": floor_y}
+    for name in ("feet", "seat"):
+        plate = getattr(lab, name) if lab is not None else None
+        if plate is not None:     # missing plate samples are left out of the frame means, never filled
+            report[f"{name}_missing"] = int((~np.isfinite(plate.force).all(1)).sum())
+            report[f"{name}_samples"] = int(plate.t.size)
     return StandingAnalysis(phase, seat_off, src, meas, grf, cop, g_meas, c_meas, res, report)
