@@ -236,3 +236,32 @@ def test_simulate_lab_and_the_bundled_lab_example(tmp_path):
     ex = ROOT / "examples" / "lab_thrust"
     assert not list(ex.glob("*.csv"))
     assert main(["identify", str(ex), "-o", str(tmp_path / "g.csv"), "--no-bands"]) == 0
+
+
+def test_footrest_from_a_c3d_force_platform(tmp_path):
+    """[lab] footrest = { plate = 1 }: ezc3d reads the platform in the lab frame;
+    the body receives minus what the plate measures."""
+    import math
+    frame = LabFrame()
+    sim = c3d_held(simulate(SimOptions(kind="push", duration=1.0, fps=100.0, markers=True, seed=5)))
+    write_lab_trial(sim, tmp_path / "t", fmt="c3d", frame=frame)
+    rec = read_c3d(tmp_path / "t" / "trial.c3d")
+    k = rec.analog.t.size
+    N = 200.0 + 30.0 * np.sin(np.arange(k) / 50.0)
+    T = 40.0 * np.cos(np.arange(k) / 70.0)
+    on_plate = -footrest_vector(N, T, math.radians(20.0), frame)
+    analog = {"Fx1": on_plate[:, 0], "Fy1": on_plate[:, 1], "Fz1": on_plate[:, 2],
+              "Mx1": np.zeros(k), "My1": np.zeros(k), "Mz1": np.zeros(k)}
+    corners = [[200, 200, 0], [-200, 200, 0], [-200, -300, 0], [200, -300, 0]]   # plate axes = lab axes
+    write_c3d(tmp_path / "t" / "trial.c3d", rec.t_markers, rec.markers, analog_rate=1000.0, analog=analog,
+              analog_units={"Mx1": "Nmm", "My1": "Nmm", "Mz1": "Nmm"},
+              platforms=[{"channels": list(analog), "corners": corners, "origin": [0, 0, -40]}])
+    p = tmp_path / "t" / "trial.toml"
+    p.write_text(p.read_text().replace('footrest = { F_aN = "Fz1" }', "footrest = { plate = 1 }"))
+    tab = load_trial(tmp_path / "t").footrest
+    np.testing.assert_allclose(tab.columns["F_aN"], N, rtol=1e-5)
+    np.testing.assert_allclose(tab.columns["F_aT"], T, atol=1e-3)
+    p.write_text(p.read_text().replace("plate = 1", "plate = 2"))
+    from seatforce.io.errors import TrialError
+    with pytest.raises(TrialError, match="force platform 2: not in the file"):
+        load_trial(tmp_path / "t")

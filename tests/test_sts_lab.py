@@ -117,3 +117,16 @@ def test_sts_lab_errors(lab_trials, tmp_path, capsys, old, new, msg):
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and msg in lines[0], lines
     assert not (tmp_path / "o.csv").exists()
+
+
+def test_plates_as_c3d_force_platforms_read_the_same(lab_trials, tmp_path):
+    """The same trial with its plates written as FORCE_PLATFORM type-2 plates
+    (forces and moments on the plates; ezc3d computes force and CoP) gives the
+    plates of the channel version: sign (minus the plate's) and CoP right."""
+    write_sts_lab_trial(tmp_path / "fp", OPTS, platforms=True)
+    assert "feet = { plate = 1 }" in (tmp_path / "fp" / "trial.toml").read_text()
+    a, b = load_sts_trial(lab_trials / "plates"), load_sts_trial(tmp_path / "fp")
+    np.testing.assert_allclose(b.lab.feet.force, a.lab.feet.force, atol=1e-3)
+    np.testing.assert_allclose(b.lab.feet.cop, a.lab.feet.cop, atol=1e-5)
+    np.testing.assert_allclose(b.lab.seat.force, a.lab.seat.force, atol=1e-3)
+    np.testing.assert_allclose(b.angles.columns["phi2"], a.angles.columns["phi2"])

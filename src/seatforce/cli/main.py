@@ -364,7 +364,7 @@ def _simulate_lab(args) -> int:
     if args.sts:
         from ..sim.lab import StsLabOptions, write_sts_lab_trial
         write_sts_lab_trial(args.output, StsLabOptions(seed=args.seed, fps=args.fps or 100.0),
-                            seat_plate=not args.no_seat_plate, truth_file=truth)
+                            seat_plate=not args.no_seat_plate, truth_file=truth, platforms=args.platforms)
         _say(f"wrote sit-to-stand lab trial {args.output} (trial.toml with [subject] only, trial.c3d)")
         return 0
     from ..sim.lab import c3d_held, write_lab_trial
@@ -503,6 +503,8 @@ def build_parser() -> argparse.ArgumentParser:
     sl.add_argument("--fps", type=float, default=None, help="marker rate (default 100 Hz; 60 Hz for TRC)")
     sl.add_argument("--seed", type=int, default=0)
     sl.add_argument("--no-seat-plate", action="store_true", help="sit-to-stand without the seat plate")
+    sl.add_argument("--platforms", action="store_true",
+                    help="sit-to-stand: the plates as C3D force platforms (FORCE_PLATFORM) instead of channels")
     sl.add_argument("--truth", metavar="FILE.csv", help="also write the truth (outside the trial: no CSV in it)")
     sl.set_defaults(func=_simulate_lab)
     return p

@@ -329,13 +329,17 @@ class ForceMap:
 
     F_aN, F_aT : the footrest's normal and tangential force directly (N); or
     force : three channels, the force on the body along the lab's x, y, z (N);
-    cop : three channels, its point of application in lab coordinates (m).
+    cop : three channels, its point of application in lab coordinates (m);
+    plate : or a C3D FORCE_PLATFORM by number (1-based), read by ezc3d in the
+    lab frame: the force on the body is minus the platform's (a plate measures
+    what the subject exerts on it), the CoP the platform's.
     """
 
     F_aN: str | None = None
     F_aT: str | None = None
     force: tuple[str, str, str] | None = None
     cop: tuple[str, str, str] | None = None
+    plate: int | None = None            # a C3D force platform (1-based): force and CoP from its channels
 
 
 @dataclass(frozen=True)
@@ -381,10 +385,18 @@ def _force_map(r: "_Reader", name: str, v) -> ForceMap:
     label = f"[lab] {name}"
     if not isinstance(v, dict):
         r.fail(label, "must be a table, e.g. { force = [\"Fx1\", \"Fy1\", \"Fz1\"] }")
-    known = ("F_aN", "F_aT", "force", "cop") if name == "footrest" else ("force", "cop")
+    known = (("F_aN", "F_aT", "force", "cop", "plate") if name == "footrest" else ("force", "cop", "plate"))
     for k in v:
         if k not in known:
             r.fail(f"{label} {k}", f"unknown key (expected {', '.join(known)})")
+    if "plate" in v:
+        n = v["plate"]
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            r.fail(f"{label} plate", f"must be a force platform number (1, 2, ...), got {n!r}")
+        if len(v) > 1:
+            r.fail(f"{label} plate", "a platform gives force and CoP itself: no other key beside it")
+        return ForceMap(force=tuple(f"-FP{n}.F{a}" for a in "xyz"), cop=tuple(f"FP{n}.C{a}" for a in "xyz"),
+                        plate=n)
     for k in ("F_aN", "F_aT"):
         if k in v and (not isinstance(v[k], str) or not v[k].lstrip("-")):
             r.fail(f"{label} {k}", f"must be a channel name, got {v[k]!r}")

@@ -71,10 +71,16 @@ def _c3d_param(c, group, name, path, *, required=True):
         return None
 
 
-def read_c3d(path) -> LabRecording:
+def read_c3d(path, *, platforms=()) -> LabRecording:
     """Read a C3D file with ezc3d: markers (POINT, units from POINT:UNITS,
     residual < 0 = missing) and analog channels (ANALOG, their own rate, units
-    from ANALOG:UNITS).  Time zero is the first frame of both."""
+    from ANALOG:UNITS).  Time zero is the first frame of both.
+
+    platforms : force platform numbers (1-based) to extract with ezc3d
+        (FORCE_PLATFORM parameters): each adds the channels ``FP<n>.Fx, .Fy,
+        .Fz`` (N, the force on the plate, lab axes) and ``FP<n>.Cx, .Cy, .Cz``
+        (m, its centre of pressure, lab coordinates) at the analog rate.
+    """
     path = Path(path)
     if not path.is_file():
         raise TrialError(path, "no such file")
@@ -118,8 +124,34 @@ def read_c3d(path) -> LabRecording:
         a_units = list(_c3d_param(c, "ANALOG", "UNITS", path, required=False) or [])
         a_units = [str(u).strip() for u in a_units] + [""] * (len(a_labels) - len(a_units))
         vals = {lab: an[0, j, :].copy() for j, lab in enumerate(a_labels)}
-        analog = Signals(str(path), np.arange(an.shape[2]) / a_rate, vals, dict(zip(a_labels, a_units)))
+        units = dict(zip(a_labels, a_units))
+        if platforms:
+            _add_platforms(ezc3d, path, sorted(set(platforms)), vals, units)
+        analog = Signals(str(path), np.arange(an.shape[2]) / a_rate, vals, units)
+    elif platforms:
+        raise TrialError(f"{path}: force platform {min(platforms)}", "the file has no analog channels")
     return LabRecording(str(path), t_m, markers, analog)
+
+
+def _add_platforms(ezc3d, path, numbers, vals, units) -> None:
+    try:
+        plates = ezc3d.c3d(str(path), extract_forceplat_data=True)["data"]["platform"]
+    except Exception as exc:   # ezc3d raises ValueError/RuntimeError on inconsistent FORCE_PLATFORM parameters
+        raise TrialError(f"{path}: FORCE_PLATFORM", f"cannot read the force platforms ({exc})") from None
+    for n in numbers:
+        if n > len(plates):
+            raise TrialError(f"{path}: force platform {n}", f"not in the file (it has {len(plates)})")
+        pf = plates[n - 1]
+        fu, pu = str(pf["unit_force"]).strip(), str(pf["unit_position"]).strip()
+        if fu not in FORCE_UNITS:
+            raise TrialError(f"{path}: force platform {n}", f"force unit {fu!r} is not N")
+        if pu not in LENGTH_UNITS:
+            raise TrialError(f"{path}: force platform {n}", f"unknown length unit {pu!r} (expected mm or m)")
+        F = np.asarray(pf["force"], float) * FORCE_UNITS[fu]
+        C = np.asarray(pf["center_of_pressure"], float) * LENGTH_UNITS[pu]
+        for k, a in enumerate("xyz"):
+            vals[f"FP{n}.F{a}"], units[f"FP{n}.F{a}"] = F[k], "N"
+            vals[f"FP{n}.C{a}"], units[f"FP{n}.C{a}"] = C[k], "m"
 
 
 def _header_frames(path) -> int | None:
@@ -141,10 +173,15 @@ def _header_frames(path) -> int | None:
 
 
 def write_c3d(path, t_markers, markers: dict, *, analog_rate=None, analog: dict | None = None,
-              analog_units: dict | None = None, unit: str = "mm") -> None:
+              analog_units: dict | None = None, unit: str = "mm", platforms=()) -> None:
     """Write markers (label -> (n, 3) m, NaN = missing) and analog channels
     (label -> (k,), at ``analog_rate``, an integer multiple of the marker
-    rate; units ``analog_units[label]``, default "N") as a C3D file with ezc3d."""
+    rate; units ``analog_units[label]``, default "N") as a C3D file with ezc3d.
+
+    platforms : type-2 force platforms, each a dict with ``channels`` (the six
+        analog labels Fx, Fy, Fz, Mx, My, Mz, moments in N mm), ``corners``
+        (4, 3) and ``origin`` (3,) in mm (C3D FORCE_PLATFORM parameters).
+    """
     import ezc3d
     t_markers = np.asarray(t_markers, float)
     rate = 1.0 / float(np.median(np.diff(t_markers)))
@@ -163,6 +200,14 @@ def write_c3d(path, t_markers, markers: dict, *, analog_rate=None, analog: dict 
         c["parameters"]["ANALOG"]["LABELS"]["value"] = tuple(names)
         c["parameters"]["ANALOG"]["UNITS"]["value"] = tuple((analog_units or {}).get(k, "N") for k in names)
         c["data"]["analogs"] = np.stack([np.asarray(analog[k], float) for k in names])[None]
+    if platforms:
+        fp = c["parameters"]["FORCE_PLATFORM"]
+        fp["USED"]["value"] = np.array([len(platforms)])
+        fp["TYPE"]["value"] = np.array([2] * len(platforms))
+        fp["ZERO"]["value"] = np.array([1, 0])
+        fp["CHANNEL"]["value"] = np.array([[names.index(ch) + 1 for ch in pl["channels"]] for pl in platforms]).T
+        fp["CORNERS"]["value"] = np.stack([np.asarray(pl["corners"], float).T for pl in platforms], 2)
+        fp["ORIGIN"]["value"] = np.stack([np.asarray(pl["origin"], float) for pl in platforms], 1)
     write_atomic(path, lambda tmp: c.write(tmp))
 
 
@@ -351,9 +396,10 @@ def write_storage(path, columns: dict[str, np.ndarray], *, in_degrees: bool = Fa
     _write_text(path, "\n".join(out) + "\n")
 
 
-def read_lab_files(d, where: str, files: dict) -> tuple[LabRecording | None, Signals | None]:
+def read_lab_files(d, where: str, files: dict, lab=None) -> tuple[LabRecording | None, Signals | None]:
     """The C3D (or TRC) and the MOT that ``[data]`` names, relative to the
-    trial folder ``d``: (recording or None, MOT signals or None)."""
+    trial folder ``d``: (recording or None, MOT signals or None); the force
+    platforms ``lab`` (a LabMap) names are extracted from the C3D."""
     def named(key):
         if files.get(key) is None:
             return None
@@ -362,9 +408,12 @@ def read_lab_files(d, where: str, files: dict) -> tuple[LabRecording | None, Sig
             raise TrialError(f"{where}: [data] {key}", f"no such file {p}")
         return p
 
+    plates = [fm.plate for fm in (lab.forces.values() if lab is not None else ()) if fm.plate is not None]
+    if plates and files.get("c3d") is None:
+        raise TrialError(f"{where}: [lab] plate", "force platforms are read from a C3D file ([data] c3d)")
     rec = None
     if (p := named("c3d")) is not None:
-        rec = read_c3d(p)
+        rec = read_c3d(p, platforms=plates)
     elif (p := named("trc")) is not None:
         rec = read_trc(p)
     storage = read_storage(p).signals() if (p := named("mot")) is not None else None

@@ -146,7 +146,7 @@ def _lab_recording(d: Path, where: str, files: dict, lab: LabMap) -> tuple[Table
     from .lab import (LENGTH_UNITS, force_channel, lab_to_plane, lab_vector_to_plane, origin_of,
                       read_lab_files, sts_markers)
 
-    rec, storage = read_lab_files(d, where, files)
+    rec, storage = read_lab_files(d, where, files, lab)
     angles = None
     if rec is not None:
         origin = origin_of(rec, lab) if lab.origin is not None else None

@@ -73,7 +73,7 @@ def lab_tables(d: Path, cfg: TrialConfig) -> tuple[Table | None, Table | None]:
     if lab is None:
         return None, None
     from .lab import chair_forces, chair_markers, read_lab_files
-    rec, storage = read_lab_files(d, cfg.path, files)
+    rec, storage = read_lab_files(d, cfg.path, files, lab)
     markers = chair_markers(rec, lab, BODY_MARKERS) if rec is not None else None
     force = None
     if "footrest" in lab.forces:

@@ -242,22 +242,51 @@ def _ramp(t, t0, t1):
     return smoothstep(t, t0, t1)[0]
 
 
+def _as_platform(analog, n: int, corners_mm, cop_mm):
+    """A plate's channels as a type-2 force platform measures them: the force
+    on the plate (minus the force on the body) and its moment about the
+    transducer (``origin`` below the surface's centre; plate axes = lab axes),
+    in N and N mm.  ``cop_mm`` (k, 3) where the force acts."""
+    F = -np.stack([analog[f"F{a}{n}"] for a in "xyz"], 1)
+    sensor = np.mean(corners_mm, 0) + np.array(PLATE_ORIGIN_MM)
+    M = np.cross(cop_mm - sensor, F)
+    return {**{f"F{a}{n}": F[:, k] for k, a in enumerate("xyz")}, **{f"M{a}{n}": M[:, k] for k, a in enumerate("xyz")}}
+
+
+PLATE_ORIGIN_MM = (0.0, 0.0, 40.0)
+"""FORCE_PLATFORM:ORIGIN of the simulated plates (ezc3d: the transducer at the surface's centre plus it)."""
+
+
 def write_sts_lab_trial(directory, opts: StsLabOptions = StsLabOptions(), *, seat_plate: bool = True,
-                        feet_plate: bool = True, truth_file=None) -> None:
+                        feet_plate: bool = True, truth_file=None, platforms: bool = False) -> None:
     """A sit-to-stand trial as a lab records it: trial.toml with [subject] only
     (no [segments]), [data] c3d and [lab]; trial.c3d (markers in mm at fps,
     plates at force_rate); the truth (time, phi, T, GRF, COP, seat-off) into
-    ``truth_file`` when given, outside the trial."""
+    ``truth_file`` when given, outside the trial.  ``platforms``: the plates
+    as C3D force platforms (FORCE_PLATFORM, type 2: forces and moments on
+    the plates) instead of channels of the force on the body and its CoP."""
     t, markers, analog, truth = simulate_sts_lab(opts)
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    keep = {}
-    if feet_plate:
-        keep.update({k: v for k, v in analog.items() if k.endswith("1")})
-    if seat_plate:
-        keep.update({k: v for k, v in analog.items() if k.endswith("2")})
+    keep, plates, units = {}, [], {}
+    feet_corners = [[550, 1200, 0], [50, 1200, 0], [50, 600, 0], [550, 600, 0]]     # plate axes = lab axes
+    seat_corners = [[550, 700, 450], [50, 700, 450], [50, 250, 450], [550, 250, 450]]
+    for use, n, corners in ((feet_plate, 1, feet_corners), (seat_plate, 2, seat_corners)):
+        if not use:
+            continue
+        if platforms:
+            k = analog["Fx1"].size
+            cop = (np.stack([analog[f"C{a}1"] for a in "xyz"], 1) * 1e3 if n == 1
+                   else np.tile(np.mean(corners, 0), (k, 1)))
+            ch = _as_platform(analog, n, np.asarray(corners, float), cop)
+            keep.update(ch)
+            units.update({c: "Nmm" for c in ch if c.startswith("M")})
+            plates.append({"channels": list(ch), "corners": corners, "origin": list(PLATE_ORIGIN_MM)})
+        else:
+            keep.update({c: v for c, v in analog.items() if c.endswith(str(n))})
+            units.update({c: "m" for c in keep if c.startswith("C")})
     write_c3d(d / "trial.c3d", t, markers, analog_rate=opts.force_rate, analog=keep or None,
-              analog_units={k: "m" for k in keep if k.startswith("C")})
+              analog_units=units, platforms=plates)
     fr = opts.frame
     q = lambda v: f'"{v}"'  # noqa: E731
     lines = ['format = "seatforce-sts/1"', 'name = "sim_sts_lab"', "", "[subject]",
@@ -266,9 +295,11 @@ def write_sts_lab_trial(directory, opts: StsLabOptions = StsLabOptions(), *, sea
              f"forward = {q(fr.forward)}", f"up = {q(fr.up)}",
              "markers = { " + ", ".join(f"{k} = {q(v)}" for k, v in STS_LABELS.items()) + " }"]
     if feet_plate:
-        lines.append('feet = { force = ["Fx1", "Fy1", "Fz1"], cop = ["Cx1", "Cy1", "Cz1"] }')
+        lines.append("feet = { plate = 1 }" if platforms else
+                     'feet = { force = ["Fx1", "Fy1", "Fz1"], cop = ["Cx1", "Cy1", "Cz1"] }')
     if seat_plate:
-        lines.append('seat = { force = ["Fx2", "Fy2", "Fz2"] }')
+        lines.append(f"seat = {{ plate = {1 + feet_plate} }}" if platforms else
+                     'seat = { force = ["Fx2", "Fy2", "Fz2"] }')
     (d / "trial.toml").write_text("\n".join(lines) + "\n")
     if truth_file is not None:
         write_table(truth_file, truth)
