@@ -94,7 +94,10 @@ class Identification:
 
 
 def measurements(trial: Trial) -> Measurements:
-    """Gather kinematics and force of a trial (angles.csv, else markers.csv, else video)."""
+    """Gather kinematics and forces of a trial: angles.csv, else markers.csv,
+    else video; F_aN (and F_aT) from footrest.csv, else forceplate.log (with
+    the quantities [forceplate] signals maps); F_CN from seatback.csv, F_BN
+    from seat.csv."""
     cfg = trial.config
     markers = None
     if trial.angles is not None:
@@ -129,13 +132,18 @@ def measurements(trial: Trial) -> Measurements:
     plate = None
     forces = []
     if trial.footrest is not None:
-        forces.append(ForceSamples("F_aN", trial.footrest.time, trial.footrest.columns["F_aN"]))
+        forces += [ForceSamples(q, trial.footrest.time, trial.footrest.columns[q])
+                   for q in ("F_aN", "F_aT") if trial.footrest.has(q)]
     elif trial.forceplate_log is not None:
-        from .io.forceplate import decode_forceplate
+        from .io.forceplate import decode_forceplate, mapped_quantities
         if cfg.forceplate is None:
             raise TrialError(cfg.path, "missing section [forceplate] (needed to decode forceplate.log)")
         plate = decode_forceplate(trial.forceplate_log, cfg.forceplate, trial_dir=trial.directory)
         forces.append(ForceSamples("F_aN", plate.t, plate.F_aN))
+        forces += [ForceSamples(q, plate.t, v) for q, v in mapped_quantities(plate, cfg.forceplate).items()]
+    for tab, q in ((trial.seatback, "F_CN"), (trial.seat, "F_BN")):
+        if tab is not None:
+            forces.append(ForceSamples(q, tab.time, tab.columns[q]))
     return Measurements(t, ang, tuple(avail), source, tuple(forces), markers, plate)
 
 

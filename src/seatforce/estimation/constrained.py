@@ -23,6 +23,7 @@ from ..model.body import Body, Chair
 from ..model.chain import chain_state
 from ..model.dynamics import IDX, V_SLIP, equations_of_motion, friction_ratio_slip
 from ..kinematics.derived import state_jacobian
+from . import friction as fr
 from .blocktri import blocktri_marginals, blocktri_solve, factor
 from .exact import solve_tied
 from .qp import ForceQP, QPTerms, hessian_blocks
@@ -62,6 +63,17 @@ class EstimationOptions:
     """Variance factor on the smoother's covariance: the white-jerk model treats
     the acceleration as a random walk and overstates the acceleration
     uncertainty of smooth human motion (sd x 0.6 here; docs/estimation.md)."""
+    estimate_mu: str = "auto"
+    """Estimate mu_B, mu_C from the data: "auto" (where a quantity besides F_aN
+    is measured: with F_aN alone they are not identifiable), "on" or "off"."""
+    mu_model: str = "separate"
+    """"separate": mu_B and mu_C each with its own prior; "offset": one
+    per-session offset added to both (trial.toml's values + delta, delta ~ N(0, mu_sd^2))."""
+    mu_min_information: float = 0.25
+    """A coefficient counts as identified when the data's information about it
+    is at least this fraction of the prior's (posterior sd <= 0.89 prior sd)."""
+    mu_max_iter: int = 12
+    mu_tol: float = 1e-4
 
 
 def body_perturbations(opts: EstimationOptions):
@@ -147,7 +159,8 @@ def _slip_labels(ds, on, v):
 
 def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, seat_on, *,
                     closed: bool, opts: EstimationOptions = EstimationOptions(),
-                    bands: bool = True, qp: ForceQP | None = None) -> ForceEstimate:
+                    bands: bool = True, qp: ForceQP | None = None,
+                    friction: FrictionEstimate | None = None) -> ForceEstimate:
     """Constrained estimate of the twelve quantities with bands.
 
     Parameters
@@ -160,11 +173,16 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     seat_on : (n,) bool, thigh on B.
     closed : whether the kinematics close the chain at B (d = 1) or not (d = 2).
     qp : a ForceQP of matching size to reuse (structure built once).
+    friction : coefficients to use as they are (e.g. a session's estimate in
+        live mode); None: the chair's prior, estimated from the data where
+        ``opts.estimate_mu`` says so (:func:`_friction`).
     """
     n = t.size
     seat_on = np.asarray(seat_on, bool)
     y, y_var = _as_measured(y, y_var, n)
     dt = np.diff(t)
+    if friction is not None:
+        chair = replace(chair, mu_B=friction.mu_B, mu_C=friction.mu_C)
     st0 = chain_state(q, dq, ddq, body, chair, seat_on=closed)
     # a first estimate to linearise around: the exact solve with friction opposing slip
     M0, rhs0 = equations_of_motion(st0, body, chair)
@@ -187,20 +205,25 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     xbar = np.nan_to_num(xbar)
     T, st, ds_var, J_eom = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
                                   base=(st0, M0, rhs0))
-    D, B, g = hessian_blocks(T)
     if qp is None or qp.n != n or not np.array_equal(qp.seat_on, seat_on):
         qp = ForceQP(seat_on)
-    mu_B_max = chair.mu_B + opts.mu_bound_sds * chair.mu_sd
-    mu_C_max = chair.mu_C + opts.mu_bound_sds * chair.mu_sd
-    sol = qp.solve(D, B, g, mu_B_max=mu_B_max, mu_C_max=mu_C_max, x0=xbar)
+    base = (st, T.M, T.rhs)
+    if friction is None:
+        friction, T, x_start = _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt,
+                                         opts, T, st, ds_var, qp, base=base)
+    else:
+        x_start = xbar
+    used = replace(chair, mu_B=friction.mu_B, mu_C=friction.mu_C)
+    D, B, g = hessian_blocks(T)
+    mu_B_max = used.mu_B + opts.mu_bound_sds * friction.sd_B
+    mu_C_max = used.mu_C + opts.mu_bound_sds * friction.sd_C
+    sol = qp.solve(D, B, g, mu_B_max=mu_B_max, mu_C_max=mu_C_max, x0=x_start)
     x = sol.x.copy()
     x[~seat_on, IDX["F_BN"]] = 0.0
     x[~seat_on, IDX["F_BT"]] = 0.0
     slip_B = _slip_labels(st.ds_B, seat_on, opts.v_slip)
     slip_C = _slip_labels(st.ds_C, np.ones(n, bool), opts.v_slip)
     contacts = ContactDiagnostics(slip_B, slip_C, sol.active)
-    friction = FrictionEstimate(chair.mu_B, chair.mu_C, chair.mu_sd, chair.mu_sd, "prior",
-                                "trial.toml's mu_B, mu_C and mu_sd")
     if not bands:
         return ForceEstimate(np.asarray(t, float), x, None, None, None, sol.report, contacts, friction)
     # Laplace covariance of the minimiser (F_BN, F_BT pinned where the seat contact is off),
@@ -216,7 +239,7 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     Dp = pinned(D)
     S_inv = factor(Dp, B)
     if opts.kin_var_scale != 1.0:
-        Tb = _terms(q, dq, ddq, P_state * opts.kin_var_scale, xbar, y, y_var, body, chair, seat_on,
+        Tb = _terms(q, dq, ddq, P_state * opts.kin_var_scale, xbar, y, y_var, body, used, seat_on,
                     closed, dt, opts, ds_var=ds_var * opts.kin_var_scale, base=(st, T.M, T.rhs), J_eom=J_eom)[0]
         Db = pinned(hessian_blocks(Tb)[0])
         Sig = blocktri_marginals(Db, B)
@@ -226,13 +249,18 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     contrib = {"kinematics, force plate and friction indeterminacy": var_lap}
     # systematic parameters: first-order change of the minimiser
     perturbed = {}
-    if chair.mu_sd > 0:
-        perturbed["mu_B"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
-                                   mu_B=chair.mu_B + chair.mu_sd, W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
-        perturbed["mu_C"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
-                                   mu_C=chair.mu_C + chair.mu_sd, W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
+    if friction.sd_B > 0 or friction.sd_C > 0:
+        # the coefficients' (posterior) uncertainty, moved along the columns of its Cholesky factor:
+        # the sum of the two squared changes is the first-order variance, correlation included
+        L = (np.linalg.cholesky(friction.covariance()) if friction.corr_BC
+             else np.diag([friction.sd_B, friction.sd_C]))
+        perturbed["mu_B"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, used, seat_on, closed, dt, opts,
+                                   mu_B=used.mu_B + L[0, 0], mu_C=used.mu_C + L[1, 0], W=T.W, ds_var=ds_var,
+                                   base=(st, T.M, T.rhs))[0]
+        perturbed["mu_C"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, used, seat_on, closed, dt, opts,
+                                   mu_C=used.mu_C + L[1, 1], W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
     for name, key, sd in body_perturbations(opts):
-        perturbed[name] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body.scaled(**{key: 1 + sd}), chair,
+        perturbed[name] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body.scaled(**{key: 1 + sd}), used,
                                  seat_on, closed, dt, opts, W=T.W, ds_var=ds_var)[0]
     if perturbed:
         rhs_list = []
@@ -251,6 +279,109 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     for i in (IDX["F_aN"], IDX["F_BN"], IDX["F_CN"]):
         lo[:, i] = np.maximum(lo[:, i], 0.0)
     return ForceEstimate(np.asarray(t, float), x, lo, hi, sd, sol.report, contacts, friction, contrib)
+
+
+PRIOR_NOTE = "trial.toml's mu_B, mu_C and mu_sd"
+
+
+def friction_wanted(opts: EstimationOptions, y) -> tuple[bool, str]:
+    """Whether to estimate the coefficients, and why not.  "auto": only where
+    a quantity besides the footrest's normal force is measured: with F_aN
+    alone each frame has 9 equations + 1 measurement + 2 friction laws for 12
+    unknowns, no redundancy that could tell mu."""
+    if opts.estimate_mu not in ("auto", "on", "off"):
+        raise ValueError(f"unknown estimate_mu {opts.estimate_mu!r}")
+    if opts.estimate_mu == "off":
+        return False, PRIOR_NOTE + " (estimation off)"
+    others = [q for q, j in IDX.items() if q != "F_aN" and np.isfinite(y[:, j]).any()]
+    if opts.estimate_mu == "auto" and not others:
+        return False, PRIOR_NOTE + ": not identifiable from F_aN alone (no redundant equation per frame)"
+    return True, ""
+
+
+def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts, T, st, ds_var, qp, *,
+              base):
+    """The friction coefficients: the prior, or their posterior from the data
+    (Gauss-Newton on the profile posterior, :mod:`.friction`).
+
+    Returns (FrictionEstimate, QPTerms at the coefficients used, a first
+    estimate of x for the final solve)."""
+    prior = FrictionEstimate(chair.mu_B, chair.mu_C, chair.mu_sd, chair.mu_sd, "prior", PRIOR_NOTE)
+    wanted, why = friction_wanted(opts, y)
+    if not wanted:
+        return replace(prior, note=why), T, xbar
+    if chair.mu_sd <= 0:
+        return replace(prior, note=PRIOR_NOTE + ": mu_sd = 0, the coefficients are taken as known"), T, xbar
+    sd0 = chair.mu_sd
+    mu0 = np.array([chair.mu_B, chair.mu_C])
+    th = np.stack([_tanh_moments(st.ds_B, np.sqrt(ds_var[:, 0]), opts.v_slip)[0],
+                   _tanh_moments(st.ds_C, np.sqrt(ds_var[:, 1]), opts.v_slip)[0]], 1)
+    big = 1e12
+
+    def at(mu, x0):
+        Tm = T if np.array_equal(mu, mu0) else _terms(
+            q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
+            mu_B=float(mu[0]), mu_C=float(mu[1]), W=T.W, ds_var=ds_var, base=base)[0]
+        D, B, g = hessian_blocks(Tm)
+        sol = qp.solve(D, B, g, mu_B_max=mu[0] + opts.mu_bound_sds * sd0, mu_C_max=mu[1] + opts.mu_bound_sds * sd0,
+                       x0=x0)
+        Dp = D.copy()
+        Dp[~seat_on, IDX["F_BN"], IDX["F_BN"]] += big
+        Dp[~seat_on, IDX["F_BT"], IDX["F_BT"]] += big
+        return Tm, sol, Dp, B
+
+    # which coefficients the data can tell: the data's information at the prior mean
+    can = (bool(seat_on.any()), True)
+    P = fr.parametrisation(opts.mu_model, can)
+    Tm, sol, Dp, B = at(mu0, xbar)
+    if not sol.report.usable:
+        return replace(prior, note=PRIOR_NOTE + f": the QP ended {sol.report.status.value}"), T, xbar
+    d = fr.profile_derivatives(Tm, sol.x, th, P, Dp, B, S_inv=factor(Dp, B))
+    Lam = fr.prior_precision(P, sd0)
+    ratio = np.diag(d.info) / np.diag(Lam) if P.shape[1] else np.zeros(0)
+    keep = ratio >= opts.mu_min_information
+    names = ("mu_B", "mu_C")
+    weak = [names[j] for j in range(2) if not (P[j, keep] != 0).any()]
+    if not keep.any():
+        info = ", ".join(f"{100 * r:.0f} %" for r in ratio)
+        return replace(prior, note=(PRIOR_NOTE + ": the data do not identify them (information "
+                                    f"{info} of the prior's)")), T, xbar
+    P = P[:, keep]
+    Lam = fr.prior_precision(P, sd0)
+    theta = np.zeros(P.shape[1])
+    d = fr.profile_derivatives(Tm, sol.x, th, P, Dp, B, S_inv=factor(Dp, B))
+    x = sol.x
+    it = 0
+    converged = False
+    for it in range(1, opts.mu_max_iter + 1):
+        step = fr.gauss_newton_step(d, theta, Lam, max_step=sd0)
+        mu_new = np.maximum(mu0 + P @ (theta + step), 0.0)
+        theta_new = np.linalg.lstsq(P, mu_new - mu0, rcond=None)[0]
+        T_new, sol, Dp_new, B = at(mu_new, x)
+        if not sol.report.usable:
+            break
+        theta, x, Tm, Dp = theta_new, sol.x, T_new, Dp_new
+        d = fr.profile_derivatives(Tm, x, th, P, Dp, B, S_inv=factor(Dp, B))
+        if np.abs(step).max() < opts.mu_tol:
+            converged = True
+            break
+    mu = mu0 + P @ theta
+    cov_t = np.linalg.inv(d.info + Lam)
+    cov = P @ cov_t @ P.T
+    for j in range(2):
+        if not (P[j] != 0).any():
+            cov[j, j] = sd0**2
+    sd = np.sqrt(np.diag(cov))
+    corr = float(cov[0, 1] / (sd[0] * sd[1])) if sd.all() else 0.0
+    src = tuple("prior" if names[j] in weak else "estimated" for j in range(2))
+    note = (f"posterior from the data ({opts.mu_model}, {it} Gauss-Newton steps"
+            + ("" if converged else ", not converged") + ")")
+    if weak:
+        note += "; " + " and ".join(weak) + " left at the prior: the data do not identify " + \
+                ("it" if len(weak) == 1 else "them")
+    est = FrictionEstimate(float(mu[0]), float(mu[1]), float(sd[0]), float(sd[1]), "estimated", note,
+                           corr_BC=corr, source_B=src[0], source_C=src[1], iterations=it)
+    return est, Tm, x
 
 
 def _as_measured(y, y_var, n):

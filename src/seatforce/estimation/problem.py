@@ -192,12 +192,17 @@ class ForceProblem:
         return ForceQP(np.asarray(seat_on, bool))
 
     def estimate(self, t, kin: KinematicRows, forces: MeasuredForces, seat_on, *,
-                 qp: ForceQP | None = None) -> ForceEstimate:
+                 qp: ForceQP | None = None, friction: FrictionEstimate | None = None) -> ForceEstimate:
         """The constrained estimate (QP with bands) of frames t from their
-        kinematics and measurements; seat_on (n,) bool."""
+        kinematics and measurements; seat_on (n,) bool.
+
+        friction : coefficients to use as given (e.g. a whole session's
+        estimate, for the windows of live mode); None: trial.toml's prior,
+        estimated from the data where ``options.estimate_mu`` says so.
+        """
         return estimate_forces(np.asarray(t, float), kin.q, kin.dq, kin.ddq, kin.cov, forces.y, forces.var,
                                self.body, self.chair, np.asarray(seat_on, bool), closed=kin.closed,
-                               opts=self.options, bands=self.bands, qp=qp)
+                               opts=self.options, bands=self.bands, qp=qp, friction=friction)
 
     def exact(self, t, state, F_aN, seat_on) -> ForceEstimate:
         """The paper's method: G2 with the measured F_aN (read at each frame's

@@ -109,7 +109,10 @@ class FrictionEstimate:
 
     mu_B, mu_C : values; sd_B, sd_C : their 1-sigma uncertainty; source :
     "prior" (trial.toml's mu_B, mu_C, mu_sd) or "estimated" (posterior from
-    the data); note : why (e.g. "not identifiable from F_aN alone").
+    the data, at least one of them); note : why (e.g. "not identifiable from
+    F_aN alone"); corr_BC : posterior correlation of mu_B and mu_C; source_B,
+    source_C : "prior" or "estimated" per coefficient; iterations :
+    Gauss-Newton steps of the estimate (0: none).
     """
 
     mu_B: float
@@ -118,6 +121,15 @@ class FrictionEstimate:
     sd_C: float
     source: str = "prior"
     note: str = ""
+    corr_BC: float = 0.0
+    source_B: str = "prior"
+    source_C: str = "prior"
+    iterations: int = 0
+
+    def covariance(self) -> np.ndarray:
+        """(2, 2) covariance of (mu_B, mu_C)."""
+        c = self.corr_BC * self.sd_B * self.sd_C
+        return np.array([[self.sd_B**2, c], [c, self.sd_C**2]])
 
 
 @dataclass(frozen=True)

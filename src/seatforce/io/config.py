@@ -23,12 +23,17 @@ FORMAT = "seatforce-trial/1"
 _CHAIR_KEYS = ("D1_m", "D2_m", "L_alpha_m", "L_beta_m", "L_gamma_m", "seat_back_deg",
                "footrest_deg", "mu_B", "mu_C")
 _SEGMENT_KEYS = ("mass_kg", "length_m", "com_m", "inertia_kgm2")
+_QUANTITIES = ("F_aN", "F_aT", "F_kx", "F_ky", "F_hx", "F_hy", "F_BN", "F_BT", "F_CN", "F_CT", "tau_k", "tau_h")
+QUANTITY_SD_KEYS = {q: f"{q}_sd_{'Nm' if q.startswith('tau') else 'N'}" for q in _QUANTITIES}
+"""[noise] key of each measured quantity's own noise sd (e.g. F_aT_sd_N, tau_k_sd_Nm)."""
 _SECTIONS = {
     "format": None, "name": None, "subject": ("mass_kg", "height_m", "sex"),
     "segments": ("shank", "thigh", "torso"), "chair": _CHAIR_KEYS + ("mu_sd",),
-    "seat_contact": ("mode",), "noise": ("angle_sd_deg", "marker_sd_m", "force_sd_N"),
-    "forceplate": ("rate_hz", "gain_N_per_count", "offset_counts", "dbc"),
-    "camera": ("homography", "led_roi"), "data": ("angles", "markers", "footrest", "forceplate", "video"),
+    "seat_contact": ("mode",),
+    "noise": ("angle_sd_deg", "marker_sd_m", "force_sd_N", *QUANTITY_SD_KEYS.values()),
+    "forceplate": ("rate_hz", "gain_N_per_count", "offset_counts", "dbc", "signals"),
+    "camera": ("homography", "led_roi"),
+    "data": ("angles", "markers", "footrest", "forceplate", "video", "seatback", "seat"),
     "markers": None,
 }
 
@@ -48,11 +53,23 @@ class Noise:
 
 
 @dataclass(frozen=True)
+class SignalMap:
+    """A further DBC signal of the force plate's message decoded into a
+    measured quantity: quantity = gain_N_per_count * (signal - offset_counts)."""
+
+    quantity: str
+    signal: str
+    gain_N_per_count: float
+    offset_counts: float
+
+
+@dataclass(frozen=True)
 class ForcePlate:
     rate_hz: float
     gain_N_per_count: float
     offset_counts: float
     dbc: str | None = None
+    signals: tuple[SignalMap, ...] = ()     # [forceplate] signals: further quantities on the bus
 
 
 @dataclass(frozen=True)
@@ -168,6 +185,32 @@ def _int_triplet(r: _Reader, v, label: str, hi: int):
     return tuple(int(x) for x in v)
 
 
+def _signal_maps(r: _Reader, t, fp: ForcePlate) -> tuple[SignalMap, ...]:
+    """[forceplate] signals = { F_aT = "ShearStrain" } (the plate's gain and
+    offset) or { F_aT = { signal = "ShearStrain", gain_N_per_count = ..., offset_counts = ... } }."""
+    if not isinstance(t, dict):
+        r.fail("[forceplate] signals", 'must be a table { QUANTITY = "DBC signal", ... }')
+    out = []
+    for q, spec in t.items():
+        label = f"[forceplate] signals.{q}"
+        if q not in _QUANTITIES:
+            r.fail(label, f"unknown quantity (one of {', '.join(_QUANTITIES)})")
+        if q == "F_aN":
+            r.fail(label, "F_aN is the plate's RawStrain; map only further quantities")
+        if isinstance(spec, str):
+            spec = {"signal": spec}
+        if not isinstance(spec, dict) or not isinstance(spec.get("signal"), str) or not spec["signal"]:
+            r.fail(label, 'must be a DBC signal name or a table { signal = "...", gain_N_per_count, offset_counts }')
+        r.unknown(spec, f"forceplate.signals.{q}", ("signal", "gain_N_per_count", "offset_counts"))
+        sec = f"forceplate.signals.{q}"
+        gain = r.number(spec, sec, "gain_N_per_count", required=False, default=fp.gain_N_per_count)
+        if gain == 0:
+            r.fail(f"[{sec}] gain_N_per_count", "must not be zero")
+        out.append(SignalMap(q, spec["signal"], gain,
+                             r.number(spec, sec, "offset_counts", required=False, default=fp.offset_counts)))
+    return tuple(out)
+
+
 def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
     """Validate a parsed trial.toml (a dict as tomllib returns it)."""
     r = _Reader(where)
@@ -241,9 +284,12 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
     noise_t = r.table(raw, "noise", required=False) or {}
     r.unknown(noise_t, "noise", _SECTIONS["noise"])
     asd = r.number(noise_t, "noise", "angle_sd_deg", required=False, positive=True)
+    quantity_sd = tuple((q, r.number(noise_t, "noise", key, positive=True))
+                        for q, key in QUANTITY_SD_KEYS.items() if key in noise_t)
     noise = Noise(None if asd is None else math.radians(asd),
                   r.number(noise_t, "noise", "marker_sd_m", required=False, positive=True),
-                  r.number(noise_t, "noise", "force_sd_N", required=False, positive=True))
+                  r.number(noise_t, "noise", "force_sd_N", required=False, positive=True),
+                  quantity_sd)
 
     fp = None
     fp_t = r.table(raw, "forceplate", required=False)
@@ -257,6 +303,9 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
                         r.number(fp_t, "forceplate", "offset_counts"), dbc)
         if fp.gain_N_per_count == 0:
             r.fail("[forceplate] gain_N_per_count", "must not be zero")
+        if "signals" in fp_t:
+            fp = ForcePlate(fp.rate_hz, fp.gain_N_per_count, fp.offset_counts, fp.dbc,
+                            _signal_maps(r, fp_t["signals"], fp))
 
     cam = None
     cam_t = r.table(raw, "camera", required=False)
@@ -282,7 +331,7 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
     data_t = r.table(raw, "data", required=False) or {}
     r.unknown(data_t, "data", _SECTIONS["data"])
     files = {"angles": "angles.csv", "markers": "markers.csv", "footrest": "footrest.csv",
-             "forceplate": "forceplate.log", "video": None}
+             "forceplate": "forceplate.log", "video": None, "seatback": "seatback.csv", "seat": "seat.csv"}
     for k, v in data_t.items():
         if k in files:
             if not isinstance(v, str) or not v:

@@ -11,7 +11,7 @@ missing values, counted, never filled.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
@@ -40,6 +40,7 @@ class ForcePlateSamples:
     invalid: int
     ignored: int
     duplicates: int
+    signals: dict = field(default_factory=dict)   # DBC signal -> (n,) raw counts per slot ([forceplate] signals)
 
 
 def default_dbc() -> Path:
@@ -99,8 +100,10 @@ def decode_forceplate(path, fp: ForcePlate, *, trial_dir=None) -> ForcePlateSamp
     if not path.is_file():
         raise TrialError(path, "no such file")
     msg = load_dbc(fp, trial_dir)
+    extra = signal_names(fp, msg)
     frames = _read_frames(path)
     counters, raws, stats = [], [], []
+    extra_raw = {nm: [] for nm in extra}
     ignored = 0
     for i, (aid, data) in enumerate(frames, 1):
         if aid != msg.frame_id:
@@ -110,6 +113,8 @@ def decode_forceplate(path, fp: ForcePlate, *, trial_dir=None) -> ForcePlateSamp
             raise TrialError(f"{path}: frame {i}", f"{MESSAGE} with {len(data)} data bytes, expected {msg.length}")
         sig = msg.decode(data, decode_choices=False, scaling=False)
         counters.append(int(sig["Counter"])); raws.append(float(sig["RawStrain"])); stats.append(int(sig["Status"]))
+        for nm in extra:
+            extra_raw[nm].append(float(sig[nm]))
     if not counters:
         raise TrialError(path, f"no {MESSAGE} frame (id 0x{msg.frame_id:X})")
     c = np.asarray(counters, np.int64)
@@ -125,5 +130,30 @@ def decode_forceplate(path, fp: ForcePlate, *, trial_dir=None) -> ForcePlateSamp
     F[st_all != 0] = np.nan
     lost = int((st_all == -1).sum())
     invalid = int((st_all > 0).sum())
+    signals = {}
+    for nm, vals in extra_raw.items():
+        signals[nm] = np.full(n, np.nan)
+        signals[nm][slot] = np.asarray(vals)[keep]
     return ForcePlateSamples(np.arange(n) / fp.rate_hz, F, raw_all, st_all, int(keep.sum()), lost, invalid,
-                             ignored, int(dup.sum()))
+                             ignored, int(dup.sum()), signals)
+
+
+def signal_names(fp: ForcePlate, msg) -> tuple[str, ...]:
+    """The DBC signals [forceplate] signals maps to quantities; each must exist in the message."""
+    have = {s.name for s in msg.signals}
+    for m in fp.signals:
+        if m.signal not in have:
+            raise TrialError(f"[forceplate] signals.{m.quantity}",
+                             f"no signal {m.signal!r} in message {MESSAGE} (has {', '.join(sorted(have))})")
+    return tuple(dict.fromkeys(m.signal for m in fp.signals))
+
+
+def mapped_quantities(plate: ForcePlateSamples, fp: ForcePlate) -> dict[str, np.ndarray]:
+    """Each mapped quantity per sample slot: gain_N_per_count * (signal - offset_counts),
+    NaN where the sample is lost or invalid (Status != 0), as for F_aN."""
+    out = {}
+    for m in fp.signals:
+        v = m.gain_N_per_count * (plate.signals[m.signal] - m.offset_counts)
+        v[plate.status != 0] = np.nan
+        out[m.quantity] = v
+    return out

@@ -26,6 +26,8 @@ class Trial:
     footrest: Table | None
     video: str | None
     forceplate_log: str | None
+    seatback: Table | None = None       # seatback.csv: time,F_CN
+    seat: Table | None = None           # seat.csv: time,F_BN
 
     @property
     def kinematic_source(self) -> str:
@@ -62,8 +64,30 @@ def read_markers(path) -> Table:
     return t
 
 
+FORCE_FILES = {"footrest": (("F_aN",), ("F_aT",)), "seatback": (("F_CN",), ()), "seat": (("F_BN",), ())}
+"""[data] key -> (required, optional) force columns of each force file (FORMATS.md)."""
+
+
+def read_forces(path, key: str) -> Table:
+    """A force file of FORCE_FILES: footrest.csv (time,F_aN[,F_aT]), seatback.csv
+    (time,F_CN) or seat.csv (time,F_BN)."""
+    need, extra = FORCE_FILES[key]
+    cols = need + extra
+    return read_table(path, allowed=lambda h: h in cols, required=need, what=", ".join(cols))
+
+
 def read_footrest(path) -> Table:
-    return read_table(path, allowed=lambda h: h == "F_aN", required=("F_aN",), what="F_aN")
+    return read_forces(path, "footrest")
+
+
+def _optional_forces(d: Path, cfg: TrialConfig, key: str) -> Table | None:
+    """seatback.csv / seat.csv if present; a name given in [data] must exist."""
+    p = d / cfg.files[key]
+    if p.exists():
+        return read_forces(p, key)
+    if cfg.files[key] != f"{key}.csv":
+        raise TrialError(f"{cfg.path}: [data] {key}", f"no such file {p}")
+    return None
 
 
 def load_trial(directory) -> Trial:
@@ -87,6 +111,7 @@ def load_trial(directory) -> Trial:
         markers = read_markers(p)
     if (p := present("footrest")) is not None:
         footrest = read_footrest(p)
+    seatback, seat = (_optional_forces(d, cfg, k) for k in ("seatback", "seat"))
     video = None
     if files.get("video"):
         vp = d / files["video"]
@@ -101,4 +126,4 @@ def load_trial(directory) -> Trial:
     log = present("forceplate")
     if angles is None and markers is None and video is None:
         raise TrialError(d, f"no kinematics: none of {files['angles']}, {files['markers']} or a video")
-    return Trial(str(d), cfg, angles, markers, footrest, video, None if log is None else str(log))
+    return Trial(str(d), cfg, angles, markers, footrest, video, None if log is None else str(log), seatback, seat)

@@ -9,7 +9,12 @@ angles or markers at the camera rate with noise, gaps and tracking glitches;
 the footrest force at the force-plate rate with noise.
 
 The true friction coefficients may differ from the ones written to
-trial.toml (``mu_offset``), as they do in life.
+trial.toml (``mu_offset``, or drawn from the declared prior with
+``mu_from_prior``), as they do in life.  ``measure`` adds sensors beside the
+footrest's normal force: the plate's shear F_aT (footrest.csv), a load cell
+behind the seat back F_CN (seatback.csv) or under the seat F_BN (seat.csv),
+sampled at the force-plate rate with noise ``force_sd_N`` (from a random
+stream of their own: the default trial stays bit-identical).
 """
 from __future__ import annotations
 
@@ -31,6 +36,9 @@ DEFAULT_BODY = Body(Segment(6.2, 0.43, 0.24, 0.09), Segment(17.5, 0.40, 0.22, 0.
                     Segment(38.9, 0.50, 0.29, 1.70))
 DEFAULT_CHAIR = Chair(0.34, 0.03, 0.46, 0.40, 0.44, math.radians(85.0), math.radians(20.0), 0.3, 0.3, 0.1)
 KINDS = ("push", "thrust", "rocking", "liftoff", "long")
+MEASURABLE = ("F_aT", "F_CN", "F_BN")
+"""Extra sensors ``simulate`` can add (beside F_aN), and the files that carry them."""
+SENSOR_FILES = {"F_aT": "footrest.csv", "F_CN": "seatback.csv", "F_BN": "seat.csv"}
 
 
 @dataclass(frozen=True)
@@ -59,6 +67,8 @@ class SimOptions:
     body: Body = DEFAULT_BODY
     chair: Chair = DEFAULT_CHAIR
     mu_offset: tuple[float, float] = (0.0, 0.0)
+    mu_from_prior: int | None = None      # seed: true mu_B, mu_C ~ N(declared, mu_sd^2) (floored at 0.02)
+    measure: tuple[str, ...] = ()          # extra measured quantities, of MEASURABLE
     amplitude_deg: float = 18.0
     seat_mode: str | None = None          # written to trial.toml; default from kind
     name: str | None = None
@@ -74,6 +84,17 @@ class SimTrial:
     force: np.ndarray              # measured F_aN at the force-plate rate
     truth: dict                    # column -> (n,) at the frames
     config: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)   # quantity -> measured values at t_force (opts.measure)
+    mu_true: tuple[float, float] = (0.0, 0.0)
+
+
+def true_friction(opts: SimOptions) -> tuple[float, float]:
+    """The true mu_B, mu_C of a simulated trial: declared + mu_offset, plus a
+    draw from the declared prior N(0, mu_sd^2) when ``mu_from_prior`` is set."""
+    mu = np.array([opts.chair.mu_B + opts.mu_offset[0], opts.chair.mu_C + opts.mu_offset[1]])
+    if opts.mu_from_prior is not None:
+        mu = np.maximum(mu + np.random.default_rng(opts.mu_from_prior).normal(0.0, opts.chair.mu_sd, 2), 0.02)
+    return float(mu[0]), float(mu[1])
 
 
 def _profile(opts: SimOptions, rng):
@@ -144,10 +165,13 @@ def _truth_at(t, opts: SimOptions, prof, full, chair_true: Chair, T: float):
 
 def simulate(opts: SimOptions = SimOptions()) -> SimTrial:
     """Simulate a trial; see :class:`SimOptions`.  Deterministic for a seed."""
+    bad_q = [q for q in opts.measure if q not in MEASURABLE]
+    if bad_q:
+        raise ValueError(f"cannot measure {', '.join(bad_q)}: one of {', '.join(MEASURABLE)}")
     rng = np.random.default_rng(opts.seed)
     prof, full, T = _profile(opts, rng)
-    chair_true = replace(opts.chair, mu_B=opts.chair.mu_B + opts.mu_offset[0],
-                         mu_C=opts.chair.mu_C + opts.mu_offset[1])
+    mu_B, mu_C = true_friction(opts)
+    chair_true = replace(opts.chair, mu_B=mu_B, mu_C=mu_C)
     n = int(math.floor(T * opts.fps + 1e-9))
     t = np.arange(n) / opts.fps
     st, x = _truth_at(t, opts, prof, full, chair_true, T)
@@ -155,6 +179,8 @@ def simulate(opts: SimOptions = SimOptions()) -> SimTrial:
     tf = np.arange(nf) / opts.force_rate
     _, xf = _truth_at(tf, opts, prof, full, chair_true, T)
     force = xf[:, 0] + rng.normal(0, opts.force_sd_N, nf)
+    rng_extra = np.random.default_rng([opts.seed, 14])
+    extra = {q: xf[:, QUANTITIES.index(q)] + rng_extra.normal(0, opts.force_sd_N, nf) for q in opts.measure}
 
     sd = math.radians(opts.angle_sd_deg)
     angles = st.theta + rng.normal(0, sd, st.theta.shape)
@@ -192,7 +218,9 @@ def simulate(opts: SimOptions = SimOptions()) -> SimTrial:
         truth[q] = x[:, k]
     for nm, v in true_pts.items():
         truth[f"{nm}_x"], truth[f"{nm}_y"] = v[:, 0], v[:, 1]
-    return SimTrial(opts, t, angles, markers, tf, force, truth)
+    if opts.measure or opts.mu_from_prior is not None:
+        truth["mu_B"], truth["mu_C"] = np.full(n, mu_B), np.full(n, mu_C)
+    return SimTrial(opts, t, angles, markers, tf, force, truth, extra=extra, mu_true=(mu_B, mu_C))
 
 
 def _toml_value(v) -> str:
@@ -223,7 +251,8 @@ def trial_toml(sim: SimTrial) -> str:
 
 
 def write_trial(sim: SimTrial, directory) -> None:
-    """Write trial.toml, angles.csv (or markers.csv), footrest.csv and truth.csv."""
+    """Write trial.toml, angles.csv (or markers.csv), footrest.csv (with F_aT
+    if measured), seatback.csv / seat.csv if F_CN / F_BN are measured, and truth.csv."""
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     (d / "trial.toml").write_text(trial_toml(sim))
@@ -238,5 +267,9 @@ def write_trial(sim: SimTrial, directory) -> None:
         for k in keep:
             cols[f"theta{k + 1}"] = sim.angles[:, k]
         write_table(d / "angles.csv", cols)
-    write_table(d / "footrest.csv", {"time": sim.t_force, "F_aN": sim.force})
+    files = {"footrest.csv": {"time": sim.t_force, "F_aN": sim.force}}
+    for q, v in sim.extra.items():
+        files.setdefault(SENSOR_FILES[q], {"time": sim.t_force})[q] = v
+    for name, cols in files.items():
+        write_table(d / name, cols)
     write_table(d / "truth.csv", sim.truth)
