@@ -1,7 +1,7 @@
 """seatforce benchmarks: accuracy and speed of every method side by side, on
 simulated trials with known truth.
 
-    python benchmarks/run.py [--only identify]
+    python benchmarks/run.py [--only identify|smoother|raw|live|sts|friction]
 """
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import SUITE, coverage, materialise, negative_normals, nrmse  # noqa: E402
+from friction import bench_friction  # noqa: E402
 from seatforce.pipeline import identify  # noqa: E402
 from seatforce.io.errors import TrialError  # noqa: E402
 
@@ -291,7 +292,7 @@ def bench_sts():
 
 def main(argv=None):
     p = argparse.ArgumentParser()
-    p.add_argument("--only", choices=["identify", "smoother", "raw", "live", "sts"], default=None)
+    p.add_argument("--only", choices=["identify", "smoother", "raw", "live", "sts", "friction"], default=None)
     args = p.parse_args(argv)
     if args.only in (None, "smoother", "identify"):
         print("simulated trials:", ", ".join(SUITE))
@@ -306,6 +307,8 @@ def main(argv=None):
         bench_live()
     if args.only in (None, "sts"):
         bench_sts()
+    if args.only in (None, "friction"):
+        bench_friction()
 
 
 if __name__ == "__main__":

@@ -84,8 +84,10 @@ def report_lines(rep) -> list[str]:
         out.append(f"active bounds (frames): {act or 'none'}")
     fr = rep.friction
     if rep.method == "qp":
-        out.append(f"friction: mu_B {fr.mu_B:.3g} +- {fr.sd_B:.2g}, mu_C {fr.mu_C:.3g} +- {fr.sd_C:.2g} "
-                   f"({fr.source}{': ' + fr.note if fr.note else ''})")
+        each = (f"mu_B {fr.source_B}, mu_C {fr.source_C}; " if fr.source_B != fr.source_C else "")
+        corr = f", correlation {fr.corr_BC:+.2f}" if fr.corr_BC else ""
+        out.append(f"friction: mu_B {fr.mu_B:.3g} +- {fr.sd_B:.2g}, mu_C {fr.mu_C:.3g} +- {fr.sd_C:.2g}{corr} "
+                   f"({fr.source}: {each}{fr.note})")
     if rep.band_share:
         share = ", ".join(f"{k} {100 * v:.0f}%" for k, v in sorted(rep.band_share.items(), key=lambda kv: -kv[1]))
         out.append(f"band variance from: {share}")
@@ -301,12 +303,22 @@ def _sts(args) -> int:
 
 def _simulate(args) -> int:
     from ..sim.simulate import SimOptions, simulate, write_trial
+    from ..sim.simulate import MEASURABLE
+    measure = tuple(q.strip() for q in (args.measure or "").split(",") if q.strip())
+    bad = [q for q in measure if q not in MEASURABLE]
+    if bad:
+        raise TrialError(f"--measure {args.measure}", f"cannot measure {', '.join(bad)}: "
+                         f"any of {', '.join(MEASURABLE)} (F_aN is always measured)")
     opts = SimOptions(kind=args.kind, duration=args.duration, fps=args.fps, seed=args.seed,
                       gaps=args.gaps, outliers=args.outliers, one_angle=args.one_angle,
-                      markers=args.markers)
+                      markers=args.markers, measure=tuple(dict.fromkeys(measure)),
+                      mu_from_prior=args.mu_from_prior)
     sim = simulate(opts)
     write_trial(sim, args.output)
-    _say(f"wrote trial {args.output} ({args.kind}, {sim.truth['time'].size} frames)")
+    _say(f"wrote trial {args.output} ({args.kind}, {sim.truth['time'].size} frames"
+         + (f"; measured also {', '.join(opts.measure)}" if opts.measure else "")
+         + (f"; true mu_B {sim.mu_true[0]:.3f}, mu_C {sim.mu_true[1]:.3f}" if opts.mu_from_prior is not None else "")
+         + ")")
     return 0
 
 
@@ -413,6 +425,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--outliers", type=int, default=0, help="number of tracking glitches")
     s.add_argument("--one-angle", action="store_true", help="write only theta2")
     s.add_argument("--markers", action="store_true", help="write markers.csv instead of angles.csv")
+    s.add_argument("--measure", metavar="Q[,Q]", help="extra sensors: F_aT (footrest.csv), F_CN (seatback.csv), "
+                                                       "F_BN (seat.csv), e.g. F_aT,F_CN")
+    s.add_argument("--mu-from-prior", type=int, metavar="SEED", default=None,
+                   help="draw the true mu_B, mu_C from trial.toml's prior (0.3 +- 0.1) with this seed")
     s.set_defaults(func=_simulate)
     return p
 

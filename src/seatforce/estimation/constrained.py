@@ -215,8 +215,10 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
         x_start = xbar
     used = replace(chair, mu_B=friction.mu_B, mu_C=friction.mu_C)
     D, B, g = hessian_blocks(T)
-    mu_B_max = used.mu_B + opts.mu_bound_sds * friction.sd_B
-    mu_C_max = used.mu_C + opts.mu_bound_sds * friction.sd_C
+    # the bound: mu + 2 sd, the sd never below the friction law's own scatter (sd_slide) once the data
+    # have pinned mu down
+    mu_B_max = used.mu_B + opts.mu_bound_sds * max(friction.sd_B, opts.sd_slide)
+    mu_C_max = used.mu_C + opts.mu_bound_sds * max(friction.sd_C, opts.sd_slide)
     sol = qp.solve(D, B, g, mu_B_max=mu_B_max, mu_C_max=mu_C_max, x0=x_start)
     x = sol.x.copy()
     x[~seat_on, IDX["F_BN"]] = 0.0
@@ -318,13 +320,14 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
                    _tanh_moments(st.ds_C, np.sqrt(ds_var[:, 1]), opts.v_slip)[0]], 1)
     big = 1e12
 
-    def at(mu, x0):
+    def at(mu, x0, sd):
+        # the QP at coefficients mu, its Coulomb bounds mu + 2 sd (the current posterior sd)
         Tm = T if np.array_equal(mu, mu0) else _terms(
             q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
             mu_B=float(mu[0]), mu_C=float(mu[1]), W=T.W, ds_var=ds_var, base=base)[0]
         D, B, g = hessian_blocks(Tm)
-        sol = qp.solve(D, B, g, mu_B_max=mu[0] + opts.mu_bound_sds * sd0, mu_C_max=mu[1] + opts.mu_bound_sds * sd0,
-                       x0=x0)
+        bound = mu + opts.mu_bound_sds * np.maximum(sd, opts.sd_slide)
+        sol = qp.solve(D, B, g, mu_B_max=bound[0], mu_C_max=bound[1], x0=x0)
         Dp = D.copy()
         Dp[~seat_on, IDX["F_BN"], IDX["F_BN"]] += big
         Dp[~seat_on, IDX["F_BT"], IDX["F_BT"]] += big
@@ -333,7 +336,7 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
     # which coefficients the data can tell: the data's information at the prior mean
     can = (bool(seat_on.any()), True)
     P = fr.parametrisation(opts.mu_model, can)
-    Tm, sol, Dp, B = at(mu0, xbar)
+    Tm, sol, Dp, B = at(mu0, xbar, np.array([sd0, sd0]))
     if not sol.report.usable:
         return replace(prior, note=PRIOR_NOTE + f": the QP ended {sol.report.status.value}"), T, xbar
     d = fr.profile_derivatives(Tm, sol.x, th, P, Dp, B, S_inv=factor(Dp, B))
@@ -348,6 +351,14 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
                                     f"{info} of the prior's)")), T, xbar
     P = P[:, keep]
     Lam = fr.prior_precision(P, sd0)
+
+    def covariance(dd):
+        # (mu_B, mu_C) posterior: Laplace in the free parameters, the prior for the others
+        cov = P @ np.linalg.inv(dd.info + Lam) @ P.T
+        for j in range(2):
+            if not (P[j] != 0).any():
+                cov[j, j] = sd0**2
+        return cov
     theta = np.zeros(P.shape[1])
     d = fr.profile_derivatives(Tm, sol.x, th, P, Dp, B, S_inv=factor(Dp, B))
     x = sol.x
@@ -357,7 +368,7 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
         step = fr.gauss_newton_step(d, theta, Lam, max_step=sd0)
         mu_new = np.maximum(mu0 + P @ (theta + step), 0.0)
         theta_new = np.linalg.lstsq(P, mu_new - mu0, rcond=None)[0]
-        T_new, sol, Dp_new, B = at(mu_new, x)
+        T_new, sol, Dp_new, B = at(mu_new, xbar, np.sqrt(np.diag(covariance(d))))
         if not sol.report.usable:
             break
         theta, x, Tm, Dp = theta_new, sol.x, T_new, Dp_new
@@ -366,11 +377,7 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
             converged = True
             break
     mu = mu0 + P @ theta
-    cov_t = np.linalg.inv(d.info + Lam)
-    cov = P @ cov_t @ P.T
-    for j in range(2):
-        if not (P[j] != 0).any():
-            cov[j, j] = sd0**2
+    cov = covariance(d)
     sd = np.sqrt(np.diag(cov))
     corr = float(cov[0, 1] / (sd[0] * sd[1])) if sd.all() else 0.0
     src = tuple("prior" if names[j] in weak else "estimated" for j in range(2))
@@ -381,7 +388,7 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
                 ("it" if len(weak) == 1 else "them")
     est = FrictionEstimate(float(mu[0]), float(mu[1]), float(sd[0]), float(sd[1]), "estimated", note,
                            corr_BC=corr, source_B=src[0], source_C=src[1], iterations=it)
-    return est, Tm, x
+    return est, Tm, xbar
 
 
 def _as_measured(y, y_var, n):

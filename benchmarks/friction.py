@@ -1,0 +1,92 @@
+"""Friction coefficients from more sensors: identify on simulated trials whose
+true mu_B, mu_C are drawn from the prior trial.toml declares (0.3 +- 0.1),
+with F_aN alone and with the footrest's shear F_aT and/or the seat back's
+normal force F_CN measured (5 N noise each).
+
+    python benchmarks/run.py --only friction
+"""
+from __future__ import annotations
+
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from common import coverage, nrmse
+from seatforce.io import load_trial
+from seatforce.pipeline import identify
+from seatforce.sim import SimOptions, simulate, write_trial
+
+SENSORS = ((), ("F_aT",), ("F_CN",), ("F_aT", "F_CN"))
+KINDS = ("thrust", "push", "rocking")
+SLIDE_FRACTION = 0.25     # a contact "slides" in a trial when it does for at least this share of its frames
+MU_TOL = 0.05
+
+
+def friction_suite(n: int = 20):
+    """n trial options (kinds in turn), each with its own true coefficients from the prior."""
+    return [SimOptions(kind=KINDS[i % len(KINDS)], seed=700 + i, mu_from_prior=800 + i, name=f"friction{i:02d}")
+            for i in range(n)]
+
+
+def _slides(sim):
+    v = 0.02
+    return (float(np.mean(np.abs(sim.truth["dsB"]) > v)), float(np.mean(np.abs(sim.truth["dsC"]) > v)))
+
+
+def run_case(opts, root: Path):
+    sim = simulate(opts)
+    d = root / f"{opts.name}_{'_'.join(opts.measure) or 'F_aN'}"
+    write_trial(sim, d)
+    t0 = time.perf_counter()
+    ident = identify(load_trial(d))
+    secs = time.perf_counter() - t0
+    e, _ = nrmse(ident.x, sim.truth, sim.truth["time"], ident.time)
+    c, _ = coverage(ident.lo, ident.hi, sim.truth, sim.truth["time"], ident.time)
+    fr = ident.report.friction
+    err = (fr.mu_B - sim.mu_true[0], fr.mu_C - sim.mu_true[1])
+    return dict(nrmse=e, cov=c, frames=ident.time.size, err=err, sd=(fr.sd_B, fr.sd_C),
+                src=(fr.source_B, fr.source_C), source=fr.source, note=fr.note, slides=_slides(sim), secs=secs,
+                fallback=bool(ident.report.solver.fallback))
+
+
+def bench_friction(n: int = 20):
+    suite = friction_suite(n)
+    root = Path(tempfile.mkdtemp(prefix="seatforce-friction-"))
+    print(f"\n== friction: {n} simulated trials ({', '.join(KINDS)} in turn), true mu_B, mu_C drawn from the "
+          "declared prior 0.3 +- 0.1; 5 N noise on every measured force ==")
+    rows = {}
+    with tqdm(total=n * len(SENSORS), desc="identify", unit="trial", leave=False) as bar:
+        for sensors in SENSORS:
+            res = []
+            for o in suite:
+                res.append(run_case(replace(o, measure=sensors), root))
+                bar.update(1)
+            rows[sensors] = res
+    head = (f"{'measured':18s}{'nRMSE med':>10s}{'worst':>7s}{'cov pooled':>11s}{'lowest':>7s}"
+            f"{'|err mu_B| med':>15s}{'max':>6s}{'|err mu_C| med':>15s}{'max':>6s}{'z rms':>7s}"
+            f"{'sliding <=0.05':>16s}{'estimated':>10s}{'fallbacks':>10s}{'s/trial':>8s}")
+    print(head)
+    for sensors, res in rows.items():
+        e = np.array([r["nrmse"] for r in res])
+        cov = sum(r["cov"] * r["frames"] for r in res) / sum(r["frames"] for r in res)
+        low = min(r["cov"] for r in res)
+        err = np.abs(np.array([r["err"] for r in res]))
+        est = [(r["src"][j] == "estimated") for r in res for j in range(2)]
+        z = [r["err"][j] / r["sd"][j] for r in res for j in range(2) if r["src"][j] == "estimated"]
+        # coefficients of contacts that slide for >= 1/4 of the trial
+        ok = [abs(r["err"][j]) <= MU_TOL for r in res for j in range(2) if r["slides"][j] >= SLIDE_FRACTION]
+        label = "+".join(("F_aN",) + sensors)
+        zr = f"{np.sqrt(np.mean(np.square(z))):.2f}" if z else "-"
+        print(f"{label:18s}{np.median(e):10.3f}{e.max():7.3f}{cov:11.3f}{low:7.3f}"
+              f"{np.median(err[:, 0]):15.3f}{err[:, 0].max():6.3f}{np.median(err[:, 1]):15.3f}{err[:, 1].max():6.3f}"
+              f"{zr:>7s}{f'{sum(ok)}/{len(ok)}':>16s}{f'{sum(est)}/{len(est)}':>10s}"
+              f"{sum(r['fallback'] for r in res):10d}{np.mean([r['secs'] for r in res]):8.2f}")
+    first = rows[()][0]
+    print(f"F_aN alone, the report says: source {first['source']!r}: {first['note']}")
+    print("z rms: root mean square of (estimate - truth) / posterior sd over the estimated coefficients "
+          "(1 = honest sd); sliding: coefficients whose contact slides >= 1/4 of the trial, within 0.05 of the truth")
+    return rows
