@@ -17,7 +17,7 @@ import numpy as np
 
 from ..io.csvfiles import write_table
 from ..io.errors import TrialError
-from .tasks import PEAKS, identify_task, sensitivity_task
+from .tasks import FRICTION_COLUMNS, PEAKS, identify_task, sensitivity_task
 
 SUMMARY_COLUMNS = ("trial", "status", "error", "frames", "lost_samples", "runtime_s", "solver_status",
                    "mu_B", "mu_C", "mu_source", *[f"peak_{q}" for q in PEAKS])
@@ -133,9 +133,28 @@ def parse_vary(spec: str):
     return key.strip(), vals
 
 
-def _locate(raw: dict, key: str):
+def _optional_noise_key(raw: dict, key: str, create: bool):
+    """[noise] keys may be varied although trial.toml leaves them out (their default applies
+    there): 'F_aT_sd_N' or 'noise.F_aT_sd_N'.  The table to write it in, or None."""
+    from ..io.config import _SECTIONS
+    name = key.split(".", 1)[1] if key.startswith("noise.") else key
+    if "." in name or name not in _SECTIONS["noise"]:
+        return None
+    noise = raw.get("noise", {})
+    if not isinstance(noise, dict):
+        return None
+    if create:
+        noise = raw.setdefault("noise", {})
+    return noise, name
+
+
+def _locate(raw: dict, key: str, *, create: bool = False):
     """The (table, name) of a trial.toml parameter: 'chair.mu_C', 'segments.thigh.mass_kg', or a
-    bare name found in exactly one place."""
+    bare name found in exactly one place; a [noise] key absent from trial.toml is added to its
+    table (``create``) so that its sensitivity can be studied."""
+    absent = _optional_noise_key(raw, key, create)
+    if absent is not None and absent[1] not in absent[0]:
+        return absent
     parts = key.split(".")
     if len(parts) > 1:
         t = raw
@@ -180,7 +199,7 @@ def run_sensitivity(trial_dir, varies, out, *, scheduler=None, method="qp", smoo
     for combo in grid:
         r = copy.deepcopy(raw)
         for k, v in zip(keys, combo):
-            t, name = _locate(r, k)
+            t, name = _locate(r, k, create=True)
             t[name] = float(f"{v:.12g}")
         jobs.append(({k: float(f"{v:.12g}") for k, v in zip(keys, combo)}, r))
     out = Path(out)
@@ -209,4 +228,6 @@ def write_sensitivity(out, keys, rows):
     for q in QUANTITIES:
         cols[f"peak_{q}"] = np.array([r.get(f"peak_{q}", np.nan) for r in rows])
         cols[f"band_{q}"] = np.array([r.get(f"band_{q}", np.nan) for r in rows])
+    for c in FRICTION_COLUMNS:
+        cols[c] = np.array([r.get(c, np.nan) for r in rows])
     write_table(Path(out) / "sensitivity.csv", cols)

@@ -10,6 +10,9 @@ import numpy as np
 from .. import QUANTITIES
 
 PEAKS = ("F_BN", "F_CN", "tau_k", "tau_h")
+FRICTION_COLUMNS = ("friction_mu_B", "friction_mu_C", "friction_sd_B", "friction_sd_C", "friction_estimated")
+"""sensitivity.csv's friction columns: the coefficients used (posterior or prior), their sd,
+and 1 where at least one was estimated from the data (0: the prior)."""
 
 
 def identify_task(trial_dir: str, out_dir: str, method: str, smoother: str, plot: bool = True) -> dict:
@@ -67,6 +70,8 @@ def sensitivity_task(trial_dir: str, raw_config: dict, label: dict, method: str,
             i = int(np.nanargmax(np.abs(ident.x[:, k])))
             row[f"peak_{q}"] = float(ident.x[i, k])
             row[f"band_{q}"] = float(ident.hi[i, k] - ident.lo[i, k]) if ident.lo is not None else np.nan
+        fr = ident.report.friction
+        row.update(zip(FRICTION_COLUMNS, (fr.mu_B, fr.mu_C, fr.sd_B, fr.sd_C, float(fr.source == "estimated"))))
         row["status"], row["error"] = "ok", ""
     except (TrialError, EstimationError) as exc:
         row["status"], row["error"] = "failed", str(exc)
