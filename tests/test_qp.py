@@ -18,7 +18,7 @@ from seatforce.sim import DEFAULT_BODY as BODY, DEFAULT_CHAIR as CHAIR, SimOptio
 IDX = {q: i for i, q in enumerate(QUANTITIES)}
 
 
-def _problem(n=40, seat_off_from=None, seed=0):
+def _problem(n=40, seat_off_from=None, seed=0, measured=("F_aN",)):
     sim = simulate(SimOptions(kind="thrust", seed=seed, duration=2.0))
     m = AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2))
     est = smooth_chain(sim.t_frames, sim.angles, m, meas_sd=math.radians(0.5))
@@ -28,16 +28,23 @@ def _problem(n=40, seat_off_from=None, seed=0):
         seat_on[seat_off_from:] = False
     t = sim.t_frames[sl]
     y = sim.truth["F_aN"][sl] + 1.0
+    y_var = np.full(n, 2.0)
+    if measured != ("F_aN",):   # every measured quantity a term with its own variance
+        y = np.full((n, 12), np.nan); y_var = np.full((n, 12), np.inf)
+        for k, q in enumerate(measured):
+            y[:, IDX[q]] = sim.truth[q][sl] + 1.0 - k
+            y_var[:, IDX[q]] = 2.0 + 3.0 * k
     T, _, _, _ = _terms(est.q[sl], est.dq[sl], est.ddq[sl], est.cov[sl],
-                  np.stack([sim.truth[q][sl] for q in QUANTITIES], 1), y, np.full(n, 2.0), BODY, CHAIR,
+                  np.stack([sim.truth[q][sl] for q in QUANTITIES], 1), y, y_var, BODY, CHAIR,
                   seat_on, True, np.diff(t), EstimationOptions())
     return T, seat_on
 
 
-@pytest.mark.parametrize("off_from", [None, 25])
-def test_clarabel_equals_cvxpy_and_satisfies_kkt(off_from):
+@pytest.mark.parametrize("off_from, measured", [(None, ("F_aN",)), (25, ("F_aN",)),
+                                               (None, ("F_aN", "F_aT", "F_CN")), (25, ("F_aT", "F_BN", "F_CN"))])
+def test_clarabel_equals_cvxpy_and_satisfies_kkt(off_from, measured):
     cp = pytest.importorskip("cvxpy")
-    T, seat_on = _problem(seat_off_from=off_from)
+    T, seat_on = _problem(seat_off_from=off_from, measured=measured)
     D, B, g = hessian_blocks(T)
     qp = ForceQP(seat_on)
     muB, muC = CHAIR.mu_B + 0.2, CHAIR.mu_C + 0.2
