@@ -68,7 +68,7 @@ def bench_friction(n: int = 20):
             rows[sensors] = res
     head = (f"{'measured':18s}{'nRMSE med':>10s}{'worst':>7s}{'cov pooled':>11s}{'lowest':>7s}"
             f"{'|err mu_B| med':>15s}{'max':>6s}{'|err mu_C| med':>15s}{'max':>6s}{'z rms':>7s}"
-            f"{'sliding <=0.05':>16s}{'estimated':>10s}{'fallbacks':>10s}{'s/trial':>8s}")
+            f"{'sliding: trials':>16s}{'estimated':>10s}{'fallbacks':>10s}{'s/trial':>8s}")
     print(head)
     for sensors, res in rows.items():
         e = np.array([r["nrmse"] for r in res])
@@ -77,8 +77,9 @@ def bench_friction(n: int = 20):
         err = np.abs(np.array([r["err"] for r in res]))
         est = [(r["src"][j] == "estimated") for r in res for j in range(2)]
         z = [r["err"][j] / r["sd"][j] for r in res for j in range(2) if r["src"][j] == "estimated"]
-        # coefficients of contacts that slide for >= 1/4 of the trial
-        ok = [abs(r["err"][j]) <= MU_TOL for r in res for j in range(2) if r["slides"][j] >= SLIDE_FRACTION]
+        # trials whose contacts slide for >= 1/4 of the trial: every such contact's mu within 0.05
+        ok = [all(abs(r["err"][j]) <= MU_TOL for j in range(2) if r["slides"][j] >= SLIDE_FRACTION)
+              for r in res if max(r["slides"]) >= SLIDE_FRACTION]
         label = "+".join(("F_aN",) + sensors)
         zr = f"{np.sqrt(np.mean(np.square(z))):.2f}" if z else "-"
         print(f"{label:18s}{np.median(e):10.3f}{e.max():7.3f}{cov:11.3f}{low:7.3f}"
@@ -88,5 +89,31 @@ def bench_friction(n: int = 20):
     first = rows[()][0]
     print(f"F_aN alone, the report says: source {first['source']!r}: {first['note']}")
     print("z rms: root mean square of (estimate - truth) / posterior sd over the estimated coefficients "
-          "(1 = honest sd); sliding: coefficients whose contact slides >= 1/4 of the trial, within 0.05 of the truth")
+          "(1 = honest sd);\nsliding: of the trials whose contacts slide >= 1/4 of the trial, those with every such "
+          "contact's mu within 0.05 of the truth; estimated: coefficients estimated from the data / all")
+    compare_methods(suite[:6], root)
     return rows
+
+
+def compare_methods(suite, root: Path):
+    """Gauss-Newton on the profile posterior against alternating minimisation
+    (forces with mu fixed, mu with the forces fixed), F_aN + F_aT measured."""
+    from seatforce.estimation.constrained import EstimationOptions
+    print(f"\n-- how to find mu ({len(suite)} trials, F_aN+F_aT): QP solves to |step| < 1e-4, seconds, "
+          "largest |mu error| --")
+    for method, iters in (("gauss-newton", 12), ("alternating", 60)):
+        opts = replace(EstimationOptions(), mu_method=method, mu_max_iter=iters)
+        steps, secs, errs, unconv = [], [], [], 0
+        for o in suite:
+            sim = simulate(replace(o, measure=("F_aT",)))
+            d = root / f"{o.name}_method"
+            write_trial(sim, d)
+            trial = load_trial(d)
+            t0 = time.perf_counter()
+            fr = identify(trial, options=opts).report.friction
+            secs.append(time.perf_counter() - t0)
+            steps.append(fr.iterations + 2)       # the first solve at the prior, the steps, the final solve
+            unconv += "not converged" in fr.note
+            errs.append(max(abs(fr.mu_B - sim.mu_true[0]), abs(fr.mu_C - sim.mu_true[1])))
+        print(f"{method:14s} QP solves median {np.median(steps):.0f} (max {max(steps)}), not converged {unconv}, "
+              f"{np.mean(secs):.2f} s/trial, |mu error| max {max(errs):.3f}")

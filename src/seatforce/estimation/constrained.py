@@ -74,6 +74,9 @@ class EstimationOptions:
     is at least this fraction of the prior's (posterior sd <= 0.89 prior sd)."""
     mu_max_iter: int = 12
     mu_tol: float = 1e-4
+    mu_method: str = "gauss-newton"
+    """"gauss-newton" on the profile posterior (the default), or "alternating"
+    (forces with mu fixed, then mu with the forces fixed; for comparison only)."""
 
 
 def body_perturbations(opts: EstimationOptions):
@@ -351,6 +354,9 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
                                     f"{info} of the prior's)")), T, xbar
     P = P[:, keep]
     Lam = fr.prior_precision(P, sd0)
+    if opts.mu_method not in ("gauss-newton", "alternating"):
+        raise ValueError(f"unknown mu_method {opts.mu_method!r}")
+    schur = opts.mu_method == "gauss-newton"
 
     def covariance(dd):
         # (mu_B, mu_C) posterior: Laplace in the free parameters, the prior for the others
@@ -360,7 +366,7 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
                 cov[j, j] = sd0**2
         return cov
     theta = np.zeros(P.shape[1])
-    d = fr.profile_derivatives(Tm, sol.x, th, P, Dp, B, S_inv=factor(Dp, B))
+    d = fr.profile_derivatives(Tm, sol.x, th, P, Dp, B, S_inv=factor(Dp, B), schur=schur)
     x = sol.x
     it = 0
     converged = False
@@ -372,16 +378,18 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
         if not sol.report.usable:
             break
         theta, x, Tm, Dp = theta_new, sol.x, T_new, Dp_new
-        d = fr.profile_derivatives(Tm, x, th, P, Dp, B, S_inv=factor(Dp, B))
+        d = fr.profile_derivatives(Tm, x, th, P, Dp, B, S_inv=factor(Dp, B), schur=schur)
         if np.abs(step).max() < opts.mu_tol:
             converged = True
             break
     mu = mu0 + P @ theta
+    if not schur:   # the posterior needs the full curvature, whichever way mu was found
+        d = fr.profile_derivatives(Tm, x, th, P, Dp, B, S_inv=factor(Dp, B))
     cov = covariance(d)
     sd = np.sqrt(np.diag(cov))
     corr = float(cov[0, 1] / (sd[0] * sd[1])) if sd.all() else 0.0
     src = tuple("prior" if names[j] in weak else "estimated" for j in range(2))
-    note = (f"posterior from the data ({opts.mu_model}, {it} Gauss-Newton steps"
+    note = (f"posterior from the data ({opts.mu_model}, {it} {opts.mu_method} steps"
             + ("" if converged else ", not converged") + ")")
     if weak:
         note += "; " + " and ".join(weak) + " left at the prior: the data do not identify " + \

@@ -50,7 +50,7 @@ def _weights(v):
     return np.where(ok, 1.0 / np.where(ok, v, 1.0), 0.0)
 
 
-def profile_derivatives(T: QPTerms, x, th, P, Dp, B, *, S_inv=None) -> ProfileDerivatives:
+def profile_derivatives(T: QPTerms, x, th, P, Dp, B, *, S_inv=None, schur: bool = True) -> ProfileDerivatives:
     """Gradient and Gauss-Newton curvature of the profile cost in theta.
 
     Parameters
@@ -59,6 +59,9 @@ def profile_derivatives(T: QPTerms, x, th, P, Dp, B, *, S_inv=None) -> ProfileDe
     th : (n, 2) E[tanh(ds/v)] at B and C (c = -mu th).
     P : (2, p) d(mu_B, mu_C)/d theta.
     Dp, B : the Hessian's blocks (seat-off F_BN, F_BT pinned) and S_inv its factor.
+    schur : False leaves out -G^T H^-1 G: the curvature with x held fixed, i.e.
+        alternating minimisation (kept to compare; it converges slowly where
+        forces and coefficients are correlated, docs/estimation.md).
     """
     n = x.shape[0]
     p = P.shape[1]
@@ -73,8 +76,9 @@ def profile_derivatives(T: QPTerms, x, th, P, Dp, B, *, S_inv=None) -> ProfileDe
         info += np.sum(w * a * a) * np.outer(P[j], P[j])
         G[:, iT, :] += (w * a)[:, None] * P[j][None, :]
         G[:, iN, :] += (-w * a * c)[:, None] * P[j][None, :]
-    HiG = blocktri_solve(Dp, B, G, S_inv=S_inv)              # (n, 12, p)
-    info = info - np.einsum("nip,niq->pq", G, HiG)
+    if schur:
+        HiG = blocktri_solve(Dp, B, G, S_inv=S_inv)          # (n, 12, p)
+        info = info - np.einsum("nip,niq->pq", G, HiG)
     return ProfileDerivatives(grad, 0.5 * (info + info.T))
 
 
