@@ -20,6 +20,7 @@ from seatforce.kinematics.measurement import AngleMeasurement
 from seatforce.model.chain import chain_state
 from seatforce.pipeline import identify
 from seatforce.sim import DEFAULT_BODY as BODY, DEFAULT_CHAIR as CHAIR, SimOptions, simulate, write_trial
+from test_cli_errors import _edit, _refused
 
 ROOT = Path(__file__).resolve().parents[1]
 IDX = {q: i for i, q in enumerate(QUANTITIES)}
@@ -166,15 +167,9 @@ def good(tmp_path_factory):
     return d
 
 
-def _edit(path, old, new):
-    s = path.read_text()
-    assert old in s, old
-    path.write_text(s.replace(old, new, 1))
-
-
 def test_every_sensor_file_is_read_with_its_own_noise(good, tmp_path):
     import shutil
-    d = tmp_path / "t"
+    d = tmp_path / "trial"
     shutil.copytree(good, d)
     _edit(d / "trial.toml", "force_sd_N = 5.0", "force_sd_N = 5.0\nF_CN_sd_N = 7.5")
     ident = identify(load_trial(d))
@@ -205,16 +200,10 @@ CASES = {
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_malformed_sensor_input_is_one_line(case, good, tmp_path, capsys):
     import shutil
-    d = tmp_path / "t"
+    d = tmp_path / "trial"
     shutil.copytree(good, d)
     CASES[case][0](d)
-    out = tmp_path / "o" / "forces.csv"
-    rc = main(["identify", str(d), "-o", str(out)])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1, err
-    for needle in CASES[case][1]:
-        assert needle in err[0], (needle, err[0])
-    assert not out.exists()
+    _refused(capsys, tmp_path, d, *CASES[case][1])
 
 
 def _shear_dbc(tmp_path):
@@ -276,3 +265,24 @@ def test_simulate_writes_the_extra_sensors_and_keeps_default_trials(tmp_path, ca
     assert f_a.size == np.genfromtxt(c / "footrest.csv", delimiter=",", names=True).size
     assert main(["simulate", str(tmp_path / "d"), "--measure", "F_kx"]) == 2
     assert "--measure" in capsys.readouterr().err
+
+
+def test_batch_and_sensitivity_report_the_coefficients_and_vary_new_noise_keys(good, tmp_path):
+    import tomllib
+    from seatforce.batch.run import _locate
+    from seatforce.batch.tasks import identify_task, sensitivity_task
+    row = identify_task(str(good), str(tmp_path / "out"), "qp", "kalman", False)
+    assert row["status"] == "ok" and row["mu_source"] == "estimated" and row["mu_B"] != CHAIR.mu_B
+    raw = tomllib.loads((good / "trial.toml").read_text())
+    assert "F_aT_sd_N" not in raw["noise"]
+    rows = []
+    for sd in (2.0, 40.0):
+        r = {**raw, "noise": dict(raw["noise"])}
+        t, key = _locate(r, "F_aT_sd_N", create=True)
+        t[key] = sd
+        rows.append(sensitivity_task(str(good), r, {"F_aT_sd_N": sd}, "qp", "kalman"))
+    assert all(r["status"] == "ok" and r["friction_estimated"] == 1.0 for r in rows)
+    # a noisier shear sensor knows mu less well
+    assert rows[1]["friction_sd_B"] > rows[0]["friction_sd_B"]
+    with pytest.raises(Exception, match="no such key"):
+        _locate(raw, "F_xx_sd_N")
