@@ -64,8 +64,8 @@ class EstimationOptions:
     the acceleration as a random walk and overstates the acceleration
     uncertainty of smooth human motion (sd x 0.6 here; docs/estimation.md)."""
     estimate_mu: str = "auto"
-    """Estimate mu_B, mu_C from the data: "auto" (where a quantity besides F_aN
-    is measured: with F_aN alone they are not identifiable), "on" or "off"."""
+    """Estimate mu_B, mu_C from the data: "auto" (where two or more quantities
+    are measured: from F_aN alone they are not identifiable), "on" or "off"."""
     mu_model: str = "separate"
     """"separate": mu_B and mu_C each with its own prior; "offset": one
     per-session offset added to both (trial.toml's values + delta, delta ~ N(0, mu_sd^2))."""
@@ -191,8 +191,8 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     M0, rhs0 = equations_of_motion(st0, body, chair)
     cB0, cC0 = friction_ratio_slip(st0, chair, v_slip=opts.v_slip)
     # the first guess with the seat contact on needs one known quantity: the footrest force
-    # where measured, else the seat's normal force
-    known = next((k for k in ("F_aN", "F_BN") if np.isfinite(y[:, IDX[k]]).any()), None)
+    # where measured, else another measured one
+    known = next((k for k in ("F_aN", "F_BN", "F_CN", "F_aT") if np.isfinite(y[:, IDX[k]]).any()), None)
     xbar = np.zeros((n, 12))
     if seat_on.any() and known is not None:
         yk = y[:, IDX[known]]
@@ -291,16 +291,17 @@ PRIOR_NOTE = "trial.toml's mu_B, mu_C and mu_sd"
 
 def friction_wanted(opts: EstimationOptions, y) -> tuple[bool, str]:
     """Whether to estimate the coefficients, and why not.  "auto": only where
-    a quantity besides the footrest's normal force is measured: with F_aN
-    alone each frame has 9 equations + 1 measurement + 2 friction laws for 12
-    unknowns, no redundancy that could tell mu."""
+    two or more quantities are measured: with one (F_aN alone, say) each frame
+    has 9 equations + 1 measurement + 2 friction laws for 12 unknowns, no
+    redundancy that could tell mu."""
     if opts.estimate_mu not in ("auto", "on", "off"):
         raise ValueError(f"unknown estimate_mu {opts.estimate_mu!r}")
     if opts.estimate_mu == "off":
         return False, PRIOR_NOTE + " (estimation off)"
-    others = [q for q, j in IDX.items() if q != "F_aN" and np.isfinite(y[:, j]).any()]
-    if opts.estimate_mu == "auto" and not others:
-        return False, PRIOR_NOTE + ": not identifiable from F_aN alone (no redundant equation per frame)"
+    measured = [q for q, j in IDX.items() if np.isfinite(y[:, j]).any()]
+    if opts.estimate_mu == "auto" and len(measured) < 2:
+        alone = measured[0] if measured else "no measured force"
+        return False, PRIOR_NOTE + f": not identifiable from {alone} alone (no redundant equation per frame)"
     return True, ""
 
 
