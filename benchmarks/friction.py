@@ -99,8 +99,8 @@ def compare_methods(suite, root: Path):
     """Gauss-Newton on the profile posterior against alternating minimisation
     (forces with mu fixed, mu with the forces fixed), F_aN + F_aT measured."""
     from seatforce.estimation.constrained import EstimationOptions
-    print(f"\n-- how to find mu ({len(suite)} trials, F_aN+F_aT): QP solves to |step| < 1e-4, seconds, "
-          "largest |mu error| --")
+    print(f"\n-- how to find mu ({len(suite)} trials, F_aN+F_aT): QP solves to |step| < 1e-4 (after the "
+          "cheap steps without the bounds), seconds, largest |mu error| --")
     for method, iters in (("gauss-newton", 12), ("alternating", 60)):
         opts = replace(EstimationOptions(), mu_method=method, mu_max_iter=iters)
         steps, secs, errs, unconv = [], [], [], 0
@@ -112,7 +112,7 @@ def compare_methods(suite, root: Path):
             t0 = time.perf_counter()
             fr = identify(trial, options=opts).report.friction
             secs.append(time.perf_counter() - t0)
-            steps.append(fr.iterations + 2)       # the first solve at the prior, the steps, the final solve
+            steps.append(fr.iterations)           # one QP per step with the bounds (the last one is the result)
             unconv += "not converged" in fr.note
             errs.append(max(abs(fr.mu_B - sim.mu_true[0]), abs(fr.mu_C - sim.mu_true[1])))
         print(f"{method:14s} QP solves median {np.median(steps):.0f} (max {max(steps)}), not converged {unconv}, "

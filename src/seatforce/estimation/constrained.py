@@ -211,18 +211,21 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     if qp is None or qp.n != n or not np.array_equal(qp.seat_on, seat_on):
         qp = ForceQP(seat_on)
     base = (st, T.M, T.rhs)
+    last = None
     if friction is None:
-        friction, T, x_start = _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt,
-                                         opts, T, st, ds_var, qp, base=base)
+        friction, T, x_start, last = _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
+                                               dt, opts, T, st, ds_var, qp, base=base)
     else:
         x_start = xbar
     used = replace(chair, mu_B=friction.mu_B, mu_C=friction.mu_C)
     D, B, g = hessian_blocks(T)
-    # the bound: mu + 2 sd, the sd never below the friction law's own scatter (sd_slide) once the data
-    # have pinned mu down
-    mu_B_max = used.mu_B + opts.mu_bound_sds * max(friction.sd_B, opts.sd_slide)
-    mu_C_max = used.mu_C + opts.mu_bound_sds * max(friction.sd_C, opts.sd_slide)
-    sol = qp.solve(D, B, g, mu_B_max=mu_B_max, mu_C_max=mu_C_max, x0=x_start)
+    if last is not None:
+        # estimated: the last step's QP at these coefficients, its bounds mu + 2 sd of that step's posterior
+        sol = last[0]
+    else:
+        # the bound: mu + 2 sd
+        sol = qp.solve(D, B, g, mu_B_max=used.mu_B + opts.mu_bound_sds * friction.sd_B,
+                       mu_C_max=used.mu_C + opts.mu_bound_sds * friction.sd_C, x0=x_start)
     x = sol.x.copy()
     x[~seat_on, IDX["F_BN"]] = 0.0
     x[~seat_on, IDX["F_BT"]] = 0.0
@@ -257,8 +260,7 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     if friction.sd_B > 0 or friction.sd_C > 0:
         # the coefficients' (posterior) uncertainty, moved along the columns of its Cholesky factor:
         # the sum of the two squared changes is the first-order variance, correlation included
-        L = (np.linalg.cholesky(friction.covariance()) if friction.corr_BC
-             else np.diag([friction.sd_B, friction.sd_C]))
+        L = friction.cholesky()
         perturbed["mu_B"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, used, seat_on, closed, dt, opts,
                                    mu_B=used.mu_B + L[0, 0], mu_C=used.mu_C + L[1, 0], W=T.W, ds_var=ds_var,
                                    base=(st, T.M, T.rhs))[0]
@@ -308,43 +310,52 @@ def friction_wanted(opts: EstimationOptions, y) -> tuple[bool, str]:
 def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts, T, st, ds_var, qp, *,
               base):
     """The friction coefficients: the prior, or their posterior from the data
-    (Gauss-Newton on the profile posterior, :mod:`.friction`).
+    (Gauss-Newton on the profile posterior, :mod:`.friction`): first on the
+    problem without its bounds (block-tridiagonal solves, O(n) each), then
+    with them (one QP per step) until the step is below ``opts.mu_tol``.
 
     Returns (FrictionEstimate, QPTerms at the coefficients used, a first
-    estimate of x for the final solve)."""
+    estimate of x for the final solve, and (QPSolution, bounds) of the last
+    solve at those coefficients, or None)."""
     prior = FrictionEstimate(chair.mu_B, chair.mu_C, chair.mu_sd, chair.mu_sd, "prior", PRIOR_NOTE)
     wanted, why = friction_wanted(opts, y)
     if not wanted:
-        return replace(prior, note=why), T, xbar
+        return replace(prior, note=why), T, xbar, None
     if chair.mu_sd <= 0:
-        return replace(prior, note=PRIOR_NOTE + ": mu_sd = 0, the coefficients are taken as known"), T, xbar
+        return replace(prior, note=PRIOR_NOTE + ": mu_sd = 0, the coefficients are taken as known"), T, xbar, None
+    if opts.mu_method not in ("gauss-newton", "alternating"):
+        raise ValueError(f"unknown mu_method {opts.mu_method!r}")
     sd0 = chair.mu_sd
     mu0 = np.array([chair.mu_B, chair.mu_C])
     th = np.stack([_tanh_moments(st.ds_B, np.sqrt(ds_var[:, 0]), opts.v_slip)[0],
                    _tanh_moments(st.ds_C, np.sqrt(ds_var[:, 1]), opts.v_slip)[0]], 1)
-    big = 1e12
 
-    def at(mu, x0, sd):
-        # the QP at coefficients mu, its Coulomb bounds mu + 2 sd (the current posterior sd)
+    def at(mu, sd, P, *, bounded, schur=True):
+        """The minimiser at coefficients mu (the QP with bounds mu + 2 sd, or the
+        unbounded problem) and the profile's derivatives there."""
         Tm = T if np.array_equal(mu, mu0) else _terms(
             q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
             mu_B=float(mu[0]), mu_C=float(mu[1]), W=T.W, ds_var=ds_var, base=base)[0]
         D, B, g = hessian_blocks(Tm)
-        bound = mu + opts.mu_bound_sds * np.maximum(sd, opts.sd_slide)
-        sol = qp.solve(D, B, g, mu_B_max=bound[0], mu_C_max=bound[1], x0=x0)
         Dp = D.copy()
-        Dp[~seat_on, IDX["F_BN"], IDX["F_BN"]] += big
-        Dp[~seat_on, IDX["F_BT"], IDX["F_BT"]] += big
-        return Tm, sol, Dp, B
+        Dp[~seat_on, IDX["F_BN"], IDX["F_BN"]] += 1e12
+        Dp[~seat_on, IDX["F_BT"], IDX["F_BT"]] += 1e12
+        S_inv = factor(Dp, B)
+        last = None
+        if bounded:
+            bound = mu + opts.mu_bound_sds * np.maximum(sd, opts.sd_slide)
+            sol = qp.solve(D, B, g, mu_B_max=bound[0], mu_C_max=bound[1], x0=xbar)
+            if not sol.report.usable:
+                return Tm, None, None, None
+            x, last = sol.x, (sol, bound)
+        else:
+            x = blocktri_solve(Dp, B, -g, S_inv=S_inv)
+        return Tm, x, fr.profile_derivatives(Tm, x, th, P, Dp, B, S_inv=S_inv, schur=schur), last
 
     # which coefficients the data can tell: the data's information at the prior mean
-    can = (bool(seat_on.any()), True)
-    P = fr.parametrisation(opts.mu_model, can)
-    Tm, sol, Dp, B = at(mu0, xbar, np.array([sd0, sd0]))
-    if not sol.report.usable:
-        return replace(prior, note=PRIOR_NOTE + f": the QP ended {sol.report.status.value}"), T, xbar
-    d = fr.profile_derivatives(Tm, sol.x, th, P, Dp, B, S_inv=factor(Dp, B))
+    P = fr.parametrisation(opts.mu_model, (bool(seat_on.any()), True))
     Lam = fr.prior_precision(P, sd0)
+    _, _, d, _ = at(mu0, sd0, P, bounded=False)
     ratio = np.diag(d.info) / np.diag(Lam) if P.shape[1] else np.zeros(0)
     keep = ratio >= opts.mu_min_information
     names = ("mu_B", "mu_C")
@@ -352,11 +363,9 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
     if not keep.any():
         info = ", ".join(f"{100 * r:.0f} %" for r in ratio)
         return replace(prior, note=(PRIOR_NOTE + ": the data do not identify them (information "
-                                    f"{info} of the prior's)")), T, xbar
+                                    f"{info} of the prior's)")), T, xbar, None
     P = P[:, keep]
     Lam = fr.prior_precision(P, sd0)
-    if opts.mu_method not in ("gauss-newton", "alternating"):
-        raise ValueError(f"unknown mu_method {opts.mu_method!r}")
     schur = opts.mu_method == "gauss-newton"
 
     def covariance(dd):
@@ -366,38 +375,51 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
             if not (P[j] != 0).any():
                 cov[j, j] = sd0**2
         return cov
+
     theta = np.zeros(P.shape[1])
-    d = fr.profile_derivatives(Tm, sol.x, th, P, Dp, B, S_inv=factor(Dp, B), schur=schur)
-    x = sol.x
-    it = 0
+    steps = {False: 0, True: 0}
     converged = False
-    for it in range(1, opts.mu_max_iter + 1):
-        step = fr.gauss_newton_step(d, theta, Lam, max_step=sd0)
-        mu_new = np.maximum(mu0 + P @ (theta + step), 0.0)
-        theta_new = np.linalg.lstsq(P, mu_new - mu0, rcond=None)[0]
-        T_new, sol, Dp_new, B = at(mu_new, xbar, np.sqrt(np.diag(covariance(d))))
-        if not sol.report.usable:
-            break
-        theta, x, Tm, Dp = theta_new, sol.x, T_new, Dp_new
-        d = fr.profile_derivatives(Tm, x, th, P, Dp, B, S_inv=factor(Dp, B), schur=schur)
-        if np.abs(step).max() < opts.mu_tol:
-            converged = True
-            break
+    Tm, x, last = T, xbar, None
+    for bounded in (False, True):
+        sd = np.full(2, sd0)
+        for _ in range(opts.mu_max_iter):
+            mu = mu0 + P @ theta
+            T_at, x_at, d_at, last_at = at(mu, sd, P, bounded=bounded, schur=schur)
+            if d_at is None:
+                break
+            Tm, x, d, last = T_at, x_at, d_at, last_at
+            steps[bounded] += 1
+            sd = np.sqrt(np.diag(covariance(d)))
+            step = fr.gauss_newton_step(d, theta, Lam, max_step=sd0)
+            if np.abs(step).max() < opts.mu_tol:
+                converged = bounded
+                break
+            theta = np.linalg.lstsq(P, np.maximum(mu0 + P @ (theta + step), 0.0) - mu0, rcond=None)[0]
+    if last is None:
+        return replace(prior, note=PRIOR_NOTE + ": the constrained estimate failed while estimating them"), \
+            T, xbar, None
     mu = mu0 + P @ theta
     if not schur:   # the posterior needs the full curvature, whichever way mu was found
-        d = fr.profile_derivatives(Tm, x, th, P, Dp, B, S_inv=factor(Dp, B))
+        d = fr.profile_derivatives(Tm, x, th, P, *_pinned_blocks(Tm, seat_on))
     cov = covariance(d)
     sd = np.sqrt(np.diag(cov))
     corr = float(cov[0, 1] / (sd[0] * sd[1])) if sd.all() else 0.0
     src = tuple("prior" if names[j] in weak else "estimated" for j in range(2))
-    note = (f"posterior from the data ({opts.mu_model}, {it} {opts.mu_method} steps"
-            + ("" if converged else ", not converged") + ")")
+    note = (f"posterior from the data ({opts.mu_model}, {opts.mu_method}: {steps[False]} steps without the bounds, "
+            f"{steps[True]} with them" + ("" if converged else ", not converged") + ")")
     if weak:
         note += "; " + " and ".join(weak) + " left at the prior: the data do not identify " + \
                 ("it" if len(weak) == 1 else "them")
     est = FrictionEstimate(float(mu[0]), float(mu[1]), float(sd[0]), float(sd[1]), "estimated", note,
-                           corr_BC=corr, source_B=src[0], source_C=src[1], iterations=it)
-    return est, Tm, xbar
+                           corr_BC=corr, source_B=src[0], source_C=src[1], iterations=steps[True])
+    return est, Tm, xbar, last
+
+
+def _pinned_blocks(Tm, seat_on):
+    D, B, _ = hessian_blocks(Tm)
+    D[~seat_on, IDX["F_BN"], IDX["F_BN"]] += 1e12
+    D[~seat_on, IDX["F_BT"], IDX["F_BT"]] += 1e12
+    return D, B
 
 
 def _as_measured(y, y_var, n):

@@ -112,7 +112,7 @@ class FrictionEstimate:
     the data, at least one of them); note : why (e.g. "not identifiable from
     F_aN alone"); corr_BC : posterior correlation of mu_B and mu_C; source_B,
     source_C : "prior" or "estimated" per coefficient; iterations :
-    Gauss-Newton steps of the estimate (0: none).
+    Gauss-Newton steps with the Coulomb bounds, one QP each (0: none).
     """
 
     mu_B: float
@@ -130,6 +130,12 @@ class FrictionEstimate:
         """(2, 2) covariance of (mu_B, mu_C)."""
         c = self.corr_BC * self.sd_B * self.sd_C
         return np.array([[self.sd_B**2, c], [c, self.sd_C**2]])
+
+    def cholesky(self) -> np.ndarray:
+        """Lower L with L L^T = covariance(), also where it is singular (one shared offset:
+        correlation 1): columns are mu_B's sd with its correlated share of mu_C, then mu_C's rest."""
+        r = self.corr_BC
+        return np.array([[self.sd_B, 0.0], [r * self.sd_C, self.sd_C * np.sqrt(max(1.0 - r * r, 0.0))]])
 
 
 @dataclass(frozen=True)
