@@ -98,12 +98,13 @@ def bench_friction(n: int = 20):
 def compare_methods(suite, root: Path):
     """Gauss-Newton on the profile posterior against alternating minimisation
     (forces with mu fixed, mu with the forces fixed), F_aN + F_aT measured."""
+    import re
     from seatforce.estimation.constrained import EstimationOptions
-    print(f"\n-- how to find mu ({len(suite)} trials, F_aN+F_aT): QP solves to |step| < 1e-4 (after the "
-          "cheap steps without the bounds), seconds, largest |mu error| --")
-    for method, iters in (("gauss-newton", 12), ("alternating", 60)):
+    print(f"\n-- how to find mu ({len(suite)} trials, F_aN+F_aT): steps to |step| < 1e-4 without the bounds "
+          "(block-tridiagonal solves) and with them (one QP each), seconds, largest |mu error| --")
+    for method, iters in (("gauss-newton", 12), ("alternating", 100)):
         opts = replace(EstimationOptions(), mu_method=method, mu_max_iter=iters)
-        steps, secs, errs, unconv = [], [], [], 0
+        free, qps, secs, errs, unconv = [], [], [], [], 0
         for o in suite:
             sim = simulate(replace(o, measure=("F_aT",)))
             d = root / f"{o.name}_method"
@@ -112,8 +113,10 @@ def compare_methods(suite, root: Path):
             t0 = time.perf_counter()
             fr = identify(trial, options=opts).report.friction
             secs.append(time.perf_counter() - t0)
-            steps.append(fr.iterations)           # one QP per step with the bounds (the last one is the result)
+            m = re.search(r"(\d+) steps without the bounds, (\d+) with them", fr.note)
+            free.append(int(m[1])); qps.append(int(m[2]))
             unconv += "not converged" in fr.note
             errs.append(max(abs(fr.mu_B - sim.mu_true[0]), abs(fr.mu_C - sim.mu_true[1])))
-        print(f"{method:14s} QP solves median {np.median(steps):.0f} (max {max(steps)}), not converged {unconv}, "
-              f"{np.mean(secs):.2f} s/trial, |mu error| max {max(errs):.3f}")
+        print(f"{method:14s} steps without bounds median {np.median(free):.0f} (max {max(free)}), QP steps median "
+              f"{np.median(qps):.0f} (max {max(qps)}), not converged {unconv}, {np.mean(secs):.2f} s/trial "
+              f"(identify), |mu error| max {max(errs):.3f}")

@@ -286,3 +286,23 @@ def test_batch_and_sensitivity_report_the_coefficients_and_vary_new_noise_keys(g
     assert rows[1]["friction_sd_B"] > rows[0]["friction_sd_B"]
     with pytest.raises(Exception, match="no such key"):
         _locate(raw, "F_xx_sd_N")
+
+
+def test_given_coefficients_are_used_as_they_are(tmp_path):
+    # live mode's windows take a session's estimate instead of estimating from a few frames
+    from seatforce.estimation.problem import ForceProblem, KinematicRows
+    from seatforce.pipeline import measurements, smooth_kinematics
+    _, trial = _trial(tmp_path, kind="push", seed=3, mu_offset=(0.12, -0.1), measure=("F_aT",))
+    ident = identify(trial)
+    est = ident.estimate.friction
+    meas = measurements(trial)
+    rows = np.flatnonzero(meas.t >= 0)
+    problem = ForceProblem.from_config(trial.config).with_noise_from(meas.forces)
+    *_, kin_est = smooth_kinematics(trial, meas, rows, smoother="kalman", seat_on=True)
+    kin = KinematicRows.from_estimate(kin_est, rows, closed=True)
+    t = meas.t[rows]
+    again = problem.estimate(t, kin, problem.bin(t, meas.forces), np.ones(rows.size, bool), friction=est)
+    assert again.friction is est
+    # the same problem: equal within the solver's tolerance (the bounds differ by 2 sd's last change)
+    np.testing.assert_allclose(again.x, ident.x, atol=0.01)
+    np.testing.assert_allclose(again.hi - again.lo, ident.hi - ident.lo, atol=0.01)

@@ -184,8 +184,6 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     seat_on = np.asarray(seat_on, bool)
     y, y_var = _as_measured(y, y_var, n)
     dt = np.diff(t)
-    if friction is not None:
-        chair = replace(chair, mu_B=friction.mu_B, mu_C=friction.mu_C)
     st0 = chain_state(q, dq, ddq, body, chair, seat_on=closed)
     # a first estimate to linearise around: the exact solve with friction opposing slip
     M0, rhs0 = equations_of_motion(st0, body, chair)
@@ -216,16 +214,22 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
         friction, T, x_start, last = _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
                                                dt, opts, T, st, ds_var, qp, base=base)
     else:
+        # given coefficients: linearised about the same first estimate as an estimating run, so that
+        # a window given a session's estimate reproduces it
         x_start = xbar
+        if (friction.mu_B, friction.mu_C) != (chair.mu_B, chair.mu_C):
+            T = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
+                       mu_B=friction.mu_B, mu_C=friction.mu_C, W=T.W, ds_var=ds_var, base=base)[0]
     used = replace(chair, mu_B=friction.mu_B, mu_C=friction.mu_C)
     D, B, g = hessian_blocks(T)
     if last is not None:
         # estimated: the last step's QP at these coefficients, its bounds mu + 2 sd of that step's posterior
         sol = last[0]
     else:
-        # the bound: mu + 2 sd
-        sol = qp.solve(D, B, g, mu_B_max=used.mu_B + opts.mu_bound_sds * friction.sd_B,
-                       mu_C_max=used.mu_C + opts.mu_bound_sds * friction.sd_C, x0=x_start)
+        # the bound: mu + 2 sd (an estimate's sd never below the friction law's own scatter)
+        floor = opts.sd_slide if friction.source == "estimated" else 0.0
+        sol = qp.solve(D, B, g, mu_B_max=used.mu_B + opts.mu_bound_sds * max(friction.sd_B, floor),
+                       mu_C_max=used.mu_C + opts.mu_bound_sds * max(friction.sd_C, floor), x0=x_start)
     x = sol.x.copy()
     x[~seat_on, IDX["F_BN"]] = 0.0
     x[~seat_on, IDX["F_BT"]] = 0.0
