@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from seatforce import QUANTITIES
 from seatforce.cli.main import main
@@ -204,6 +205,28 @@ def test_malformed_sensor_input_is_one_line(case, good, tmp_path, capsys):
     shutil.copytree(good, d)
     CASES[case][0](d)
     _refused(capsys, tmp_path, d, *CASES[case][1])
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(name=st.sampled_from(["footrest.csv", "seatback.csv", "seat.csv"]), row=st.integers(0, 40),
+       col=st.integers(0, 2), junk=st.sampled_from(["", "nan", "x", "1e", "1,2", "inf", "0x10", "1.5.2", " 3 "]))
+def test_any_corrupted_sensor_field_is_refused_cleanly_or_read(good, tmp_path_factory, name, row, col, junk):
+    import contextlib
+    import io
+    import shutil
+    d = tmp_path_factory.mktemp("fuzz") / "trial"
+    shutil.copytree(good, d)
+    lines = (d / name).read_text().splitlines()
+    fields = lines[row].split(",")
+    fields[min(col, len(fields) - 1)] = junk
+    lines[row] = ",".join(fields)
+    (d / name).write_text("\n".join(lines) + "\n")
+    out = d / "forces.csv"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main(["identify", str(d), "-o", str(out), "--method", "exact", "--smoother", "poly4"])
+    assert rc in (0, 2)
+    assert (len(err.getvalue().strip().splitlines()) == 1 and not out.exists()) if rc == 2 else out.exists()
 
 
 def _shear_dbc(tmp_path):
