@@ -50,6 +50,7 @@ def run_case(opts, root: Path):
     err = (fr.mu_B - sim.mu_true[0], fr.mu_C - sim.mu_true[1])
     return dict(nrmse=e, cov=c, frames=ident.time.size, err=err, sd=(fr.sd_B, fr.sd_C),
                 src=(fr.source_B, fr.source_C), source=fr.source, note=fr.note, slides=_slides(sim), secs=secs,
+                mu_true=sim.mu_true,
                 fallback=bool(ident.report.solver.fallback))
 
 
@@ -91,8 +92,32 @@ def bench_friction(n: int = 20):
     print("z rms: root mean square of (estimate - truth) / posterior sd over the estimated coefficients "
           "(1 = honest sd);\nsliding: of the trials whose contacts slide >= 1/4 of the trial, those with every such "
           "contact's mu within 0.05 of the truth; estimated: coefficients estimated from the data / all")
+    fig = plot_friction(rows, root / "friction.png")
+    print(f"figure: {fig}")
     compare_methods(suite[:6], root)
     return rows
+
+
+def plot_friction(rows, path: Path) -> Path:
+    """The coefficients used against the true ones (95 % bars), per sensor set."""
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(13, 3.6))
+    axes = fig.subplots(1, len(SENSORS))
+    for ax, (sensors, res) in zip(axes, rows.items()):
+        mu_true = np.array([r["mu_true"] for r in res])
+        for j, (name, mk) in enumerate((("mu_B", "o"), ("mu_C", "s"))):
+            est = mu_true[:, j] + np.array([r["err"][j] for r in res])
+            sd = np.array([r["sd"][j] for r in res])
+            ax.errorbar(mu_true[:, j], est, yerr=1.96 * sd, fmt=mk, ms=3, lw=0.8, capsize=2, label=name)
+        ax.plot([0.0, 0.6], [0.0, 0.6], "k-", lw=0.6)
+        e = np.median([r["nrmse"] for r in res])
+        ax.set_title(f"{'+'.join(('F_aN',) + sensors)}: nRMSE median {e:.3f}", fontsize=9)
+        ax.set_xlabel("true mu"); ax.set_xlim(0.0, 0.6); ax.set_ylim(0.0, 0.6)
+    axes[0].set_ylabel("mu used (95 % band)")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    return path
 
 
 def compare_methods(suite, root: Path):
