@@ -10,6 +10,9 @@ import numpy as np
 from .. import QUANTITIES
 
 PEAKS = ("F_BN", "F_CN", "tau_k", "tau_h")
+FRICTION_COLUMNS = ("friction_mu_B", "friction_mu_C", "friction_sd_B", "friction_sd_C", "friction_estimated")
+"""sensitivity.csv's friction columns: the coefficients used (posterior or prior), their sd,
+and 1 where at least one was estimated from the data (0: the prior)."""
 
 
 def identify_task(trial_dir: str, out_dir: str, method: str, smoother: str, plot: bool = True) -> dict:
@@ -29,12 +32,16 @@ def identify_task(trial_dir: str, out_dir: str, method: str, smoother: str, plot
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         write_forces(out / "forces.csv", ident)
+        from ..io.outputs import write_report
+        write_report(out / "report.json", ident.report)
         if plot:
             from ..plot import plot_forces
             plot_forces(ident, out / "forces.png")
         rep = ident.report
         row["frames"] = int(ident.time.size)
-        row["lost_samples"] = int(rep.get("missing_angle_samples", 0)) + int(rep.get("missing_force_samples", 0))
+        row["lost_samples"] = rep.kinematics.missing + sum(f.missing for f in rep.forces)
+        row["solver_status"] = rep.solver.status.value if rep.solver is not None else ""
+        row["mu_B"], row["mu_C"], row["mu_source"] = rep.friction.mu_B, rep.friction.mu_C, rep.friction.source
         for q in PEAKS:
             row[f"peak_{q}"] = float(np.nanmax(np.abs(ident.x[:, QUANTITIES.index(q)])))
     except (TrialError, EstimationError) as exc:
@@ -63,6 +70,8 @@ def sensitivity_task(trial_dir: str, raw_config: dict, label: dict, method: str,
             i = int(np.nanargmax(np.abs(ident.x[:, k])))
             row[f"peak_{q}"] = float(ident.x[i, k])
             row[f"band_{q}"] = float(ident.hi[i, k] - ident.lo[i, k]) if ident.lo is not None else np.nan
+        fr = ident.report.friction
+        row.update(zip(FRICTION_COLUMNS, (fr.mu_B, fr.mu_C, fr.sd_B, fr.sd_C, float(fr.source == "estimated"))))
         row["status"], row["error"] = "ok", ""
     except (TrialError, EstimationError) as exc:
         row["status"], row["error"] = "failed", str(exc)

@@ -33,39 +33,15 @@ def _identify(args) -> int:
         _say(f"warning: {w}")
     ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands)
     write_forces(args.output, ident, bands=not args.no_bands)
-    rep = ident.report
-    _say(f"{rep['trial']}: {rep['frames']} frames from {rep['source']}, --method {ident.method} "
-         f"--smoother {ident.smoother} ({rep['solve']}); {rep['seat']}")
-    _say(f"missing samples: {rep['missing_angle_samples']} kinematic, {rep['missing_force_samples']} "
-         f"of {rep['force_samples']} force" + (f"; {rep['frames_without_force']} frames without a force sample"
-                                               if rep.get("frames_without_force") else ""))
-    kin = rep.get("kinematics", {})
-    if kin.get("smoother") == "kalman":
-        _say(f"kalman smoother: measured {','.join(kin['measured'])}; noise sd {kin['meas_sd']:.3g} "
-             f"{kin['meas_sd_unit']} ({kin['meas_sd_from']}); process density "
-             + ", ".join(f"{v:.3g}" for v in kin["q_c"]) + " (maximum likelihood); "
-             f"{kin['rejected_glitches']} samples rejected as tracking glitches")
-    qp = rep.get("qp")
-    if qp:
-        sB, sC = qp["slip_B"], qp["slip_C"]
-        _say(f"contacts: seat edge B slides {sB['slide+'] + sB['slide-']}, sticks {sB['stick']}, off {sB['off']} "
-             f"frames; seat back C slides {sC['slide+'] + sC['slide-']}, sticks {sC['stick']}")
-        act = ", ".join(f"{k} {v}" for k, v in qp["active"].items() if v)
-        _say(f"active bounds (frames): {act or 'none'}")
-        if qp["band_share"]:
-            share = ", ".join(f"{k} {100 * v:.0f}%" for k, v in sorted(qp["band_share"].items(), key=lambda kv: -kv[1]))
-            _say(f"band variance from: {share}")
-    if rep.get("unsolved_frames"):
-        _say(f"warning: {rep['unsolved_frames']} frames could not be solved (empty rows)")
-    if "F_aN_rmse_vs_measured" in rep:
-        _say(f"G1 validation: estimated F_aN vs measured, RMSE {rep['F_aN_rmse_vs_measured']:.1f} N")
-    for w in rep.get("warnings", []):
+    for line in report_lines(ident.report):
+        _say(line)
+    for w in ident.report.warnings:
         if w not in trial.config.warnings:
             _say(f"warning: {w}")
     _say(f"wrote {args.output}")
     if args.diagnostics:
         from ..io.outputs import write_diagnostics
-        if "diagnostics" not in rep:
+        if ident.estimate.contacts is None:
             _say("warning: --diagnostics needs --method qp; none written")
         else:
             write_diagnostics(args.diagnostics, ident)
@@ -74,7 +50,52 @@ def _identify(args) -> int:
         from ..plot import plot_forces
         plot_forces(ident, args.plot)
         _say(f"wrote {args.plot}")
+    if args.report:
+        from ..io.outputs import write_report
+        write_report(args.report, ident.report)
+        _say(f"wrote {args.report}")
     return 0
+
+
+def report_lines(rep) -> list[str]:
+    """What ``identify`` prints on stderr, from its IdentifyReport."""
+    kin = rep.kinematics
+    out = [f"{rep.trial}: {rep.frames} frames from {kin.source}, --method {rep.method} --smoother {rep.smoother} "
+           f"({rep.solve}); {rep.seat}"]
+    forces = "; ".join(f"{f.quantity}: {f.missing} of {f.samples} samples missing"
+                       + (f", {f.frames_without} frames without a sample" if f.frames_without else "")
+                       for f in rep.forces) or "no force recorded"
+    out.append(f"missing samples: {kin.missing} kinematic"
+               + (f" ({kin.video_frames_missing} video frames unreadable)" if kin.video_frames_missing else "")
+               + f"; {forces}")
+    if kin.smoother == "kalman":
+        noise = ", ".join(f"{c.channel} {c.sd:.3g} {c.unit} ({c.source})" for c in kin.channels)
+        out.append(f"kalman smoother: noise sd {noise}; process density "
+                   + ", ".join(f"{v:.3g}" for v in kin.process_density)
+                   + f"; {kin.bridged} missing samples bridged, {kin.rejected} rejected as tracking glitches")
+    for f in rep.forces:
+        if f.sd is not None:
+            out.append(f"{f.quantity} noise sd {f.sd:.3g} N ({f.sd_source})")
+    if rep.contacts:
+        sB, sC = rep.contacts["B"], rep.contacts["C"]
+        out.append(f"contacts: seat edge B slides {sB['slide+'] + sB['slide-']}, sticks {sB['stick']}, off {sB['off']} "
+                   f"frames; seat back C slides {sC['slide+'] + sC['slide-']}, sticks {sC['stick']}")
+        act = ", ".join(f"{k} {v}" for k, v in rep.contacts["active"].items() if v)
+        out.append(f"active bounds (frames): {act or 'none'}")
+    fr = rep.friction
+    if rep.method == "qp":
+        each = (f"mu_B {fr.source_B}, mu_C {fr.source_C}; " if fr.source_B != fr.source_C else "")
+        corr = f", correlation {fr.corr_BC:+.2f}" if fr.corr_BC else ""
+        out.append(f"friction: mu_B {fr.mu_B:.3g} +- {fr.sd_B:.2g}, mu_C {fr.mu_C:.3g} +- {fr.sd_C:.2g}{corr} "
+                   f"({fr.source}: {each}{fr.note})")
+    if rep.band_share:
+        share = ", ".join(f"{k} {100 * v:.0f}%" for k, v in sorted(rep.band_share.items(), key=lambda kv: -kv[1]))
+        out.append(f"band variance from: {share}")
+    if rep.unsolved_frames:
+        out.append(f"warning: {rep.unsolved_frames} frames could not be solved (empty rows)")
+    if rep.F_aN_rmse_vs_measured is not None:
+        out.append(f"G1 validation: estimated F_aN vs measured, RMSE {rep.F_aN_rmse_vs_measured:.1f} N")
+    return out
 
 
 def _forceplate(args) -> int:
@@ -280,7 +301,7 @@ def _export_opensim(args) -> int:
         from ..pipeline import identify
         ident = identify(trial, bands=False)
         cols = forces_columns(ident, bands=False)
-        src = f"seatforce identify ({ident.report['solve']})"
+        src = f"seatforce identify ({ident.report.solve})"
     files = export_seated(args.output, trial.config, cols)
     _say(f"{trial.name}: {len(cols['time'])} frames, loads from {src}")
     _say("OpenSim coordinates: ankle_angle = theta1, knee_angle = theta2 - theta1, hip_angle = theta3 - theta2; "
@@ -349,12 +370,45 @@ def _sts_export(args) -> int:
 
 def _simulate(args) -> int:
     from ..sim.simulate import SimOptions, simulate, write_trial
+    from ..sim.simulate import MEASURABLE
+    measure = tuple(q.strip() for q in (args.measure or "").split(",") if q.strip())
+    bad = [q for q in measure if q not in MEASURABLE]
+    if bad:
+        raise TrialError(f"--measure {args.measure}", f"cannot measure {', '.join(bad)}: "
+                         f"any of {', '.join(MEASURABLE)} (F_aN is always measured)")
     opts = SimOptions(kind=args.kind, duration=args.duration, fps=args.fps, seed=args.seed,
                       gaps=args.gaps, outliers=args.outliers, one_angle=args.one_angle,
-                      markers=args.markers)
+                      markers=args.markers, measure=tuple(dict.fromkeys(measure)),
+                      mu_from_prior=args.mu_from_prior)
     sim = simulate(opts)
     write_trial(sim, args.output)
-    _say(f"wrote trial {args.output} ({args.kind}, {sim.truth['time'].size} frames)")
+    _say(f"wrote trial {args.output} ({args.kind}, {sim.truth['time'].size} frames"
+         + (f"; measured also {', '.join(opts.measure)}" if opts.measure else "")
+         + (f"; true mu_B {sim.mu_true[0]:.3f}, mu_C {sim.mu_true[1]:.3f}" if opts.mu_from_prior is not None else "")
+         + ")")
+    return 0
+
+
+def _smooth(args) -> int:
+    import os
+    from ..io.smoothed import parse_sd, read_channels, write_smoothed
+    from ..kinematics.channels import smooth_channels
+    out = Path(args.output)
+    if out.exists() and os.path.samefile(out, args.input) or out.resolve() == Path(args.input).resolve():
+        raise TrialError(f"-o {args.output}", "is the input file: choose another output")
+    if out.is_dir():
+        raise TrialError(f"-o {args.output}", "is a directory")
+    t, names, y = read_channels(args.input)
+    sd = parse_sd(args.sd, names)
+    try:
+        res = smooth_channels(t, y, names, noise_sd=sd)
+    except ValueError as exc:
+        raise TrialError(args.input, f"cannot smooth: {exc}") from None
+    write_smoothed(out, res)
+    for k, c in enumerate(names):
+        _say(f"{c}: noise sd {res.noise_sd[k]:.4g} ({res.noise_source[k]}); {int(res.missing[k])} missing and "
+             f"{int(res.rejected[k])} rejected as glitches, {int(res.missing[k] + res.rejected[k])} samples bridged")
+    _say(f"wrote {args.output}: {t.size} rows, {len(names)} channels")
     return 0
 
 
@@ -393,6 +447,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--plot", metavar="FILE.png", help="also draw the forces with their bands")
     q.add_argument("--diagnostics", metavar="FILE.csv",
                    help="per frame: seat contact, whether each contact slides or sticks, which bounds are active")
+    q.add_argument("--report", metavar="FILE.json",
+                   help="the run's facts as one JSON object (solver status, friction used, noise levels, "
+                        "missing samples, timings; docs/report.md)")
     q.set_defaults(func=_identify)
 
     f = sub.add_parser("forceplate", help="decode a force-plate CAN log into footrest.csv")
@@ -483,6 +540,13 @@ def build_parser() -> argparse.ArgumentParser:
     eo.add_argument("--forces", metavar="forces.csv", help="loads from this forces.csv (default: identify the trial)")
     eo.set_defaults(func=_export_opensim)
 
+    sm = sub.add_parser("smooth", help="smooth the channels of a CSV (value, rates, accelerations, 95 % bands)")
+    sm.add_argument("input", help="CSV with a time column and numeric channels")
+    sm.add_argument("-o", "--output", required=True, help="CSV to write")
+    sm.add_argument("--sd", action="append", metavar="COLUMN=VALUE", default=[],
+                    help="fix a channel's noise sd (its unit); others are estimated")
+    sm.set_defaults(func=_smooth)
+
     s = sub.add_parser("simulate", help="write a synthetic trial with known truth")
     s.add_argument("output", help="trial directory to create")
     s.add_argument("--kind", default="thrust", choices=("push", "thrust", "rocking", "liftoff", "long"))
@@ -493,6 +557,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--outliers", type=int, default=0, help="number of tracking glitches")
     s.add_argument("--one-angle", action="store_true", help="write only theta2")
     s.add_argument("--markers", action="store_true", help="write markers.csv instead of angles.csv")
+    s.add_argument("--measure", metavar="Q[,Q]", help="extra sensors: F_aT (footrest.csv), F_CN (seatback.csv), "
+                                                       "F_BN (seat.csv), e.g. F_aT,F_CN")
+    s.add_argument("--mu-from-prior", type=int, metavar="SEED", default=None,
+                   help="draw the true mu_B, mu_C from trial.toml's prior (0.3 +- 0.1) with this seed")
     s.set_defaults(func=_simulate)
 
     sl = sub.add_parser("simulate-lab", help="write a synthetic trial as a lab records it (C3D, or TRC + MOT)")

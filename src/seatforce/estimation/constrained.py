@@ -23,9 +23,11 @@ from ..model.body import Body, Chair
 from ..model.chain import chain_state
 from ..model.dynamics import IDX, V_SLIP, equations_of_motion, friction_ratio_slip
 from ..kinematics.derived import state_jacobian
-from .blocktri import blocktri_marginals, blocktri_solve, factor
+from ..linalg import cholesky, inverse_blocks
+from . import friction as fr
 from .exact import solve_tied
-from .qp import BOUND_NAMES, ForceQP, QPTerms, hessian_blocks
+from .qp import ForceQP, QPTerms, hessian_blocks
+from .results import ContactDiagnostics, ForceEstimate, FrictionEstimate
 
 Z95 = 1.959963984540054
 
@@ -61,26 +63,20 @@ class EstimationOptions:
     """Variance factor on the smoother's covariance: the white-jerk model treats
     the acceleration as a random walk and overstates the acceleration
     uncertainty of smooth human motion (sd x 0.6 here; docs/estimation.md)."""
-
-
-@dataclass(frozen=True)
-class ConstrainedResult:
-    """x, lo, hi : (n, 12); sd : (n, 12); status; slip_B, slip_C : (n,) str
-    ("slide+", "slide-", "stick", "off"); active : (n, 7) bounds holding with
-    equality (:data:`seatforce.estimation.qp.BOUND_NAMES`); contributions :
-    {source: (n, 12) variance}; solve_time, iterations."""
-
-    x: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    sd: np.ndarray
-    status: str
-    iterations: int
-    solve_time: float
-    slip_B: np.ndarray
-    slip_C: np.ndarray
-    active: np.ndarray
-    contributions: dict = field(default_factory=dict)
+    estimate_mu: str = "auto"
+    """Estimate mu_B, mu_C from the data: "auto" (where two or more quantities
+    are measured: from F_aN alone they are not identifiable), "on" or "off"."""
+    mu_model: str = "separate"
+    """"separate": mu_B and mu_C each with its own prior; "offset": one
+    per-session offset added to both (trial.toml's values + delta, delta ~ N(0, mu_sd^2))."""
+    mu_min_information: float = 0.25
+    """A coefficient counts as identified when the data's information about it
+    is at least this fraction of the prior's (posterior sd <= 0.89 prior sd)."""
+    mu_max_iter: int = 12
+    mu_tol: float = 1e-4
+    mu_method: str = "gauss-newton"
+    """"gauss-newton" on the profile posterior (the default), or "alternating"
+    (forces with mu fixed, then mu with the forces fixed; for comparison only)."""
 
 
 def body_perturbations(opts: EstimationOptions):
@@ -142,6 +138,7 @@ def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_o
     v_B = np.where(seat_on, v_B, np.inf)
     rate_sd = np.array([opts.rate_sd_N] * 10 + [opts.rate_sd_Nm] * 2)
     rate_var = rate_sd[None, :] ** 2 * np.asarray(dt)[:, None]
+    y, y_var = _as_measured(y, y_var, M.shape[0])
     T = QPTerms(M, rhs, W, y, y_var, c_B, c_C, v_B, v_C, np.asarray(seat_on, bool), rate_var)
     return T, st, ds_var, (J if W_given is None else J_eom)
 
@@ -165,7 +162,8 @@ def _slip_labels(ds, on, v):
 
 def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, seat_on, *,
                     closed: bool, opts: EstimationOptions = EstimationOptions(),
-                    bands: bool = True, qp: ForceQP | None = None) -> ConstrainedResult:
+                    bands: bool = True, qp: ForceQP | None = None,
+                    friction: FrictionEstimate | None = None) -> ForceEstimate:
     """Constrained estimate of the twelve quantities with bands.
 
     Parameters
@@ -173,26 +171,33 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     t : (n,) frame times (s).
     q, dq, ddq : (n, d) smoothed independent coordinates; P_state : (n, 3d, 3d)
         their covariance (order q.., dq.., ddq..).
-    y, y_var : (n,) measured F_aN (frame means; NaN = none) and its variance (N^2).
+    y, y_var : (n, 12) measured quantities (frame means; NaN = not measured)
+        and their variances (inf = none); a (n,) y is the footrest F_aN alone.
     seat_on : (n,) bool, thigh on B.
     closed : whether the kinematics close the chain at B (d = 1) or not (d = 2).
     qp : a ForceQP of matching size to reuse (structure built once).
+    friction : coefficients to use as they are (e.g. a session's estimate in
+        live mode); None: the chair's prior, estimated from the data where
+        ``opts.estimate_mu`` says so (:func:`_friction`).
     """
     n = t.size
     seat_on = np.asarray(seat_on, bool)
+    y, y_var = _as_measured(y, y_var, n)
     dt = np.diff(t)
     st0 = chain_state(q, dq, ddq, body, chair, seat_on=closed)
     # a first estimate to linearise around: the exact solve with friction opposing slip
     M0, rhs0 = equations_of_motion(st0, body, chair)
     cB0, cC0 = friction_ratio_slip(st0, chair, v_slip=opts.v_slip)
-    yfill = y.copy()
-    ok = np.isfinite(y)
-    if ok.any():
-        yfill[~ok] = np.interp(t[~ok], t[ok], y[ok])
+    # the first guess with the seat contact on needs one known quantity: the footrest force
+    # where measured, else another measured one
+    known = next((k for k in ("F_aN", "F_BN", "F_CN", "F_aT") if np.isfinite(y[:, IDX[k]]).any()), None)
     xbar = np.zeros((n, 12))
-    if seat_on.any():
+    if seat_on.any() and known is not None:
+        yk = y[:, IDX[known]]
+        ok = np.isfinite(yk)
+        yfill = np.interp(t, t[ok], yk[ok])
         xon, _ = solve_tied(M0[seat_on], rhs0[seat_on], c_B=cB0[seat_on], c_C=cC0[seat_on],
-                            known={"F_aN": yfill[seat_on]})
+                            known={known: yfill[seat_on]})
         xbar[seat_on] = xon
     if (~seat_on).any():
         xoff, _ = solve_tied(M0[~seat_on], rhs0[~seat_on], c_B=np.zeros((~seat_on).sum()),
@@ -201,21 +206,38 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     xbar = np.nan_to_num(xbar)
     T, st, ds_var, J_eom = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
                                   base=(st0, M0, rhs0))
-    D, B, g = hessian_blocks(T)
     if qp is None or qp.n != n or not np.array_equal(qp.seat_on, seat_on):
         qp = ForceQP(seat_on)
-    mu_B_max = chair.mu_B + opts.mu_bound_sds * chair.mu_sd
-    mu_C_max = chair.mu_C + opts.mu_bound_sds * chair.mu_sd
-    sol = qp.solve(D, B, g, mu_B_max=mu_B_max, mu_C_max=mu_C_max, x0=xbar)
+    base = (st, T.M, T.rhs)
+    last = None
+    if friction is None:
+        friction, T, x_start, last = _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
+                                               dt, opts, T, st, ds_var, qp, base=base)
+    else:
+        # given coefficients: linearised about the same first estimate as an estimating run, so that
+        # a window given a session's estimate reproduces it
+        x_start = xbar
+        if (friction.mu_B, friction.mu_C) != (chair.mu_B, chair.mu_C):
+            T = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
+                       mu_B=friction.mu_B, mu_C=friction.mu_C, W=T.W, ds_var=ds_var, base=base)[0]
+    used = replace(chair, mu_B=friction.mu_B, mu_C=friction.mu_C)
+    D, B, g = hessian_blocks(T)
+    if last is not None:
+        # estimated: the last step's QP at these coefficients, its bounds mu + 2 sd of that step's posterior
+        sol = last[0]
+    else:
+        # the bound: mu + 2 sd (an estimate's sd never below the friction law's own scatter)
+        floor = opts.sd_slide if friction.source == "estimated" else 0.0
+        sol = qp.solve(D, B, g, mu_B_max=used.mu_B + opts.mu_bound_sds * max(friction.sd_B, floor),
+                       mu_C_max=used.mu_C + opts.mu_bound_sds * max(friction.sd_C, floor), x0=x_start)
     x = sol.x.copy()
     x[~seat_on, IDX["F_BN"]] = 0.0
     x[~seat_on, IDX["F_BT"]] = 0.0
     slip_B = _slip_labels(st.ds_B, seat_on, opts.v_slip)
     slip_C = _slip_labels(st.ds_C, np.ones(n, bool), opts.v_slip)
+    contacts = ContactDiagnostics(slip_B, slip_C, sol.active)
     if not bands:
-        nan = np.full((n, 12), np.nan)
-        return ConstrainedResult(x, nan, nan, nan, sol.status, sol.iterations, sol.solve_time,
-                                 slip_B, slip_C, sol.active)
+        return ForceEstimate(np.asarray(t, float), x, None, None, None, sol.report, contacts, friction)
     # Laplace covariance of the minimiser (F_BN, F_BT pinned where the seat contact is off),
     # with the smoother's covariance calibrated (kin_var_scale) for the band
     big = 1e12
@@ -227,25 +249,29 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
         return Dm
 
     Dp = pinned(D)
-    S_inv = factor(Dp, B)
+    fac = cholesky(Dp, B)
     if opts.kin_var_scale != 1.0:
-        Tb = _terms(q, dq, ddq, P_state * opts.kin_var_scale, xbar, y, y_var, body, chair, seat_on,
+        Tb = _terms(q, dq, ddq, P_state * opts.kin_var_scale, xbar, y, y_var, body, used, seat_on,
                     closed, dt, opts, ds_var=ds_var * opts.kin_var_scale, base=(st, T.M, T.rhs), J_eom=J_eom)[0]
         Db = pinned(hessian_blocks(Tb)[0])
-        Sig = blocktri_marginals(Db, B)
+        Sig = inverse_blocks(Db, B)
     else:
-        Sig = blocktri_marginals(Dp, B, S_inv=S_inv)
+        Sig = fac.inverse_blocks()
     var_lap = np.clip(np.diagonal(Sig, axis1=1, axis2=2), 0.0, None)
     contrib = {"kinematics, force plate and friction indeterminacy": var_lap}
     # systematic parameters: first-order change of the minimiser
     perturbed = {}
-    if chair.mu_sd > 0:
-        perturbed["mu_B"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
-                                   mu_B=chair.mu_B + chair.mu_sd, W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
-        perturbed["mu_C"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
-                                   mu_C=chair.mu_C + chair.mu_sd, W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
+    if friction.sd_B > 0 or friction.sd_C > 0:
+        # the coefficients' (posterior) uncertainty, moved along the columns of its Cholesky factor:
+        # the sum of the two squared changes is the first-order variance, correlation included
+        L = friction.cholesky()
+        perturbed["mu_B"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, used, seat_on, closed, dt, opts,
+                                   mu_B=used.mu_B + L[0, 0], mu_C=used.mu_C + L[1, 0], W=T.W, ds_var=ds_var,
+                                   base=(st, T.M, T.rhs))[0]
+        perturbed["mu_C"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, used, seat_on, closed, dt, opts,
+                                   mu_C=used.mu_C + L[1, 1], W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
     for name, key, sd in body_perturbations(opts):
-        perturbed[name] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body.scaled(**{key: 1 + sd}), chair,
+        perturbed[name] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body.scaled(**{key: 1 + sd}), used,
                                  seat_on, closed, dt, opts, W=T.W, ds_var=ds_var)[0]
     if perturbed:
         rhs_list = []
@@ -255,7 +281,7 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
         R = np.stack(rhs_list, axis=-1)                   # (n, 12, p)
         R[~seat_on, IDX["F_BN"], :] = 0.0
         R[~seat_on, IDX["F_BT"], :] = 0.0
-        dX = -blocktri_solve(Dp, B, R, S_inv=S_inv)
+        dX = -fac.solve(R)
         for k, name in enumerate(perturbed):
             contrib[name] = dX[:, :, k] ** 2
     var = sum(contrib.values())
@@ -263,5 +289,148 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     lo, hi = x - Z95 * sd, x + Z95 * sd
     for i in (IDX["F_aN"], IDX["F_BN"], IDX["F_CN"]):
         lo[:, i] = np.maximum(lo[:, i], 0.0)
-    return ConstrainedResult(x, lo, hi, sd, sol.status, sol.iterations, sol.solve_time, slip_B, slip_C,
-                             sol.active, contrib)
+    return ForceEstimate(np.asarray(t, float), x, lo, hi, sd, sol.report, contacts, friction, contrib)
+
+
+PRIOR_NOTE = "trial.toml's mu_B, mu_C and mu_sd"
+
+
+def friction_wanted(opts: EstimationOptions, y) -> tuple[bool, str]:
+    """Whether to estimate the coefficients, and why not.  "auto": only where
+    two or more quantities are measured: with one (F_aN alone, say) each frame
+    has 9 equations + 1 measurement + 2 friction laws for 12 unknowns, no
+    redundancy that could tell mu."""
+    if opts.estimate_mu not in ("auto", "on", "off"):
+        raise ValueError(f"unknown estimate_mu {opts.estimate_mu!r}")
+    if opts.estimate_mu == "off":
+        return False, PRIOR_NOTE + " (estimation off)"
+    measured = [q for q, j in IDX.items() if np.isfinite(y[:, j]).any()]
+    if opts.estimate_mu == "auto" and len(measured) < 2:
+        alone = measured[0] if measured else "no measured force"
+        return False, PRIOR_NOTE + f": not identifiable from {alone} alone (no redundant equation per frame)"
+    return True, ""
+
+
+def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts, T, st, ds_var, qp, *,
+              base):
+    """The friction coefficients: the prior, or their posterior from the data
+    (Gauss-Newton on the profile posterior, :mod:`.friction`): first on the
+    problem without its bounds (block-tridiagonal solves, O(n) each), then
+    with them (one QP per step) until the step is below ``opts.mu_tol``.
+
+    Returns (FrictionEstimate, QPTerms at the coefficients used, a first
+    estimate of x for the final solve, and (QPSolution, bounds) of the last
+    solve at those coefficients, or None)."""
+    prior = FrictionEstimate(chair.mu_B, chair.mu_C, chair.mu_sd, chair.mu_sd, "prior", PRIOR_NOTE)
+    wanted, why = friction_wanted(opts, y)
+    if not wanted:
+        return replace(prior, note=why), T, xbar, None
+    if chair.mu_sd <= 0:
+        return replace(prior, note=PRIOR_NOTE + ": mu_sd = 0, the coefficients are taken as known"), T, xbar, None
+    if opts.mu_method not in ("gauss-newton", "alternating"):
+        raise ValueError(f"unknown mu_method {opts.mu_method!r}")
+    sd0 = chair.mu_sd
+    mu0 = np.array([chair.mu_B, chair.mu_C])
+    th = np.stack([_tanh_moments(st.ds_B, np.sqrt(ds_var[:, 0]), opts.v_slip)[0],
+                   _tanh_moments(st.ds_C, np.sqrt(ds_var[:, 1]), opts.v_slip)[0]], 1)
+
+    def at(mu, sd, P, *, bounded, schur=True):
+        """The minimiser at coefficients mu (the QP with bounds mu + 2 sd, or the
+        unbounded problem) and the profile's derivatives there."""
+        Tm = T if np.array_equal(mu, mu0) else _terms(
+            q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
+            mu_B=float(mu[0]), mu_C=float(mu[1]), W=T.W, ds_var=ds_var, base=base)[0]
+        D, B, g = hessian_blocks(Tm)
+        Dp = D.copy()
+        Dp[~seat_on, IDX["F_BN"], IDX["F_BN"]] += 1e12
+        Dp[~seat_on, IDX["F_BT"], IDX["F_BT"]] += 1e12
+        fac = cholesky(Dp, B)
+        last = None
+        if bounded:
+            bound = mu + opts.mu_bound_sds * np.maximum(sd, opts.sd_slide)
+            sol = qp.solve(D, B, g, mu_B_max=bound[0], mu_C_max=bound[1], x0=xbar)
+            if not sol.report.usable:
+                return Tm, None, None, None
+            x, last = sol.x, (sol, bound)
+        else:
+            x = fac.solve(-g)
+        return Tm, x, fr.profile_derivatives(Tm, x, th, P, fac, schur=schur), last
+
+    # which coefficients the data can tell: the data's information at the prior mean
+    P = fr.parametrisation(opts.mu_model, (bool(seat_on.any()), True))
+    Lam = fr.prior_precision(P, sd0)
+    _, _, d, _ = at(mu0, sd0, P, bounded=False)
+    ratio = np.diag(d.info) / np.diag(Lam) if P.shape[1] else np.zeros(0)
+    keep = ratio >= opts.mu_min_information
+    names = ("mu_B", "mu_C")
+    weak = [names[j] for j in range(2) if not (P[j, keep] != 0).any()]
+    if not keep.any():
+        info = ", ".join(f"{100 * r:.0f} %" for r in ratio)
+        return replace(prior, note=(PRIOR_NOTE + ": the data do not identify them (information "
+                                    f"{info} of the prior's)")), T, xbar, None
+    P = P[:, keep]
+    Lam = fr.prior_precision(P, sd0)
+    schur = opts.mu_method == "gauss-newton"
+
+    def covariance(dd):
+        # (mu_B, mu_C) posterior: Laplace in the free parameters, the prior for the others
+        cov = P @ np.linalg.inv(dd.info + Lam) @ P.T
+        for j in range(2):
+            if not (P[j] != 0).any():
+                cov[j, j] = sd0**2
+        return cov
+
+    theta = np.zeros(P.shape[1])
+    steps = {False: 0, True: 0}
+    converged = False
+    Tm, x, last = T, xbar, None
+    for bounded in (False, True):
+        sd = np.full(2, sd0)
+        for _ in range(opts.mu_max_iter):
+            mu = mu0 + P @ theta
+            T_at, x_at, d_at, last_at = at(mu, sd, P, bounded=bounded, schur=schur)
+            if d_at is None:
+                break
+            Tm, x, d, last = T_at, x_at, d_at, last_at
+            steps[bounded] += 1
+            sd = np.sqrt(np.diag(covariance(d)))
+            step = fr.gauss_newton_step(d, theta, Lam, max_step=sd0)
+            if np.abs(step).max() < opts.mu_tol:
+                converged = bounded
+                break
+            theta = np.linalg.lstsq(P, np.maximum(mu0 + P @ (theta + step), 0.0) - mu0, rcond=None)[0]
+    if last is None:
+        return replace(prior, note=PRIOR_NOTE + ": the constrained estimate failed while estimating them"), \
+            T, xbar, None
+    mu = mu0 + P @ theta
+    if not schur:   # the posterior needs the full curvature, whichever way mu was found
+        d = fr.profile_derivatives(Tm, x, th, P, cholesky(*_pinned_blocks(Tm, seat_on)))
+    cov = covariance(d)
+    sd = np.sqrt(np.diag(cov))
+    corr = float(cov[0, 1] / (sd[0] * sd[1])) if sd.all() else 0.0
+    src = tuple("prior" if names[j] in weak else "estimated" for j in range(2))
+    note = (f"posterior from the data ({opts.mu_model}, {opts.mu_method}: {steps[False]} steps without the bounds, "
+            f"{steps[True]} with them" + ("" if converged else ", not converged") + ")")
+    if weak:
+        note += "; " + " and ".join(weak) + " left at the prior: the data do not identify " + \
+                ("it" if len(weak) == 1 else "them")
+    est = FrictionEstimate(float(mu[0]), float(mu[1]), float(sd[0]), float(sd[1]), "estimated", note,
+                           corr_BC=corr, source_B=src[0], source_C=src[1], iterations=steps[True])
+    return est, Tm, xbar, last
+
+
+def _pinned_blocks(Tm, seat_on):
+    D, B, _ = hessian_blocks(Tm)
+    D[~seat_on, IDX["F_BN"], IDX["F_BN"]] += 1e12
+    D[~seat_on, IDX["F_BT"], IDX["F_BT"]] += 1e12
+    return D, B
+
+
+def _as_measured(y, y_var, n):
+    """(n, 12) measured quantities and variances; a (n,) pair is F_aN alone."""
+    y = np.asarray(y, float); y_var = np.asarray(y_var, float)
+    if y.ndim == 1:
+        Y = np.full((n, 12), np.nan); V = np.full((n, 12), np.inf)
+        Y[:, IDX["F_aN"]] = y; V[:, IDX["F_aN"]] = y_var
+        return Y, V
+    return y, y_var

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .csvfiles import Table, write_atomic
+from .csvfiles import Table, write_atomic, write_file_atomic
 from .errors import TrialError
 
 LENGTH_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "millimeters": 1e-3, "meters": 1.0}
@@ -208,7 +208,7 @@ def write_c3d(path, t_markers, markers: dict, *, analog_rate=None, analog: dict 
         fp["CHANNEL"]["value"] = np.array([[names.index(ch) + 1 for ch in pl["channels"]] for pl in platforms]).T
         fp["CORNERS"]["value"] = np.stack([np.asarray(pl["corners"], float).T for pl in platforms], 2)
         fp["ORIGIN"]["value"] = np.stack([np.asarray(pl["origin"], float) for pl in platforms], 1)
-    write_atomic(path, lambda tmp: c.write(tmp))
+    write_file_atomic(path, lambda tmp: c.write(tmp))
 
 
 # ---------------------------------------------------------------- TRC
@@ -317,9 +317,7 @@ def write_trc(path, t, markers: dict, *, unit: str = "mm") -> None:
 
 
 def _write_text(path, text: str) -> None:
-    def w(tmp):
-        Path(tmp).write_text(text)
-    write_atomic(path, w)
+    write_atomic(path, [text])
 
 
 # ---------------------------------------------------------------- MOT / STO

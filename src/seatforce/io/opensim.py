@@ -220,7 +220,7 @@ def _check_folder(d: Path, setup: str) -> None:
 
 
 def _text(path, text):
-    write_atomic(path, lambda tmp: Path(tmp).write_text(text))
+    write_atomic(path, [text])
 
 
 SEATED_LINKS = ("shank", "thigh", "torso")

@@ -16,6 +16,7 @@ Appendix 1 written without its division by X_2 (singular at vertical links).
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -226,19 +227,87 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
     if not good.any():
         return out
     x, tm = out[good], theta_meas[good]
+    # each root stays inside the physical interval it was found in (B on the thigh, C on the torso)
+    iv = physical_intervals(body, chair)
+    which = np.argmax((iv[:, :1] <= x[None, :] + 1e-9) & (x[None, :] - 1e-9 <= iv[:, 1:]), axis=0)
+    lo, hi = iv[which, 0] + 1e-6, iv[which, 1] - 1e-6
+    x = np.clip(x, lo, hi)
     for _ in range(iters):
         th, J = dependent_angles(x[:, None], body, chair)
         r = th[:, index] - tm
         Jj = J[:, index, 0]
         # Gauss-Newton on r^2: at an extremum (J -> 0) it stops at the nearest posture
         step = r * Jj / (Jj**2 + 1e-12)
-        x = x - np.clip(step, -0.05, 0.05)
+        x = np.clip(x - np.clip(step, -0.05, 0.05), lo, hi)
         if np.all(np.abs(step) < 1e-14):
             break
     th, _ = dependent_angles(x[:, None], body, chair)
     x[~(np.abs(th[:, index] - tm) <= tol)] = np.nan
     out[good] = x
     return out
+
+
+def physical_intervals(body: Body, chair: Chair, *, grid: int = 1441) -> np.ndarray:
+    """Intervals of theta1 where the chain closes physically (cached per body and chair):
+    see :func:`_physical_intervals`."""
+    try:
+        return _physical_intervals_cached(body, chair, grid).copy()
+    except TypeError:          # an unhashable body or chair
+        return _physical_intervals(body, chair, grid)
+
+
+@lru_cache(maxsize=64)
+def _physical_intervals_cached(body, chair, grid):
+    return _physical_intervals(body, chair, grid)
+
+
+def _physical_intervals(body: Body, chair: Chair, grid: int) -> np.ndarray:
+    """Intervals of theta1 (rad) where the chain closes physically with the seat
+    contact on (:func:`valid_closure`: B on the thigh, C on the torso), (k, 2),
+    found on a grid of shank angles in (0, pi) and refined by bisection."""
+    g = np.linspace(0.05, np.pi - 0.05, grid)
+    ok = _valid_at(g, body, chair)
+    if not ok.any():
+        return np.zeros((0, 2))
+    edges = np.flatnonzero(np.diff(ok.astype(int)))
+    starts = [0] if ok[0] else []
+    ends = []
+    for e in edges:
+        (starts if not ok[e] else ends).append(e + 1 if not ok[e] else e)
+    if ok[-1]:
+        ends.append(grid - 1)
+
+    def refine(a, b):      # a valid, b invalid: the boundary between them
+        for _ in range(30):
+            mid = 0.5 * (a + b)
+            a, b = (mid, b) if _valid_at(np.array([mid]), body, chair)[0] else (a, mid)
+        return a
+    out = []
+    for a, b in zip(starts, ends):
+        lo = g[a] if a == 0 else refine(g[a], g[a - 1])
+        hi = g[b] if b == grid - 1 else refine(g[b], g[b + 1])
+        out.append((lo, hi))
+    return np.array(out)
+
+
+def _valid_at(theta1, body, chair):
+    th = np.asarray(theta1, float)[:, None]
+    st = chain_state(th, np.zeros_like(th), np.zeros_like(th), body, chair)
+    return valid_closure(st, body)
+
+
+def physical_range(body: Body, chair: Chair, near: float) -> tuple[float, float] | None:
+    """The interval of physical postures (theta1, rad) nearest ``near``, shrunk
+    by a hair (1e-4 rad) so that its ends are strictly physical; None when the
+    chain closes nowhere."""
+    iv = physical_intervals(body, chair)
+    if iv.size == 0:
+        return None
+    dist = np.where((iv[:, 0] <= near) & (near <= iv[:, 1]), 0.0,
+                    np.minimum(np.abs(iv[:, 0] - near), np.abs(iv[:, 1] - near)))
+    lo, hi = iv[int(np.argmin(dist))]
+    eps = min(1e-4, 0.25 * (hi - lo))
+    return float(lo + eps), float(hi - eps)
 
 
 HEAD_TOP_FACTOR = 1.6
