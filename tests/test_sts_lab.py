@@ -74,7 +74,7 @@ def test_sts_torques_on_a_c3d_trial(lab_trials, torques_run):
     assert abs(so - OPTS.seat_off_s) < 0.1
     truth = read_truth(lab_trials / "truth.csv")
     ph = f["standing"] == 1
-    assert np.isnan(f["T1"][~ph]).all() and np.isfinite(f["T1"][ph]).all() and np.isnan(f["GRF_y"][~ph]).all()
+    assert np.isfinite(f["T1"]).all() and np.isnan(f["GRF_y"][~ph]).all() and np.isfinite(f["GRF_y"][ph]).all()
     for k in (1, 2, 3):
         e = f[f"T{k}"][ph] - truth[f"T{k}"][ph]
         assert np.sqrt(np.mean(e ** 2)) < 0.05 * np.ptp(truth[f"T{k}"][ph])

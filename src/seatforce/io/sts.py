@@ -192,20 +192,22 @@ def _lab_recording(d: Path, where: str, files: dict, lab: LabMap) -> tuple[Table
 
 
 def torques_columns(trial: StsTrial, tq, an) -> dict[str, np.ndarray]:
-    """Columns of ``sts torques`` output: time, T1..T3 and their bands (empty
-    outside the analysed phase), support_N (with a support), the smoothed
+    """Columns of ``sts torques`` output: time, T1..T3 and their bands on every
+    angle row (FORMATS.md; while seated they are the free model's torques,
+    which ignore the seat: ``standing`` says which rows the cost J and mean |T|
+    cover), support_N (with a support), the smoothed
     angles, rates and accelerations, the ground reaction force and centre of
     pressure the model implies, the feet plate's measured ones beside them,
     and ``standing`` (1 in the analysed phase, else 0)."""
     ph = an.phase
     cols = {"time": trial.angles.time}
     for k in range(3):
-        cols[f"T{k + 1}"] = np.where(ph, tq.T[:, k], np.nan)
+        cols[f"T{k + 1}"] = tq.T[:, k]
     for k in range(3):
-        cols[f"T{k + 1}_lo"] = np.where(ph, tq.lo[:, k], np.nan)
-        cols[f"T{k + 1}_hi"] = np.where(ph, tq.hi[:, k], np.nan)
+        cols[f"T{k + 1}_lo"] = tq.lo[:, k]
+        cols[f"T{k + 1}_hi"] = tq.hi[:, k]
     if tq.f is not None:
-        cols["support_N"] = np.where(ph, tq.f, np.nan)
+        cols["support_N"] = tq.f
     for name, arr in (("phi", tq.phi), ("dphi", tq.dphi), ("ddphi", tq.ddphi)):
         for k in range(3):
             cols[f"{name}{k + 1}"] = arr[:, k]
