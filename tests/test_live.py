@@ -1,9 +1,17 @@
-"""Live mode against offline on the same recording, with the CAN log played
-on a python-can bus by a separate thread (the in-process ``virtual``
-interface; the rig uses socketcan, demos udp_multicast); a CAN stream that
-starts late or drops out; bursts and gaps in the frame stream; the recording."""
+"""Live mode, deterministically: a fake camera (a recording's frames, each
+delivered when the test's clock reaches it: back-pressure), a fake bus (the
+recording's CAN log on the same clock) and a clock the test advances, so
+that "live equals offline on the same recording" and the skip policy are
+checked exactly, whatever the machine's speed or load.  Then the real
+thing without any timing assertion: `seatforce live` as a process with a
+separate CAN player on udp_multicast, killed with SIGKILL mid-session (the
+recording survives), and the operator's page in a headless browser."""
+import os
+import re
+import shutil
+import signal
+import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
@@ -11,10 +19,14 @@ import numpy as np
 import pytest
 
 from seatforce import QUANTITIES
+from seatforce.camera.track import MarkerTracker
 from seatforce.cli.main import main
 from seatforce.io import load_trial
 from seatforce.io.config import load_config
-from seatforce.live.replay import replay_log
+from seatforce.io.forceplate import read_plate
+from seatforce.io.outputs import ForcesRowWriter
+from seatforce.io.video import track_video
+from seatforce.live.core import END, MARKERS, LiveOptions, TrackedFrame, offline_rows
 from seatforce.live.session import LiveSession
 from seatforce.pipeline import identify
 from seatforce.sim import SimOptions
@@ -22,6 +34,7 @@ from seatforce.sim.raw import RawOptions, write_raw_trial
 
 can = pytest.importorskip("can")
 cv2 = pytest.importorskip("cv2")
+HELPERS = Path(__file__).parent / "helpers"
 
 
 @pytest.fixture(scope="module")
@@ -47,117 +60,213 @@ def _nrmse(cols, truth):
     return float(np.mean(e))
 
 
-def _run_live(d, tmp_path, *, log=None, delay_frames=9, extra_delay=0.0, camera=None, record=True, channel="live"):
+class FakeClock:
+    """The session's only clock; the fakes and the test move it."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+    def advance_to(self, t):
+        self.now = max(self.now, t)
+
+
+class FakeCamera:
+    """A recording's frames, tracked as the camera process tracks them; frame
+    k is due at k / fps (times ``pace``) plus the stall of ``stalls`` before
+    it; never delivered before its time (back-pressure: the session waits)."""
+
+    def __init__(self, video, cfg, clock, *, stalls=None):
+        cap = cv2.VideoCapture(str(video))
+        self.fps = cap.get(cv2.CAP_PROP_FPS)
+        self.frames = []
+        while True:
+            ok, img = cap.read()
+            if not ok:
+                break
+            self.frames.append(img)
+        cap.release()
+        self.size = self.frames[0].shape[1::-1]
+        self.tracker = MarkerTracker.for_config(cfg)
+        self.clock = clock
+        self.k = 0
+        self.stalls = stalls or {}
+        self.error = None
+        extra = np.cumsum([self.stalls.get(k, 0.0) for k in range(len(self.frames))])
+        self.due = np.arange(len(self.frames)) / self.fps + extra
+
+    def get(self, timeout):
+        if self.k >= len(self.frames):
+            self.clock.now += timeout             # waiting costs time, here too
+            return END
+        due = self.due[self.k]
+        if self.clock() < due:
+            if timeout <= 0:
+                return None
+            self.clock.advance_to(due)        # the session waits for the camera
+        uv, xy, led = self.tracker.process(self.frames[self.k])
+        f = TrackedFrame(self.k, np.array([uv[m] for m in MARKERS]), np.array([xy[m] for m in MARKERS]), led,
+                         float(due))
+        self.k += 1
+        return f
+
+    def close(self):
+        pass
+
+
+class FakeBus:
+    """A candump -L log on the test's clock: its first frame due at ``start``
+    (s), the others at their logged spacing (``gaps``: {frame index: extra s})."""
+
+    def __init__(self, log, clock, start, *, gaps=None, extra=()):
+        pat = re.compile(r"^\((\d+\.\d+)\)\s+\S+\s+([0-9A-Fa-f]+)#([0-9A-Fa-f]*)")
+        rows = [pat.match(ln) for ln in Path(log).read_text().splitlines()]
+        rows = [m for m in rows if m]
+        t0 = float(rows[0][1])
+        shift = np.cumsum([(gaps or {}).get(i, 0.0) for i in range(len(rows))])
+        due = np.maximum.accumulate([start + float(m[1]) - t0 + s for m, s in zip(rows, shift)])
+        self.frames = [(float(t), int(m[2], 16), len(m[2]) > 3, bytes.fromhex(m[3])) for t, m in zip(due, rows)]
+        for f in extra:       # other frames at their times, the log's order kept
+            self.frames.insert(int(np.searchsorted(due, f[0])) + len(self.frames) - len(due), f)
+        self.clock = clock
+        self.i = 0
+        self.error = None
+
+    def drain(self):
+        out = []
+        while self.i < len(self.frames) and self.frames[self.i][0] <= self.clock():
+            due, aid, ext, data = self.frames[self.i]
+            out.append((aid, ext, data, due))
+            self.i += 1
+        return out
+
+    def close(self):
+        pass
+
+
+def _session(d, tmp_path, *, cost=0.0, opts=LiveOptions(), stalls=None, gaps=None, extra=(), name="live.csv",
+             bus_delay=0.002):
     cfg = load_config(d / "trial.toml")
-    rx = can.Bus(interface="virtual", channel=channel)
-    tx = can.Bus(interface="virtual", channel=channel)
+    clock = FakeClock()
+    cam = FakeCamera(d / "video.avi", cfg, clock, stalls=stalls)
+    k_led = 9
+    bus = FakeBus(d / "forceplate.log", clock, k_led / cam.fps + bus_delay, gaps=gaps, extra=extra)
     said = []
-    stop = threading.Event()
-    player = threading.Thread(target=replay_log, args=(log or d / "forceplate.log", tx),
-                              kwargs={"delay_s": delay_frames / 30 + extra_delay, "stop": stop}, daemon=True)
+    sess = LiveSession(cfg, d / "trial.toml", cam, bus, tmp_path / name, opts=opts, say=said.append, clock=clock)
+    if cost:   # each window costs this much time on the test's clock: a slow machine
+        import seatforce.live.core as core
+        real = core.WindowEstimator.estimate
 
-    def say(m):
-        said.append(m)
-        if m == "ready":   # the independent player, timed to the LED
-            player.start()
-    out = tmp_path / "live.csv"
-    sess = LiveSession(cfg, d / "trial.toml", camera if camera is not None else d / "video.avi", rx, out,
-                       record_dir=tmp_path / "rec" if record else None, say=say)
-    try:
+        def slowed(self, *a, **k):
+            out = real(self, *a, **k)
+            clock.now += cost
+            return out
+        core.WindowEstimator.estimate = slowed
+        try:
+            st = sess.run()
+        finally:
+            core.WindowEstimator.estimate = real
+    else:
         st = sess.run()
-    finally:
-        stop.set()
-        if player.is_alive():
-            player.join(timeout=2.0)
-        rx.shutdown(); tx.shutdown()
-    return st, _read(out), said, sess
+    return st, sess, said
 
 
-def test_live_matches_offline_on_the_same_recording(raw, tmp_path):
-    st, cols, said, sess = _run_live(raw, tmp_path)
+def _lines_without_latency(path):
+    lines = Path(path).read_text().splitlines()
+    head = lines[0].split(",")
+    assert head[-1] == "latency_s"
+    return [ln.rsplit(",", 1)[0] for ln in lines]
+
+
+def test_live_rows_equal_the_same_core_offline(raw, tmp_path):
+    st, sess, said = _session(raw, tmp_path)
     assert said[0] == "ready"
+    assert st.skipped == 0 and st.force_timeouts == 0
+    # offline: tracked by track_video, decoded by read_plate, the same blocks and windows
+    cfg = load_config(raw / "trial.toml")
+    res, fps, _ = track_video(raw / "video.avi", cfg)
+    xy = np.stack([res.xy[m] for m in MARKERS], 1)
+    plate = read_plate(raw / "forceplate.log", cfg.forceplate)
+    w = ForcesRowWriter(tmp_path / "offline.csv")
+    n = offline_rows(cfg, fps, xy, res.k_led, plate, w)
+    w.close()
+    live = _lines_without_latency(tmp_path / "live.csv")
+    off = _lines_without_latency(tmp_path / "offline.csv")
+    assert n == st.rows == len(live) - 1
+    assert live == off                                           # byte for byte
+    cols = _read(tmp_path / "live.csv")
     truth = _read(raw / "truth.csv")
     np.testing.assert_allclose(cols["time"], truth["time"], atol=1e-9)      # a row for every frame from zero
-    assert st.skipped == 0
-    assert np.isfinite(cols["latency_s"]).all() and (cols["latency_s"] >= 0).all()
-    live_err = _nrmse(cols, truth)
-    off = identify(load_trial(raw))
-    off_err = _nrmse({"time": off.time, **{q: off.x[:, k] for k, q in enumerate(QUANTITIES)}}, truth)
-    assert live_err < 0.15 and off_err < 0.12
-    assert live_err < 2.5 * off_err + 0.02
-    assert (sess.force.lost, sess.force.invalid) == (3, 1)
-    # the recording is a trial identify can rerun
-    rec = tmp_path / "rec"
-    assert {p.name for p in rec.iterdir()} >= {"trial.toml", "video.avi", "forceplate.log"}
-    again = identify(load_trial(rec))
-    assert again.time.size == truth["time"].size
-    assert _nrmse({"time": again.time, **{q: again.x[:, k] for k, q in enumerate(QUANTITIES)}}, truth) < 0.12
+    assert np.isfinite(cols["F_aN"]).all()
+    assert (sess.plate.lost, sess.plate.invalid) == (plate.lost, plate.invalid) == (3, 1)
+    assert _nrmse(cols, truth) < 0.15
+    # latency on the fake clock: rows are written as their data come (the last block waits, in steps of
+    # 5 ms, for the force samples after the video's end)
+    lat = cols["latency_s"]
+    assert np.all(lat[:-6] == 0.0) and lat.max() <= 0.005 + 1e-12
 
 
-def test_can_stream_that_starts_late_or_drops_out(raw, tmp_path):
-    lines = (raw / "forceplate.log").read_text().splitlines()
-    cut = tmp_path / "dropout.log"
-    cut.write_text("\n".join(lines[:900] + lines[1500:]) + "\n")      # 0.6 s of silence
-    st, cols, said, sess = _run_live(raw, tmp_path, log=cut, extra_delay=0.3, record=False, channel="drop")
+def test_a_slow_machine_skips_rows_and_latency_stays_bounded(raw, tmp_path):
+    opts = LiveOptions(max_delay_s=0.04)
+    cost = 0.05                          # each window costs 1.5 frame intervals at 30 fps
+    st, sess, said = _session(raw, tmp_path, cost=cost, opts=opts)
+    cols = _read(tmp_path / "live.csv")
     truth = _read(raw / "truth.csv")
-    assert cols["time"].size == truth["time"].size
-    assert st.force_timeouts > 0
-    assert sess.force.lost >= 590
-    ok = np.isfinite(cols["F_aN"])
-    assert ok.mean() > 0.8 and np.nanmin(cols["F_BN"]) >= -1e-6
+    np.testing.assert_allclose(cols["time"], truth["time"], atol=1e-9)      # still a row for every frame
+    lat = cols["latency_s"]
+    assert st.skipped > 0 and st.skipped == int(np.isnan(cols["F_aN"]).sum())
+    assert 0 < np.isfinite(cols["F_aN"]).mean() < 1
+    est = np.isfinite(cols["F_aN"])
+    # bounded, never growing: a block waits at most max_delay_s, then costs one window (the last block,
+    # after the video's end, is always estimated)
+    body = slice(0, -(opts.lag + 1))
+    assert lat[body][est[body]].max() <= opts.max_delay_s + cost + 1e-9
+    assert lat[body][~est[body]].max() <= opts.max_delay_s + cost + 1e-9
+    assert lat[-1] <= opts.max_delay_s + 2 * cost + 1e-9 and est[-1]     # (the end is seen a window late)
+    assert any("cannot keep up" in s for s in said)
+    # a machine that keeps up (cost below a frame interval) skips nothing
+    st2, _, _ = _session(raw, tmp_path, cost=0.02, opts=opts, name="fast.csv")
+    assert st2.skipped == 0
 
 
-class _BurstyCamera:
-    """Frames of a video delivered in bursts with pauses, as a stalling USB camera does."""
-
-    def __init__(self, path):
-        self.cap = cv2.VideoCapture(str(path))
-        self.k = 0
-
-    def read(self):
-        if self.k % 20 == 10:
-            time.sleep(0.4)             # a stall, then the frames come at once
-        self.k += 1
-        return self.cap.read()
-
-    def get(self, prop):
-        return self.cap.get(prop)
-
-    def release(self):
-        self.cap.release()
-
-
-def test_bursts_and_gaps_in_the_frame_stream(raw, tmp_path):
-    st, cols, said, sess = _run_live(raw, tmp_path, camera=_BurstyCamera(raw / "video.avi"), record=False,
-                                     channel="burst")
+def test_bursts_gaps_and_a_can_stream_that_drops_out(raw, tmp_path):
+    stalls = {k: 0.4 for k in range(10, 72, 20)}       # the camera stalls, then frames come at once
+    gaps = {900: 0.6}                                   # 0.6 s of silence on the bus, then the rest
+    ext = [(0.5, 0x120, True, bytes(8)), (0.6, 0x120, False, b"\x01\x02")]   # extended 0x120, a short frame
+    st, sess, said = _session(raw, tmp_path, stalls=stalls, gaps=gaps, extra=ext)
+    cols = _read(tmp_path / "live.csv")
     truth = _read(raw / "truth.csv")
-    assert cols["time"].size == truth["time"].size
+    np.testing.assert_allclose(cols["time"], truth["time"], atol=1e-9)
+    assert sess.plate.malformed == 1 and sess.plate.ignored == 1
+    assert (sess.plate.lost, sess.plate.invalid) == (3, 1)
+    assert st.skipped == int(np.isnan(cols["F_aN"]).sum())
+    assert np.isfinite(cols["F_aN"]).mean() > 0.8 and np.nanmin(cols["F_BN"]) >= -1e-6
     assert _nrmse(cols, truth) < 0.2
 
 
-def test_live_command_without_a_bus_partner_and_replay_command(raw, tmp_path, capsys):
-    out = tmp_path / "l.csv"
-    rc = main(["live", "--config", str(raw / "trial.toml"), "--camera", str(raw / "video.avi"),
-               "--can-interface", "virtual", "--can-channel", "nobody", "-o", str(out),
-               "--record", str(tmp_path / "r"), "--plot", str(tmp_path / "live.png")])
-    err = capsys.readouterr().err
-    assert rc == 0 and err.splitlines()[0] == "ready"
-    cols = _read(out)
-    assert cols["time"][0] == 0 and "latency_s" in cols
-    assert (tmp_path / "r" / "video.avi").stat().st_size > 10_000
-    assert (tmp_path / "live.png").stat().st_size > 10_000
-    assert main(["replay", str(raw), "--can-interface", "virtual", "--can-channel", "x", "--speed", "50"]) == 0
-    assert "replayed" in capsys.readouterr().err
-    assert main(["live", "--config", str(raw / "trial.toml"), "--camera", str(tmp_path / "none.avi"),
-                 "--can-interface", "virtual", "--can-channel", "y", "-o", str(tmp_path / "z.csv")]) == 2
+def test_plate_decoder_counts_the_same_fed_frame_by_frame_or_from_a_log(raw, tmp_path):
+    cfg = load_config(raw / "trial.toml")
+    whole = read_plate(raw / "forceplate.log", cfg.forceplate)
+    clock = FakeClock()
+    bus = FakeBus(raw / "forceplate.log", clock, 0.0)
+    from seatforce.io.forceplate import PlateDecoder, load_dbc
+    dec = PlateDecoder(load_dbc(cfg.forceplate), cfg.forceplate)
+    clock.now = 1e9
+    for aid, ext, data, t in bus.drain():
+        dec.feed(aid, ext, data, t)
+    a, b = whole.samples(), dec.samples()
+    assert (a.frames, a.lost, a.invalid, a.duplicates) == (b.frames, b.lost, b.invalid, b.duplicates)
+    np.testing.assert_array_equal(a.F_aN, b.F_aN)
+    assert dec.feed(0x120, True, bytes(8)) == "ignored"             # extended 0x00000120 is not FootrestForce
+    assert dec.feed(0x120 | 0x80000000, False, bytes(8)) == "ignored"
+    assert dec.feed(0x120, False, b"\x00") == "malformed" and dec.malformed == 1
 
 
 def _netns():
     """A network namespace with only loopback (multicast routed on it), so
     that udp_multicast traffic never leaves this test; None where not allowed."""
-    import os
-    import shutil
-    import subprocess
     import uuid
     if os.geteuid() != 0 or shutil.which("ip") is None:
         return None
@@ -172,38 +281,105 @@ def _netns():
     return name
 
 
+def test_live_command_on_a_virtual_bus_and_replay_command(raw, tmp_path, capsys):
+    out = tmp_path / "l.csv"
+    rc = main(["live", "--config", str(raw / "trial.toml"), "--camera", str(raw / "video.avi"),
+               "--can-interface", "virtual", "--can-channel", "nobody", "-o", str(out),
+               "--record", str(tmp_path / "r")])
+    err = capsys.readouterr().err
+    assert rc == 0 and err.splitlines()[0] == "ready", err
+    cols = _read(out)
+    assert cols["time"][0] == 0 and "latency_s" in cols
+    assert (tmp_path / "r" / "video.avi").stat().st_size > 10_000
+    assert main(["replay", str(raw), "--can-interface", "virtual", "--can-channel", "x", "--speed", "50"]) == 0
+    assert "replayed" in capsys.readouterr().err
+    assert main(["live", "--config", str(raw / "trial.toml"), "--camera", str(tmp_path / "none.avi"),
+                 "--can-interface", "virtual", "--can-channel", "y", "-o", str(tmp_path / "z.csv")]) == 2
+
+
+def _live_process(raw, tmp_path, ns, *, record=None, serve=None, extra=()):
+    ex = ["ip", "netns", "exec", ns] if ns else []
+    chan = "239.74.163.2"
+    player = subprocess.Popen(ex + [sys.executable, str(HELPERS / "can_player.py"), str(raw / "forceplate.log"),
+                                    "udp_multicast", chan, str(9 / 30)],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert player.stdout.readline().strip() == "armed"
+    cmd = ex + [sys.executable, "-m", "seatforce", "live", "--config", str(raw / "trial.toml"),
+                "--camera", str(raw / "video.avi"), "--can-interface", "udp_multicast", "--can-channel", chan,
+                "-o", str(tmp_path / "live.csv"), *extra]
+    if record:
+        cmd += ["--record", str(record)]
+    if serve:
+        cmd += ["--serve", serve]
+    live = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    first = live.stderr.readline().strip()
+    assert first == "ready", first + live.stderr.read()
+    player.stdin.write("go\n"); player.stdin.flush()
+    return live, player
+
+
 def test_live_process_with_an_independent_player_on_udp_multicast(raw, tmp_path):
     """The rig's set-up on one machine: `seatforce live` and a separate player
     process sharing a udp_multicast bus (inside a private network namespace)."""
-    import subprocess
     pytest.importorskip("msgpack")
     ns = _netns()
     if ns is None:
         pytest.skip("no network namespace here (needs root and iproute2)")
     try:
-        ex = ["ip", "netns", "exec", ns]
-        chan = "239.74.163.2"
-        player = subprocess.Popen(ex + [sys.executable, str(Path(__file__).parent / "helpers" / "can_player.py"),
-                                        str(raw / "forceplate.log"), "udp_multicast", chan, str(9 / 30)],
-                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-        assert player.stdout.readline().strip() == "armed"
-        out = tmp_path / "live.csv"
-        live = subprocess.Popen(ex + [sys.executable, "-m", "seatforce", "live", "--config", str(raw / "trial.toml"),
-                                      "--camera", str(raw / "video.avi"), "--can-interface", "udp_multicast",
-                                      "--can-channel", chan, "-o", str(out), "--record", str(tmp_path / "rec")],
-                                stderr=subprocess.PIPE, text=True)
-        first = live.stderr.readline().strip()
-        assert first == "ready", first
-        player.stdin.write("go\n"); player.stdin.flush()
+        live, player = _live_process(raw, tmp_path, ns, record=tmp_path / "rec")
         rest = live.communicate(timeout=120)[1]
         player.communicate(timeout=30)
         assert live.returncode == 0, rest
-        cols = _read(out)
+        cols = _read(tmp_path / "live.csv")
         truth = _read(raw / "truth.csv")
         np.testing.assert_allclose(cols["time"], truth["time"], atol=1e-9)
-        assert _nrmse(cols, truth) < 0.15
-        assert np.percentile(cols["latency_s"], 99) < 0.25       # the timing figure is the benchmark's, not a test's
-        assert {p.name for p in (tmp_path / "rec").iterdir()} >= {"trial.toml", "video.avi", "forceplate.log"}
+        assert np.isfinite(cols["latency_s"]).all() and (cols["latency_s"] >= 0).all()
+        # no timing figure here (that is the benchmark's): estimated or skipped and counted, never silent
+        m = re.findall(r"estimation skipped for (\d+) rows \(the machine", rest)
+        assert int(np.isnan(cols["F_aN"]).sum()) == (int(m[-1]) if m else 0)
         assert "lost 3, invalid 1" in rest
+        again = identify(load_trial(tmp_path / "rec"))
+        assert again.time.size == truth["time"].size
+        assert _nrmse({"time": again.time, **{q: again.x[:, k] for k, q in enumerate(QUANTITIES)}}, truth) < 0.12
     finally:
         subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+
+
+@pytest.fixture(scope="module")
+def long_raw(tmp_path_factory):
+    d = tmp_path_factory.mktemp("live_long") / "trial"
+    write_raw_trial(SimOptions(kind="thrust", seed=13, duration=5.0), RawOptions(seed=6), d)
+    return d
+
+
+@pytest.mark.parametrize("when", ["mid", "early"])
+def test_a_recording_killed_with_sigkill_is_a_trial(long_raw, tmp_path, when):
+    pytest.importorskip("msgpack")
+    ns = _netns()
+    if ns is None:
+        pytest.skip("no network namespace here (needs root and iproute2)")
+    try:
+        rec = tmp_path / "rec"
+        live, player = _live_process(long_raw, tmp_path, ns, record=rec)
+        if when == "early":
+            time.sleep(0.5)
+            live.send_signal(signal.SIGKILL); live.communicate(timeout=30)
+            assert (rec / "video.avi").stat().st_size > 0
+        else:
+            # wait until the session has written rows past 2.5 s of the 5 s trial, then kill it
+            out = tmp_path / "live.csv"
+            for _ in range(600):
+                if out.exists() and out.read_text().count("\n") > 80:
+                    break
+                time.sleep(0.05)
+            live.send_signal(signal.SIGKILL); live.communicate(timeout=30)
+            time.sleep(0.3)
+            ident = identify(load_trial(rec))
+            truth = _read(long_raw / "truth.csv")
+            assert 60 <= ident.time.size < truth["time"].size
+            np.testing.assert_allclose(ident.time, truth["time"][:ident.time.size], atol=1e-9)
+        player.kill(); player.communicate(timeout=10)
+        assert {p.name for p in rec.iterdir()} >= {"trial.toml", "video.avi", "forceplate.log"}
+    finally:
+        subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+

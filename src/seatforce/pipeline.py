@@ -271,12 +271,7 @@ def decide_contact(trial: Trial, meas: Measurements, rows, *, smoother: str):
         on, note = seat_contact(trial, meas, rows)
         return on, np.full(n, on), note
     state, cov, _, _, est = smooth_kinematics(trial, meas, rows, smoother="kalman", seat_on=False)
-    cfg = trial.config
-    from .kinematics.derived import state_jacobian
-    J = state_jacobian(est.q[rows], est.dq[rows], est.ddq[rows], cfg.body, cfg.chair, seat_on=False,
-                       fn=lambda st: st.gap_B[:, None])
-    gap_sd = np.sqrt(np.einsum("nij,njk,nik->n", J, est.cov[rows], J))
-    lifted = state.gap_B > np.maximum(0.003, 3 * gap_sd)
+    lifted = ForceProblem.from_config(trial.config).seat_lifted(est, rows)
     if not lifted.any():
         return True, np.ones(n, bool), "seat contact auto: the thigh never clears the seat edge -> on"
     if lifted.all():

@@ -52,15 +52,47 @@ def homography_from_points(xy, uv):
     return H, err_px, err_m
 
 
-def led_first_lit(brightness, *, min_contrast: float = 30.0):
-    """Index of the first frame whose LED region is lit: brighter than halfway
-    between the darkest and brightest frames.  None if the LED never clearly
-    changes (contrast below ``min_contrast`` grey levels)."""
-    b = np.asarray(brightness, float)
-    if b.size == 0 or np.ptp(b) < min_contrast:
+class LedDetector:
+    """The sync LED's first lit frame, decided frame by frame (the one rule,
+    offline and live): frame k is lit when its LED brightness exceeds the
+    median of the frames before it by more than ``min_step`` grey levels and
+    6 robust sigmas (1.4826 x the median absolute deviation).  Needs two
+    earlier frames; the median runs over at most the last ``history`` frames,
+    so each frame costs the same however long the LED stays dark.
+    """
+
+    def __init__(self, *, min_step: float = 30.0, history: int = 256):
+        self.min_step = min_step
+        self._b = np.empty(history)
+        self._n = 0
+        self.k_led: int | None = None
+
+    def add(self, brightness: float) -> int | None:
+        """Take the next frame's brightness; returns the first lit frame's index once known."""
+        k = self._n
+        self._n += 1
+        if self.k_led is not None:
+            return self.k_led
+        h = self._b.size
+        if k >= 2:
+            prev = self._b[:min(k, h)]
+            med = float(np.median(prev))
+            mad = 1.4826 * float(np.median(np.abs(prev - med)))
+            if brightness > med + max(self.min_step, 6.0 * mad):
+                self.k_led = k
+                return k
+        self._b[k % h] = float(brightness)
         return None
-    thr = 0.5 * (b.min() + b.max())
-    return int(np.flatnonzero(b > thr)[0])
+
+
+def led_first_lit(brightness, *, min_step: float = 30.0):
+    """Index of the first lit frame of a whole recording (:class:`LedDetector`
+    fed frame by frame, as live does); None if the LED never lights."""
+    det = LedDetector(min_step=min_step)
+    for b in np.asarray(brightness, float):
+        if det.add(b) is not None:
+            break
+    return det.k_led
 
 
 @dataclass
@@ -91,10 +123,11 @@ class MarkerTracker:
     geometry : optional (A (2,), {(from, to): length}) for the gate, e.g.
         {("ankle", "knee"): L1, ("knee", "hip"): L2, ("hip", "shoulder"): L3}.
     length_tol : m, how far a marker may sit from where the segment lengths put it.
+    regions : search each marker around its prediction (False: always the whole frame).
     """
 
     def __init__(self, markers, homography, led_roi, *, geometry=None, length_tol: float = 0.06,
-                 min_area: int = 8, gate_px: float = 40.0):
+                 min_area: int = 8, gate_px: float = 40.0, regions: bool = True):
         import cv2
         self.cv2 = cv2
         self.specs = list(markers)
@@ -106,9 +139,22 @@ class MarkerTracker:
         self.gate_px = gate_px
         self.hist = {m.name: _History() for m in self.specs}
         self.k = 0
+        self.regions = regions
+        self.region_searches = 0
+        self.full_searches = 0
         self._kernel = np.ones((3, 3), np.uint8)
 
-    def _mask(self, hsv, spec):
+    @classmethod
+    def for_config(cls, cfg, **kw) -> "MarkerTracker":
+        """The tracker of a trial.toml: its [markers], [camera] and the body's
+        segment lengths as the gate."""
+        body, chair = cfg.body, cfg.chair
+        geometry = (chair.A, {("ankle", "knee"): body.L[0], ("knee", "hip"): body.L[1],
+                              ("hip", "shoulder"): body.L[2]})
+        return cls(cfg.markers, cfg.camera.homography, cfg.camera.led_roi, geometry=geometry, **kw)
+
+    def _mask(self, hsv, spec, x0: int = 0, y0: int = 0):
+        """The marker's colour mask of an HSV image whose top-left pixel is (x0, y0) of the frame."""
         cv2 = self.cv2
         lo, hi = np.array(spec.hsv_lo, np.uint8), np.array(spec.hsv_hi, np.uint8)
         if lo[0] <= hi[0]:
@@ -117,7 +163,7 @@ class MarkerTracker:
             mask = cv2.inRange(hsv, lo, np.array([179, hi[1], hi[2]], np.uint8)) | \
                 cv2.inRange(hsv, np.array([0, lo[1], lo[2]], np.uint8), hi)
         x, y, w, h = self.roi
-        mask[y:y + h, x:x + w] = 0
+        mask[max(y - y0, 0):max(y + h - y0, 0), max(x - x0, 0):max(x + w - x0, 0)] = 0
         return cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._kernel)
 
     def _candidates(self, mask):
@@ -181,48 +227,98 @@ class MarkerTracker:
         del anchors
         return bool(ok)
 
-    def process(self, frame_bgr):
-        """Detect all markers in one BGR frame: ({name: (u, v)}, {name: (x, y)}, LED brightness)."""
+    def _search(self, bgr, spec, hist, xy_out, box):
+        """The marker in one region of the frame (box = x0, y0, x1, y1; the whole
+        frame to acquire): its (u, v, area, xy) or None, and whether the chosen
+        blob touches the region's edge (then only the whole frame can tell)."""
         cv2 = self.cv2
-        hsv = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2HSV)
+        x0, y0, x1, y1 = box
+        hsv = cv2.cvtColor(bgr[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
+        cands, lab, stats = self._candidates(self._mask(hsv, spec, x0, y0))
+        cands = [(u + x0, v + y0, area, i) for (u, v, area, i) in cands]
+        med_area = np.median(hist.areas[-30:]) if len(hist.areas) >= 3 else None
+        pred, gate = self._predict(hist)
+        best, best_d = None, np.inf
+        for (u, v, area, i) in cands:
+            if med_area is not None and not (0.35 * med_area <= area <= 3.0 * med_area):
+                continue
+            xy = to_chair(self.H, [[u, v]])[0]
+            if not self._geom_ok(spec.name, xy, xy_out):
+                continue
+            d = np.hypot(u - pred[0], v - pred[1]) if pred is not None else -area
+            if pred is not None and d > gate:
+                continue
+            if d < best_d:
+                best, best_d = (u, v, area, xy, i), d
+        if best is None and pred is not None and cands:
+            # lost track for long: accept a geometry-consistent blob anywhere
+            age = self.k - hist.uv[-1][0]
+            if age > 15:
+                for (u, v, area, i) in cands:
+                    xy = to_chair(self.H, [[u, v]])[0]
+                    if self._geom_ok(spec.name, xy, xy_out) and (best is None or area > best[2]):
+                        best = (u, v, area, xy, i)
+        if best is None:
+            return None, False
+        u, v, area, xy, i = best
+        st = stats[i]
+        edge = (st[0] == 0 and x0 > 0) or (st[1] == 0 and y0 > 0) or \
+            (st[0] + st[2] >= x1 - x0 and x1 < bgr.shape[1]) or (st[1] + st[3] >= y1 - y0 and y1 < bgr.shape[0])
+        ref = self._refine(hsv, lab, stats, i, spec)
+        if ref is not None:
+            u, v = ref[0] + x0, ref[1] + y0
+            xy = to_chair(self.H, [[u, v]])[0]
+        return (u, v, area, xy), bool(edge)
+
+    def _region(self, hist, shape):
+        """The box around a marker's prediction that holds every blob its gate
+        admits (None: no recent sighting, search the whole frame)."""
+        pred, gate = self._predict(hist)
+        if pred is None or self.k - hist.uv[-1][0] > 15 or not np.isfinite(pred).all():
+            return None
+        size = np.sqrt(3.0 * max(hist.areas[-30:])) if hist.areas else 20.0
+        r = gate + size + 8.0
+        h, w = shape[:2]
+        x0, y0 = int(max(pred[0] - r, 0)), int(max(pred[1] - r, 0))
+        x1, y1 = int(min(pred[0] + r + 1, w)), int(min(pred[1] + r + 1, h))
+        if x1 - x0 < 4 or y1 - y0 < 4:
+            return None
+        return x0, y0, x1, y1
+
+    def process(self, frame_bgr):
+        """Detect all markers in one BGR frame: ({name: (u, v)}, {name: (x, y)}, LED brightness).
+
+        Each marker is searched in the region around its prediction that its
+        gate allows (the whole frame only to acquire it, to re-acquire it
+        after 15 frames unseen, or when the blob found touches the region's
+        edge), so a frame costs a few small regions, not three full frames.
+        """
+        cv2 = self.cv2
         x, y, w, h = self.roi
-        led = float(hsv[y:y + h, x:x + w, 2].mean()) if w > 0 and h > 0 else np.nan
+        full = (0, 0, frame_bgr.shape[1], frame_bgr.shape[0])
+        if w > 0 and h > 0:
+            led = float(cv2.cvtColor(frame_bgr[y:y + h, x:x + w], cv2.COLOR_BGR2HSV)[..., 2].mean())
+        else:
+            led = np.nan
         uv_out, xy_out = {}, {}
         order = sorted(self.specs, key=lambda s: MARKER_ORDER.index(s.name) if s.name in MARKER_ORDER else 99)
         for spec in order:
             hist = self.hist[spec.name]
-            cands, lab, stats = self._candidates(self._mask(hsv, spec))
-            med_area = np.median(hist.areas[-30:]) if len(hist.areas) >= 3 else None
-            pred, gate = self._predict(hist)
-            best, best_d = None, np.inf
-            for (u, v, area, i) in cands:
-                if med_area is not None and not (0.35 * med_area <= area <= 3.0 * med_area):
-                    continue
-                xy = to_chair(self.H, [[u, v]])[0]
-                if not self._geom_ok(spec.name, xy, xy_out):
-                    continue
-                d = np.hypot(u - pred[0], v - pred[1]) if pred is not None else -area
-                if pred is not None and d > gate:
-                    continue
-                if d < best_d:
-                    best, best_d = (u, v, area, xy, i), d
-            if best is None and pred is not None and cands:
-                # lost track for long: accept a geometry-consistent blob anywhere
-                age = self.k - hist.uv[-1][0]
-                if age > 15:
-                    for (u, v, area, i) in cands:
-                        xy = to_chair(self.H, [[u, v]])[0]
-                        if self._geom_ok(spec.name, xy, xy_out) and (best is None or area > best[2]):
-                            best = (u, v, area, xy, i)
-            if best is None:
+            box = self._region(hist, frame_bgr.shape) if self.regions else None
+            found, edge = self._search(frame_bgr, spec, hist, xy_out, box or full)
+            if box is not None and edge:
+                found, _ = self._search(frame_bgr, spec, hist, xy_out, full)
+            if box is not None:
+                self.region_searches += 1
+            else:
+                self.full_searches += 1
+            if found is None:
                 uv_out[spec.name] = np.array([np.nan, np.nan]); xy_out[spec.name] = np.array([np.nan, np.nan])
                 continue
-            u, v, area, xy, i = best
-            ref = self._refine(hsv, lab, stats, i, spec)
-            if ref is not None:
-                u, v = ref
-                xy = to_chair(self.H, [[u, v]])[0]
+            u, v, area, xy = found
             hist.uv.append((self.k, u, v)); hist.areas.append(area)
+            if len(hist.uv) > 64:          # bounded history: the same cost per frame all session long
+                del hist.uv[:32], hist.areas[:32]
             uv_out[spec.name] = np.array([u, v]); xy_out[spec.name] = xy
         self.k += 1
         return uv_out, xy_out, led

@@ -170,20 +170,30 @@ def _open_bus(interface, channel):
         raise TrialError(f"--can-interface {interface} --can-channel {channel}", f"cannot open the bus: {exc}") from None
 
 
+def _serve_address(text: str):
+    host, sep, port = str(text).rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise TrialError("--serve", f"expected HOST:PORT (e.g. 127.0.0.1:8765), got {text!r}")
+    return host, int(port)
+
+
 def _live(args) -> int:
     from ..io.config import load_config
-    from ..live.session import LiveSession
+    from ..live.core import LiveOptions
+    from ..live.session import LiveSession, summary_lines
     cfg = load_config(args.config)
+    serve = _serve_address(args.serve) if args.serve else None
     bus = _open_bus(args.can_interface, args.can_channel)
     monitor = None
     try:
-        sess = LiveSession(cfg, args.config, args.camera, bus, args.output, record_dir=args.record, lag=args.lag,
-                           bands=not args.no_bands, say=_say_plain, channel_name=str(args.can_channel)[:15])
+        sess = LiveSession(cfg, args.config, args.camera, bus, args.output, record_dir=args.record,
+                           opts=LiveOptions(lag=args.lag, bands=not args.no_bands), say=_say_plain,
+                           channel_name=str(args.can_channel)[:15], serve=serve)
         if args.plot:   # the operator's figure, drawn by a separate process
             import subprocess
             monitor = subprocess.Popen([sys.executable, "-m", "seatforce.live.monitor", str(args.output),
                                         str(args.plot)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        st = sess.run()
+        sess.run()
     finally:
         bus.shutdown()
         if monitor is not None:
@@ -192,19 +202,8 @@ def _live(args) -> int:
     if args.plot:
         from ..live.monitor import draw
         draw(args.output, args.plot, window_s=1e9)
-    lat = np.asarray(st.latencies)
-    f = sess.force
-    _say(f"{st.frames} frames, {st.rows} rows written to {args.output}"
-         + (f"; latency p50 {1000 * np.percentile(lat, 50):.1f} ms, p99 {1000 * np.percentile(lat, 99):.1f} ms"
-            if lat.size else "")
-         + (f"; estimation skipped for {st.skipped} frames" if st.skipped else ""))
-    _say(f"force plate: {f.frames} frames, lost {f.lost}, invalid {f.invalid}"
-         + (f", malformed {f.malformed}" if f.malformed else "")
-         + (f"; {st.force_timeouts} rows estimated without waiting longer for the force" if st.force_timeouts else ""))
-    if st.camera_error:
-        _say(f"warning: the camera stopped: {st.camera_error}")
-    if st.bus_error:
-        _say(f"warning: the bus failed: {st.bus_error}")
+    for line in summary_lines(sess):
+        _say(line)
     if args.record:
         _say(f"recorded the session in {args.record} (trial.toml, video.avi, forceplate.log)")
     return 0
@@ -359,6 +358,8 @@ def build_parser() -> argparse.ArgumentParser:
     lv.add_argument("--lag", type=int, default=6, help="frames of fixed lag of the smoother (default 6)")
     lv.add_argument("--no-bands", action="store_true")
     lv.add_argument("--plot", metavar="FILE.png", help="the operator's figure, redrawn every 2 s (scrolling)")
+    lv.add_argument("--serve", metavar="HOST:PORT", help="serve the operator's page at http://HOST:PORT/ "
+                    "(e.g. 127.0.0.1:8765; default off)")
     lv.set_defaults(func=_live)
 
     rp = sub.add_parser("replay", help="play a trial's forceplate.log onto a CAN bus at its own pace")

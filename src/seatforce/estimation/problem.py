@@ -161,6 +161,18 @@ class ForceProblem:
             noise.append(QuantityNoise(name, sd, "trial.toml" if sd is not None else "unknown"))
         return cls(cfg.body, cfg.chair, cfg.seat_contact, opts, tuple(noise), bands)
 
+    def seat_lifted(self, est, rows) -> np.ndarray:
+        """The "auto" seat-contact rule, (n,) bool: where the thigh, smoothed
+        without the seat constraint (``est`` of the open chain), clears the
+        seat edge B by more than max(3 mm, 3 sigma of the clearance)."""
+        from ..kinematics.derived import state_jacobian
+        from ..model.chain import chain_state
+        q, dq, ddq = est.q[rows], est.dq[rows], est.ddq[rows]
+        gap = chain_state(q, dq, ddq, self.body, self.chair, seat_on=False).gap_B
+        J = state_jacobian(q, dq, ddq, self.body, self.chair, seat_on=False, fn=lambda st: st.gap_B[:, None])
+        gap_sd = np.sqrt(np.einsum("nij,njk,nik->n", J, est.cov[rows], J))
+        return gap > np.maximum(0.003, 3 * gap_sd)
+
     def noise_of(self, name: str) -> QuantityNoise:
         return next(q for q in self.noise if q.name == name)
 

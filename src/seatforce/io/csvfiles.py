@@ -113,8 +113,17 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
     return Table(where, cols)
 
 
-def _fmt(v: float) -> str:
-    return "" if not np.isfinite(v) else f"{v:.10g}"
+def format_rows(columns: dict[str, np.ndarray]) -> list[str]:
+    """The data lines of a CSV of these columns (FORMATS.md numbers: ``%.10g``,
+    NaN and inf as empty fields), each ending in a newline.  The one number
+    format of every seatforce CSV, written whole or row by row."""
+    text_cols = []
+    for k in columns:
+        a = np.asarray(columns[k], float)
+        c = np.char.mod("%.10g", a).astype(object)
+        c[~np.isfinite(a)] = ""
+        text_cols.append(c)
+    return [",".join(r) + "\n" for r in zip(*text_cols)] if text_cols else []
 
 
 def write_table(path, columns: dict[str, np.ndarray]) -> None:
@@ -122,22 +131,13 @@ def write_table(path, columns: dict[str, np.ndarray]) -> None:
     never leaves a partial output.  NaN becomes an empty field."""
     path = Path(path)
     names = list(columns)
-    n = len(next(iter(columns.values())))
-    # format column by column (vectorised); NaN and inf become empty fields
-    text_cols = []
-    for k in names:
-        a = np.asarray(columns[k], float)
-        c = np.char.mod("%.10g", a).astype(object)
-        c[~np.isfinite(a)] = ""
-        text_cols.append(c)
+    lines = format_rows(columns)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
     try:
         with os.fdopen(fd, "w", newline="") as fh:
             fh.write(",".join(names) + "\n")
-            rows = zip(*text_cols) if text_cols else iter(())
-            fh.writelines(",".join(r) + "\n" for r in rows)
-            del n
+            fh.writelines(lines)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes it private; an output is an ordinary file

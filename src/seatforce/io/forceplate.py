@@ -29,7 +29,8 @@ _CANDUMP = re.compile(r"^\s*\((\d+(?:\.\d+)?)\)\s+(\S+)\s+([0-9A-Fa-f]{1,8})#([0
 class ForcePlateSamples:
     """t : (n,) s from the first frame; F_aN : (n,) N, NaN = lost or invalid;
     raw : (n,) counts (NaN = lost); status : (n,) (-1 = lost); counts of
-    frames, lost and invalid samples, other frames ignored."""
+    frames, lost and invalid samples, other frames ignored, repeated counters
+    dropped (duplicates) and FootrestForce frames of the wrong length (malformed)."""
 
     t: np.ndarray
     F_aN: np.ndarray
@@ -40,6 +41,7 @@ class ForcePlateSamples:
     invalid: int
     ignored: int
     duplicates: int
+    malformed: int = 0
 
 
 def default_dbc() -> Path:
@@ -93,37 +95,159 @@ def _read_frames(path: Path):
     return frames
 
 
-def decode_forceplate(path, fp: ForcePlate, *, trial_dir=None) -> ForcePlateSamples:
-    """Decode a force-plate log into one value per sample slot."""
+EFF_FLAG = 0x80000000
+"""SocketCAN's extended-frame flag, as a log reader may set it on an id:
+an extended 0x00000120 is not FootrestForce's standard 0x120."""
+
+
+class PlateDecoder:
+    """Incremental decoder of FootrestForce frames into sample slots.
+
+    Fed one frame at a time (:meth:`feed`: a whole log by
+    :func:`decode_forceplate`, the bus by ``live``), so both count alike.
+    Slot 0 is the first FootrestForce frame (time zero), slot k lies at
+    k / rate_hz; a counter jump leaves the slots between missing (lost), a
+    repeated counter is dropped (duplicate), Status != 0 is a missing value
+    (invalid), a FootrestForce id with the wrong number of data bytes is
+    malformed (counted, its slot stays missing), other ids are ignored.
+    The slot arrays grow by doubling: feeding and reading a span cost the
+    same however long the session has run.
+
+    Parameters
+    ----------
+    message : the DBC's FootrestForce message (cantools).
+    fp : [forceplate] of trial.toml (rate_hz, gain_N_per_count, offset_counts).
+    """
+
+    def __init__(self, message, fp: ForcePlate):
+        self.msg = message
+        self.fp = fp
+        self._raw = np.full(1024, np.nan)
+        self._status = np.full(1024, -1, np.int64)
+        self._arrival = np.full(1024, -np.inf)
+        self.slots = 0          # slots 0 .. slots - 1 exist
+        self.frames = 0         # FootrestForce frames used
+        self.invalid = 0
+        self.malformed = 0
+        self.duplicates = 0
+        self.ignored = 0
+        self._last_counter = None
+
+    def _grow(self, n: int) -> None:
+        cap = self._raw.size
+        if n <= cap:
+            return
+        new = max(n, 2 * cap)
+        for name, fill in (("_raw", np.nan), ("_status", -1), ("_arrival", -np.inf)):
+            old = getattr(self, name)
+            a = np.full(new, fill, old.dtype)
+            a[:cap] = old
+            setattr(self, name, a)
+
+    def feed(self, arbitration_id: int, is_extended_id: bool, data: bytes, arrival: float = 0.0) -> str:
+        """Take one frame; returns what it was: "sample", "duplicate",
+        "malformed" or "ignored".  arrival : when it arrived (s, any clock)."""
+        if is_extended_id or arbitration_id & EFF_FLAG:
+            is_extended_id = True
+            arbitration_id &= ~EFF_FLAG
+        if arbitration_id != self.msg.frame_id or is_extended_id != bool(self.msg.is_extended_frame):
+            self.ignored += 1
+            return "ignored"
+        if len(data) != self.msg.length:
+            self.malformed += 1
+            return "malformed"
+        sig = self.msg.decode(bytes(data), decode_choices=False, scaling=False)
+        c = int(sig["Counter"])
+        if self._last_counter is None:
+            slot = 0
+        else:
+            step = (c - self._last_counter) % COUNTER_MODULUS
+            if step == 0:
+                self.duplicates += 1
+                return "duplicate"
+            slot = self.slots - 1 + step
+        self._last_counter = c
+        self._grow(slot + 1)
+        self._raw[slot] = float(sig["RawStrain"])
+        self._status[slot] = int(sig["Status"])
+        self._arrival[slot] = arrival
+        self.slots = slot + 1
+        self.frames += 1
+        if int(sig["Status"]) != 0:
+            self.invalid += 1
+        return "sample"
+
+    @property
+    def lost(self) -> int:
+        """Slots between received frames that no frame filled (counter jumps)."""
+        return self.slots - self.frames
+
+    @property
+    def t_last(self) -> float:
+        """Time of the newest slot (s from time zero); -inf before the first frame."""
+        return (self.slots - 1) / self.fp.rate_hz if self.slots else -np.inf
+
+    def _slot_of(self, t: float) -> int:
+        return int(np.floor(t * self.fp.rate_hz + 1e-9))
+
+    def has_reached(self, t: float) -> bool:
+        """Whether every slot up to time t (s) is known: received, or lost
+        behind a later frame (the span up to t will not change)."""
+        return self.slots - 1 >= self._slot_of(t)
+
+    def arrival_at(self, t: float) -> float:
+        """When the plate passed time t: the arrival of the first received slot
+        at or after t (-inf if none yet)."""
+        k = max(self._slot_of(t), 0)
+        a = self._arrival[k:min(k + 64, self.slots)]
+        ok = np.flatnonzero(a > -np.inf)
+        return float(a[ok[0]]) if ok.size else -np.inf
+
+    def _force(self, raw, status):
+        F = self.fp.gain_N_per_count * (raw - self.fp.offset_counts)
+        F[status != 0] = np.nan
+        return F
+
+    def span(self, t0: float, t1: float):
+        """Slots with t0 <= t <= t1: (t (m,), F_aN (m,) N, NaN = lost or
+        invalid, newest arrival among the received ones or -inf)."""
+        r = self.fp.rate_hz
+        k0 = max(int(np.ceil(t0 * r - 1e-9)), 0)
+        k1 = min(self._slot_of(t1) + 1, self.slots)
+        if k1 <= k0:
+            return np.empty(0), np.empty(0), -np.inf
+        arr = self._arrival[k0:k1]
+        return (np.arange(k0, k1) / r, self._force(self._raw[k0:k1].copy(), self._status[k0:k1]),
+                float(arr.max()))
+
+    def samples(self) -> ForcePlateSamples:
+        """Everything decoded so far, one value per slot."""
+        n = self.slots
+        st = self._status[:n].copy()
+        return ForcePlateSamples(np.arange(n) / self.fp.rate_hz, self._force(self._raw[:n].copy(), st),
+                                 self._raw[:n].copy(), st, self.frames, self.lost, self.invalid, self.ignored,
+                                 self.duplicates, self.malformed)
+
+
+def read_plate(path, fp: ForcePlate, *, trial_dir=None) -> PlateDecoder:
+    """A :class:`PlateDecoder` fed every frame of a force-plate log, in log
+    order.  A FootrestForce frame with the wrong number of data bytes in a
+    file is refused, naming the frame."""
     path = Path(path)
     if not path.is_file():
         raise TrialError(path, "no such file")
     msg = load_dbc(fp, trial_dir)
-    frames = _read_frames(path)
-    counters, raws, stats = [], [], []
-    ignored = 0
-    for i, (aid, data) in enumerate(frames, 1):
-        if aid != msg.frame_id:
-            ignored += 1
-            continue
-        if len(data) != msg.length:
+    dec = PlateDecoder(msg, fp)
+    for i, frame in enumerate(_read_frames(path), 1):
+        aid, data = frame[0], frame[-1]
+        ext = bool(frame[1]) if len(frame) == 3 else False
+        if dec.feed(aid, ext, data) == "malformed":
             raise TrialError(f"{path}: frame {i}", f"{MESSAGE} with {len(data)} data bytes, expected {msg.length}")
-        sig = msg.decode(data, decode_choices=False, scaling=False)
-        counters.append(int(sig["Counter"])); raws.append(float(sig["RawStrain"])); stats.append(int(sig["Status"]))
-    if not counters:
+    if dec.frames == 0:
         raise TrialError(path, f"no {MESSAGE} frame (id 0x{msg.frame_id:X})")
-    c = np.asarray(counters, np.int64)
-    step = np.diff(c) % COUNTER_MODULUS
-    dup = step == 0
-    slot = np.concatenate([[0], np.cumsum(step)])
-    keep = np.concatenate([[True], ~dup])
-    slot, raw, st = slot[keep], np.asarray(raws)[keep], np.asarray(stats)[keep]
-    n = int(slot[-1]) + 1
-    raw_all = np.full(n, np.nan); st_all = np.full(n, -1, np.int64)
-    raw_all[slot] = raw; st_all[slot] = st
-    F = fp.gain_N_per_count * (raw_all - fp.offset_counts)
-    F[st_all != 0] = np.nan
-    lost = int((st_all == -1).sum())
-    invalid = int((st_all > 0).sum())
-    return ForcePlateSamples(np.arange(n) / fp.rate_hz, F, raw_all, st_all, int(keep.sum()), lost, invalid,
-                             ignored, int(dup.sum()))
+    return dec
+
+
+def decode_forceplate(path, fp: ForcePlate, *, trial_dir=None) -> ForcePlateSamples:
+    """Decode a force-plate log into one value per sample slot (:func:`read_plate`)."""
+    return read_plate(path, fp, trial_dir=trial_dir).samples()

@@ -4,29 +4,67 @@ from __future__ import annotations
 import numpy as np
 
 from .. import KINEMATICS, QUANTITIES
-from .csvfiles import write_table
+from .csvfiles import format_rows, write_table
+
+
+def forces_table(t, x, lo, hi, state, *, bands: bool = True) -> dict[str, np.ndarray]:
+    """Columns of forces.csv: time, the twelve quantities, their bands (empty
+    where the method gives none) and the smoothed kinematics (a ChainState,
+    or None: empty)."""
+    t = np.asarray(t, float)
+    n = t.size
+    cols = {"time": t}
+    for k, q in enumerate(QUANTITIES):
+        cols[q] = x[:, k] if x is not None else np.full(n, np.nan)
+    if bands:
+        for k, q in enumerate(QUANTITIES):
+            cols[f"{q}_lo"] = lo[:, k] if lo is not None else np.full(n, np.nan)
+            cols[f"{q}_hi"] = hi[:, k] if hi is not None else np.full(n, np.nan)
+    for k, name in enumerate(KINEMATICS):
+        cols[name] = (state.theta, state.dtheta, state.ddtheta)[k // 3][:, k % 3] if state is not None \
+            else np.full(n, np.nan)
+    return cols
 
 
 def forces_columns(ident, *, bands: bool = True) -> dict[str, np.ndarray]:
-    """Columns of forces.csv: time, the twelve quantities, their bands
-    (empty where the method gives none) and the smoothed kinematics."""
-    cols = {"time": ident.time}
-    for k, q in enumerate(QUANTITIES):
-        cols[q] = ident.x[:, k]
-    if bands:
-        n = ident.time.size
-        for k, q in enumerate(QUANTITIES):
-            cols[f"{q}_lo"] = ident.lo[:, k] if ident.lo is not None else np.full(n, np.nan)
-            cols[f"{q}_hi"] = ident.hi[:, k] if ident.hi is not None else np.full(n, np.nan)
-    st = ident.state
-    for k, name in enumerate(KINEMATICS):
-        arr = (st.theta, st.dtheta, st.ddtheta)[k // 3]
-        cols[name] = arr[:, k % 3]
-    return cols
+    """Columns of forces.csv of an identification (:func:`forces_table`)."""
+    return forces_table(ident.time, ident.x, ident.lo, ident.hi, ident.state, bands=bands)
 
 
 def write_forces(path, ident, *, bands: bool = True) -> None:
     write_table(path, forces_columns(ident, bands=bands))
+
+
+class ForcesRowWriter:
+    """forces.csv written row by row as rows are estimated (``live``): the
+    columns of :func:`forces_table` plus ``extra`` ones (live: ``latency_s``),
+    the numbers of :func:`seatforce.io.csvfiles.format_rows`, each batch of
+    rows flushed to the file at once so a killed session keeps every row
+    written before."""
+
+    def __init__(self, path, *, bands: bool = True, extra: tuple[str, ...] = ("latency_s",)):
+        self.bands = bands
+        self.extra = tuple(extra)
+        empty = forces_table(np.empty(0), None, None, None, None, bands=bands)
+        self.columns = [*empty, *self.extra]
+        self._fh = open(path, "w", buffering=1, newline="")
+        self._fh.write(",".join(self.columns) + "\n")
+        self._fh.flush()
+        self.rows = 0
+
+    def write(self, t, x, lo, hi, state, **extra) -> list[str]:
+        """Write rows (see :func:`forces_table`); extra : {name: (n,)}.  Returns the lines written."""
+        cols = forces_table(t, x, lo, hi, state, bands=self.bands)
+        for k in self.extra:
+            cols[k] = np.broadcast_to(np.asarray(extra[k], float), np.shape(t))
+        lines = format_rows(cols)
+        self._fh.write("".join(lines))
+        self._fh.flush()
+        self.rows += len(lines)
+        return lines
+
+    def close(self) -> None:
+        self._fh.close()
 
 
 def write_report(path, report) -> None:

@@ -1,0 +1,172 @@
+"""The camera process of a live session: read, track, send, record.
+
+Frames come from OpenCV (a device index, a stream URL, or a video file
+played at its own frame rate, as a camera would deliver it).  Each frame is
+tracked (:class:`~seatforce.camera.track.MarkerTracker`, the same tracker as
+``seatforce track``), its markers and LED brightness are sent to the
+estimator down a pipe, then it is appended to the recording's video.avi
+(:class:`~seatforce.io.video.MjpegAviWriter`, on disk frame by frame).  For
+the operator's page, a JPEG of the latest frame with the tracked markers
+drawn on it goes to the page server every ``jpeg_period`` seconds.  Running
+apart from the estimator, tracking and JPEG coding use the second core.
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+
+import numpy as np
+
+from ..io.errors import TrialError
+from .core import END, MARKERS, TrackedFrame
+COLOURS = {"knee": (60, 200, 60), "hip": (230, 120, 40), "shoulder": (40, 40, 230)}   # BGR
+
+
+def _open_capture(src: str):
+    import cv2
+    is_file = os.path.exists(src)
+    cap = cv2.VideoCapture(int(src) if src.isdigit() and not is_file else src)
+    if not cap.isOpened():
+        return None, 0.0, False
+    fps = cap.get(cv2.CAP_PROP_FPS)
+    if not fps or not np.isfinite(fps) or fps <= 0 or fps > 1000:
+        fps = 30.0
+    return cap, float(fps), is_file
+
+
+def overlay(img, uv: np.ndarray, names=MARKERS):
+    """A copy of a BGR frame with the tracked markers drawn (a ring and the name; nothing where not seen)."""
+    import cv2
+    out = img.copy()
+    for name, (u, v) in zip(names, uv):
+        if np.isfinite(u) and np.isfinite(v):
+            c = COLOURS.get(name, (255, 255, 255))
+            cv2.circle(out, (int(round(u)), int(round(v))), 14, c, 2, cv2.LINE_AA)
+            cv2.putText(out, name, (int(u) + 16, int(v) - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.5, c, 1, cv2.LINE_AA)
+    return out
+
+
+def _main(conn, src, config_path, video_path, jpeg_conn, jpeg_period, stop):
+    import cv2
+    from ..camera.track import MarkerTracker
+    from ..io.config import load_config
+    from ..io.video import MjpegAviWriter
+    try:
+        cfg = load_config(config_path)
+        cap, fps, is_file = _open_capture(src)
+        if cap is None:
+            conn.send(("error", "cannot open this camera, stream or video file"))
+            return
+        w = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) or 640
+        h = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) or 480
+        writer = MjpegAviWriter(video_path, fps, (w, h)) if video_path else None
+        tracker = MarkerTracker.for_config(cfg)
+    except Exception as exc:   # anything that stops the camera from starting: one line to the parent
+        conn.send(("error", str(exc)))
+        return
+    conn.send(("open", fps, w, h))
+    error = None
+    k = 0
+    last_jpeg = -np.inf
+    t_start = time.perf_counter()
+    try:
+        while not stop.is_set():
+            ok, img = cap.read()
+            if not ok:
+                break
+            if is_file:   # deliver at the file's own frame rate, as a camera would
+                delay = t_start + k / fps - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+            arrival = time.perf_counter()
+            uv, xy, led = tracker.process(img)
+            UV = np.array([uv[m] for m in MARKERS]); XY = np.array([xy[m] for m in MARKERS])
+            conn.send(("f", k, UV, XY, led, arrival))
+            if writer is not None:
+                writer.write(img)
+            if jpeg_conn is not None and arrival - last_jpeg >= jpeg_period:
+                last_jpeg = arrival
+                ok, jpg = cv2.imencode(".jpg", overlay(img, UV), [cv2.IMWRITE_JPEG_QUALITY, 70])
+                if ok:
+                    try:
+                        jpeg_conn.send_bytes(jpg.tobytes())
+                    except OSError:
+                        jpeg_conn = None     # the page has gone: go on without it
+            k += 1
+    except KeyboardInterrupt:
+        pass
+    except Exception as exc:   # a camera that stops: say so, keep what was recorded
+        error = str(exc)
+    finally:
+        cap.release()
+        if writer is not None:
+            writer.close()
+        try:
+            conn.send(("end", error))
+        except OSError:
+            pass
+
+
+class CameraProcess:
+    """The camera process seen from the estimator: ``get(timeout)`` gives the
+    next TrackedFrame, None if none came within timeout, or END.
+
+    Parameters
+    ----------
+    src : device index, stream URL or video file; config_path : trial.toml
+    ([camera], [markers], body for the tracker's gate); video_path : the
+    recording's video.avi or None; jpeg_conn : a pipe end to the page server
+    or None; jpeg_period : s between page frames.
+    """
+
+    def __init__(self, src, config_path, *, video_path=None, jpeg_conn=None, jpeg_period: float = 0.1):
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe(duplex=False)
+        self._stop = ctx.Event()
+        self._proc = ctx.Process(target=_main, name="seatforce-camera", daemon=True,
+                                 args=(child, str(src), str(config_path), str(video_path) if video_path else None,
+                                       jpeg_conn, jpeg_period, self._stop))
+        self._proc.start()
+        child.close()
+        self.error = None
+        self._ended = False
+        try:
+            first = self._conn.recv()
+        except EOFError:
+            first = ("error", "the camera process ended before opening the camera")
+        if first[0] == "error":
+            self._proc.join(timeout=5)
+            raise TrialError(f"--camera {src}", first[1])
+        _, self.fps, w, h = first
+        self.size = (w, h)
+
+    def get(self, timeout: float):
+        if self._ended:
+            time.sleep(timeout)      # waiting for the last force samples: no busy loop
+            return END
+        try:
+            if not self._conn.poll(timeout):
+                return None
+            m = self._conn.recv()
+        except (EOFError, OSError):
+            self._ended = True
+            self.error = self.error or "the camera process ended unexpectedly"
+            return END
+        if m[0] == "f":
+            return TrackedFrame(m[1], m[2], m[3], m[4], m[5])
+        self._ended = True
+        self.error = m[1]
+        return END
+
+    def close(self) -> None:
+        self._stop.set()
+        if not self._ended:   # let it finish the recording: drain what it still sends
+            deadline = time.perf_counter() + 5.0
+            while time.perf_counter() < deadline and self.get(0.1) is not END:
+                pass
+        self._proc.join(timeout=5)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join(timeout=2)
+        self._conn.close()

@@ -1,0 +1,384 @@
+"""The live session's logic, apart from clocks, threads and processes.
+
+:class:`LiveCore` is fed tracked frames and CAN frames as they come (each
+with its arrival time) and, when asked (:meth:`LiveCore.poll`), writes every
+row whose data are complete.  It reads the time only from the clock it is
+given, so a test that feeds it and advances a fake clock gets the same rows
+on any machine.  What it estimates it hands to :class:`WindowEstimator`,
+which uses the shared estimation core (:class:`ForceProblem`, its binning
+rule and its QP) on one window, exactly as it would on the same window of a
+recording read offline (:func:`offline_rows`).
+
+Rows come in blocks of ``stride`` consecutive frames j0..j1 (stride = 1 at
+60 fps, 2 at 120 fps); a block is estimated from the window of frames that
+ends ``lag`` frames after j1 (the smoother's fixed lag), once the force plate
+has passed j1's interval; at the end of the video the remaining frames form
+one last block.  The blocks are a function of the frame indices only, never
+of when the data arrived, so live and offline windows are the same.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..camera.track import LedDetector
+from ..estimation.problem import MIN_SAMPLES_FOR_NOISE, ForceProblem, ForceSamples, KinematicRows
+from ..io.forceplate import PlateDecoder
+from ..kinematics.kalman import smooth_chain
+from ..kinematics.measurement import MarkerMeasurement
+from ..model.chain import chain_state
+
+MARKERS = ("knee", "hip", "shoulder")
+END = "end"
+"""What a frame source returns when the camera has ended."""
+
+
+@dataclass(frozen=True)
+class LiveOptions:
+    """Options of a live session.
+
+    lag : frames of fixed lag of the smoother; window : frames the smoother
+    sees; qp_frames : frames of the QP (the block plus context before it);
+    stride : rows per block (None: ceil(fps / 60)); force_wait_s : s to wait
+    for the force plate to pass a block before estimating it without;
+    max_delay_s : a block whose data have waited longer than this when its
+    turn comes is not estimated (its rows are written without forces and
+    counted), so latency stays bounded on a machine that cannot keep up;
+    bands : 95 % bands in the rows.
+    """
+
+    lag: int = 6
+    window: int = 30
+    qp_frames: int = 5
+    stride: int | None = None
+    force_wait_s: float = 0.5
+    max_delay_s: float = 0.04
+    bands: bool = True
+
+    def stride_at(self, fps: float) -> int:
+        return self.stride or max(1, math.ceil(fps / 60.0 - 1e-9))
+
+
+@dataclass(frozen=True)
+class TrackedFrame:
+    """One camera frame after tracking: k (index from the camera's start),
+    uv, xy : (3, 2) pixels and chair-frame metres of knee, hip, shoulder (NaN
+    = not seen), led : the LED region's brightness, arrival : when the camera
+    delivered it (s, the session's clock)."""
+
+    k: int
+    uv: np.ndarray
+    xy: np.ndarray
+    led: float
+    arrival: float
+
+
+class _Store:
+    """Per-frame arrays that grow by doubling (appending costs the same all session long)."""
+
+    def __init__(self, width: int):
+        self.xy = np.full((1024, width), np.nan)
+        self.arrival = np.zeros(1024)
+        self.n = 0
+
+    def add(self, xy, arrival: float) -> None:
+        if self.n == self.arrival.size:
+            cap = 2 * self.n
+            xy_, ar_ = np.full((cap, self.xy.shape[1]), np.nan), np.zeros(cap)
+            xy_[:self.n] = self.xy; ar_[:self.n] = self.arrival
+            self.xy, self.arrival = xy_, ar_
+        self.xy[self.n] = xy
+        self.arrival[self.n] = arrival
+        self.n += 1
+
+
+@dataclass(frozen=True)
+class WindowRows:
+    """The rows of one block: t (m,) s; x, lo, hi (m, 12) (NaN: not
+    estimated); state : ChainState of the rows or None; force_arrival : newest
+    arrival among the force samples used (-inf: none); status : the solver's
+    status ("" when nothing was solved)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    state: object
+    force_arrival: float
+    status: str
+
+
+class WindowEstimator:
+    """Kinematics and forces of one block of rows from its window (the same
+    offline and live).
+
+    The smoother (:func:`smooth_chain`: short window, covariance "batch",
+    started from the previous window's trajectory; its process density
+    tuned by maximum likelihood on the first full window, then kept) runs over
+    the window; the shared estimation core (:class:`ForceProblem`, built once;
+    force noise resolved once, on the first window with enough samples) bins
+    the force plate's samples of the block's QP frames and solves the QP
+    (its structure reused per size and contact pattern).  Seat contact "auto"
+    smooths the open chain and takes the contact as lost where
+    :meth:`ForceProblem.seat_lifted` says so.
+    """
+
+    def __init__(self, cfg, fps: float, opts: LiveOptions):
+        self.cfg = cfg
+        self.fps = float(fps)
+        self.T = 1.0 / self.fps
+        self.opts = opts
+        self.problem = ForceProblem.from_config(cfg, bands=opts.bands)
+        self._noise_open = self.problem.noise_of("F_aN").sd is None
+        self.mode = cfg.seat_contact
+        self.closed = self.mode == "on"
+        self.model = MarkerMeasurement(cfg.body, cfg.chair, seat_on=self.closed)
+        self.q_c = None
+        self._prev = None
+        self._qps = {}
+        self.unsolved = 0
+
+    def estimate(self, j0: int, j1: int, hi_k: int, k_led: int, frames: _Store, plate: PlateDecoder) -> WindowRows:
+        o, T = self.opts, self.T
+        lo_k = max(0, min(hi_k - o.window + 1, j0 - o.qp_frames + 1))
+        m = j1 - j0 + 1
+        t_blk = (np.arange(j0, j1 + 1) - k_led) * T
+        nan = np.full((m, 12), np.nan)
+        Y = frames.xy[lo_k:hi_k + 1]
+        if np.isfinite(Y).sum() < 12:
+            return WindowRows(t_blk, nan, nan.copy(), nan.copy(), None, -np.inf, "")
+        tt = (np.arange(lo_k, hi_k + 1) - k_led) * T
+        tune = self.q_c is None and Y.shape[0] >= min(o.window, 30)
+        init = None
+        if self._prev is not None:   # warm start: the previous window's trajectory, shifted
+            p_lo, p_q = self._prev
+            ks = np.arange(lo_k, hi_k + 1)
+            init = np.stack([np.interp(ks, np.arange(p_lo, p_lo + p_q.shape[0]), p_q[:, i])
+                             for i in range(p_q.shape[1])], 1)
+        est = smooth_chain(tt, Y, self.model, meas_sd=self.cfg.noise.marker_sd,
+                           q_c=None if tune else (self.q_c or 10.0), tune=tune, max_iter=8, init=init,
+                           covariance="batch", tune_tol=0.05, smoothest=False)
+        self._prev = (lo_k, est.q)
+        if tune:
+            self.q_c = float(np.atleast_1d(est.q_c)[0])
+        r1 = j1 - lo_k
+        r0 = max(0, j0 - lo_k - o.qp_frames + 1)
+        rows = np.arange(r0, r1 + 1)
+        t_rows = tt[rows]
+        ts, F, f_arr = plate.span(t_rows[0] - 0.5 * T, t_rows[-1] + 0.5 * T)
+        samples = ForceSamples("F_aN", ts, F)
+        if self._noise_open and samples.valid > MIN_SAMPLES_FOR_NOISE:
+            self.problem = self.problem.with_noise_from([samples])
+            self._noise_open = False
+        measured = self.problem.bin(t_rows, [samples])
+        if self.mode == "on":
+            seat_on = np.ones(rows.size, bool)
+        elif self.mode == "off":
+            seat_on = np.zeros(rows.size, bool)
+        else:
+            seat_on = ~self.problem.seat_lifted(est, rows)
+        key = (rows.size, seat_on.tobytes())
+        if key not in self._qps:
+            if len(self._qps) > 16:
+                self._qps.clear()
+            self._qps[key] = self.problem.make_qp(seat_on)
+        take = np.arange(rows.size - m, rows.size)
+        sel = rows[take]
+        state = chain_state(est.q[sel], est.dq[sel], est.ddq[sel], self.cfg.body, self.cfg.chair,
+                            seat_on=self.closed)
+        if rows.size < 2:
+            return WindowRows(t_blk, nan, nan.copy(), nan.copy(), state, f_arr, "")
+        res = self.problem.estimate(t_rows, KinematicRows.from_estimate(est, rows, closed=self.closed), measured,
+                                    seat_on, qp=self._qps[key])
+        if not res.solver.usable:
+            self.unsolved += m
+            return WindowRows(t_blk, nan, nan.copy(), nan.copy(), state, f_arr, res.solver.status.value)
+        lo = res.lo[take] if res.lo is not None else nan.copy()
+        hi = res.hi[take] if res.hi is not None else nan.copy()
+        return WindowRows(t_blk, res.x[take], lo, hi, state, f_arr, res.solver.status.value)
+
+
+@dataclass
+class LiveStats:
+    """What a session counted: frames tracked, rows written, rows written
+    without estimation (skipped: the machine could not keep up), blocks
+    estimated without waiting longer for the force (force_timeouts), rows the
+    solver left unsolved, the latency of every row (s) and a camera or bus
+    error, if any."""
+
+    frames: int = 0
+    rows: int = 0
+    skipped: int = 0
+    force_timeouts: int = 0
+    unsolved: int = 0
+    latencies: list = field(default_factory=list)
+    camera_error: str | None = None
+    bus_error: str | None = None
+
+
+class LiveCore:
+    """The session's state: frames, force plate, time zero, the next row.
+
+    Parameters
+    ----------
+    cfg : TrialConfig; message : the DBC's FootrestForce; fps : camera rate;
+    writer : a :class:`seatforce.io.outputs.ForcesRowWriter` (columns with
+    ``latency_s``); clock : () -> s, the only source of time; opts :
+    LiveOptions; say : one line to the operator (stderr); publish : called
+    with each block's rows (t, x, lo, hi, latency, counters) for the page.
+    """
+
+    def __init__(self, cfg, message, fps: float, writer, clock: Callable[[], float], *,
+                 opts: LiveOptions = LiveOptions(), say=print, publish=None):
+        self.cfg, self.fps, self.T = cfg, float(fps), 1.0 / float(fps)
+        self.opts = opts
+        self.stride = opts.stride_at(fps)
+        self.writer = writer
+        self.clock = clock
+        self.say = say
+        self.publish = publish
+        self.frames = _Store(2 * len(MARKERS))
+        self.led = LedDetector()
+        self.plate = PlateDecoder(message, cfg.forceplate)
+        self.estimator = WindowEstimator(cfg, fps, opts)
+        self.stats = LiveStats()
+        self.next_row: int | None = None
+        self.statuses: dict[str, int] = {}
+        self.ended_at = -np.inf
+
+    @property
+    def k_led(self) -> int | None:
+        return self.led.k_led
+
+    def add_frame(self, f: TrackedFrame) -> None:
+        if f.k != self.frames.n:
+            raise ValueError(f"frame {f.k} arrived after frame {self.frames.n - 1}: frames must come in order")
+        self.frames.add(np.asarray(f.xy, float).reshape(-1), f.arrival)
+        self.stats.frames += 1
+        if self.led.k_led is None and self.led.add(f.led) is not None:
+            self.next_row = self.led.k_led
+
+    def add_can(self, arbitration_id: int, is_extended_id: bool, data: bytes, arrival: float) -> str:
+        return self.plate.feed(arbitration_id, is_extended_id, data, arrival)
+
+    def _block(self, done: bool):
+        """The next block (j0, j1, hi_k) whose frames are in, or None."""
+        n = self.frames.n
+        j0 = self.next_row
+        if j0 is None or j0 >= n:
+            return None
+        j1 = j0 + self.stride - 1
+        if j1 + self.opts.lag <= n - 1:
+            return j0, j1, j1 + self.opts.lag
+        if done:
+            return j0, n - 1, n - 1
+        return None
+
+    @property
+    def finished(self) -> bool:
+        """Every frame's row is written (or there is no time zero)."""
+        return self.next_row is None or self.next_row >= self.frames.n
+
+    def end(self) -> None:
+        """The camera has ended (now, by the clock)."""
+        self.ended_at = self.clock()
+
+    def poll(self, *, done: bool = False) -> int:
+        """Write every row that can be written now; returns how many.
+        done : the camera has ended (the last frames form one block)."""
+        written = 0
+        while True:
+            blk = self._block(done)
+            if blk is None:
+                return written
+            j0, j1, hi_k = blk
+            now = self.clock()
+            frame_at = float(self.frames.arrival[hi_k])
+            t_end = (j1 - self.k_led) * self.T + 0.5 * self.T
+            ready_at = frame_at
+            if done:
+                frame_at = max(frame_at, self.ended_at)     # the end of the video readied the last block
+            if not self.plate.has_reached(t_end):
+                if now - frame_at < self.opts.force_wait_s:
+                    return written
+                self.stats.force_timeouts += 1
+                ready_at = frame_at + self.opts.force_wait_s
+            else:
+                ready_at = max(frame_at, self.plate.arrival_at(t_end))
+            late = now - ready_at
+            if late > self.opts.max_delay_s and j1 < self.frames.n - 1:   # the last row is always estimated
+                self._skip(j0, j1, frame_at)
+            else:
+                res = self.estimator.estimate(j0, j1, hi_k, self.k_led, self.frames, self.plate)
+                if res.status:
+                    self.statuses[res.status] = self.statuses.get(res.status, 0) + 1
+                newest = max(frame_at, res.force_arrival)
+                self._write(res, newest)
+            self.next_row = j1 + 1
+            written += j1 - j0 + 1
+
+    def _skip(self, j0: int, j1: int, newest: float) -> None:
+        m = j1 - j0 + 1
+        self.stats.skipped += m
+        s = self.stats.skipped
+        if s == m or (s // 100) != ((s - m) // 100):
+            self.say(f"warning: the estimator cannot keep up: estimation skipped for {s} rows so far "
+                     "(written without forces; the recording is complete)")
+        nan = np.full((m, 12), np.nan)
+        self._write(WindowRows((np.arange(j0, j1 + 1) - self.k_led) * self.T, nan, nan, nan, None, -np.inf, ""),
+                    newest)
+
+    def _write(self, res: WindowRows, newest: float) -> None:
+        lat = self.clock() - newest
+        self.writer.write(res.t, res.x, res.lo, res.hi, res.state, latency_s=lat)
+        m = res.t.size
+        self.stats.rows += m
+        self.stats.latencies.extend([lat] * m)
+        self.stats.unsolved = self.estimator.unsolved
+        if self.publish is not None:
+            self.publish(res, lat, self.counters())
+
+    def counters(self) -> dict:
+        """The numbers the operator's page shows."""
+        p = self.plate
+        return {"frames": self.stats.frames, "rows": self.stats.rows, "skipped": self.stats.skipped,
+                "lost": p.lost, "invalid": p.invalid, "malformed": p.malformed, "can_frames": p.frames,
+                "force_timeouts": self.stats.force_timeouts, "k_led": self.k_led}
+
+
+def offline_rows(cfg, fps: float, xy, k_led: int, plate: PlateDecoder, writer, *,
+                 opts: LiveOptions = LiveOptions()) -> int:
+    """The rows live gives, computed offline from a whole recording: the same
+    blocks and windows, in the same order, by the same :class:`WindowEstimator`.
+
+    xy : (n, 3, 2) chair-frame markers of every frame (knee, hip, shoulder;
+    e.g. from :func:`seatforce.io.video.track_video`); k_led : time zero's
+    frame; plate : a decoder fed the whole CAN log; writer : a ForcesRowWriter
+    (latency_s written empty).  Returns the rows written.
+    """
+    xy = np.asarray(xy, float).reshape(len(xy), -1)
+    store = _Store(xy.shape[1])
+    for row in xy:
+        store.add(row, 0.0)
+    est = WindowEstimator(cfg, fps, opts)
+    stride = opts.stride_at(fps)
+    n = store.n
+    j0, rows = k_led, 0
+    while j0 < n:
+        j1 = j0 + stride - 1
+        if j1 + opts.lag <= n - 1:
+            hi_k = j1 + opts.lag
+        else:
+            j1 = hi_k = n - 1
+        res = est.estimate(j0, j1, hi_k, k_led, store, plate)
+        writer.write(res.t, res.x, res.lo, res.hi, res.state, latency_s=np.nan)
+        rows += res.t.size
+        j0 = j1 + 1
+    return rows
+
+
+__all__ = ["END", "LiveCore", "LiveOptions", "LiveStats", "TrackedFrame", "WindowEstimator", "WindowRows",
+           "offline_rows"]
