@@ -6,6 +6,7 @@ checked exactly, whatever the machine's speed or load.  Then the real
 thing without any timing assertion: `seatforce live` as a process with a
 separate CAN player on udp_multicast, killed with SIGKILL mid-session (the
 recording survives), and the operator's page in a headless browser."""
+import json
 import os
 import re
 import shutil
@@ -383,3 +384,80 @@ def test_a_recording_killed_with_sigkill_is_a_trial(long_raw, tmp_path, when):
     finally:
         subprocess.run(["ip", "netns", "del", ns], capture_output=True)
 
+
+
+CURVES = {"F_aN": "#d62728", "F_BN": "#1f77b4", "F_CN": "#2ca02c", "tau_k": "#9400d3", "tau_h": "#ff8c00"}
+
+
+def _chromium_screenshot(url, png, profile):
+    exe = shutil.which("chromium")
+    cmd = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+           "--disable-background-networking", "--disable-component-update", "--disable-sync",
+           "--disable-dev-shm-usage", f"--user-data-dir={profile}", "--hide-scrollbars",
+           "--window-size=1300,900", "--virtual-time-budget=4000", f"--screenshot={png}", url]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert png.exists(), r.stderr[-2000:]
+    img = cv2.imread(str(png))[:, :, ::-1]          # RGB
+    return img
+
+
+def _colour_pixels(img, hexcol, tol=8):
+    c = np.array([int(hexcol[i:i + 2], 16) for i in (1, 3, 5)])
+    return int((np.abs(img.astype(int) - c).max(2) <= tol).sum())
+
+
+def test_operator_page_in_a_headless_browser(raw, tmp_path):
+    """The page served by `--serve`: curves with bands, the camera frame with
+    markers, counters; it keeps working when reloaded mid-session."""
+    if shutil.which("chromium") is None:
+        pytest.skip("chromium is not installed (Debian: apt-get install chromium); the page's browser test needs it")
+    import urllib.request
+    from seatforce.live.camera import overlay
+    from seatforce.live.core import WindowRows
+    from seatforce.live.page import PageServer, static_file
+    for name in ("index.html", "live.js", "live.css"):      # nothing from other hosts
+        text = static_file(name).decode()
+        assert "http:" not in text and "https:" not in text and "//cdn" not in text
+    st, sess, _ = _session(raw, tmp_path)                  # a session's rows, published as live publishes them
+    cols = _read(tmp_path / "live.csv")
+    x = np.stack([cols[q] for q in QUANTITIES], 1)
+    lo = np.stack([cols[f"{q}_lo"] for q in QUANTITIES], 1)
+    hi = np.stack([cols[f"{q}_hi"] for q in QUANTITIES], 1)
+    cap = cv2.VideoCapture(str(raw / "video.avi"))
+    for _ in range(30):
+        ok, img = cap.read()
+    cap.release()
+    srv = PageServer(("127.0.0.1", 0))
+    try:
+        half = cols["time"].size // 2
+
+        def publish(a, b):
+            for i in range(a, b):
+                srv.publish(WindowRows(cols["time"][i:i + 1], x[i:i + 1], lo[i:i + 1], hi[i:i + 1], None, 0, ""),
+                            0.004, {"frames": i + 10, "rows": i + 1, "skipped": 0, "lost": 3, "invalid": 1,
+                                    "malformed": 0})
+        publish(0, half)
+        uv = np.array([[300.0, 300.0], [250.0, 200.0], [260.0, 100.0]])
+        ok, jpg = cv2.imencode(".jpg", overlay(img, uv))
+        srv.jpeg_sender().send_bytes(jpg.tobytes())
+        for _ in range(100):                                  # the server has taken them
+            d = json.loads(urllib.request.urlopen(srv.url + "data?after=-1", timeout=5).read())
+            if len(d["rows"]) == half and d["frame"] > 0:
+                break
+            time.sleep(0.05)
+        with urllib.request.urlopen(srv.url, timeout=5) as r:
+            assert r.headers["Content-Type"].startswith("text/html")
+        shot1 = _chromium_screenshot(srv.url, tmp_path / "page1.png", tmp_path / "profile1")
+        publish(half, cols["time"].size)                     # the session goes on; the page is reloaded
+        time.sleep(0.3)
+        shot2 = _chromium_screenshot(srv.url, tmp_path / "page2.png", tmp_path / "profile2")
+        d = json.loads(urllib.request.urlopen(srv.url + f"data?after={half}", timeout=5).read())
+        assert len(d["rows"]) == cols["time"].size - half and d["counters"]["lost"] == 3
+    finally:
+        srv.close()
+    for shot in (shot1, shot2):
+        plots = shot[:, :800]
+        for q, col in CURVES.items():
+            assert _colour_pixels(plots, col) > 80, q                # each curve drawn in the plots
+        cam = shot[40:420, 800:1300].astype(int)
+        assert cam.std() > 20                                        # the camera frame is shown

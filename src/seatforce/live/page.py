@@ -1,0 +1,219 @@
+"""The operator's page of a live session (``seatforce live --serve HOST:PORT``).
+
+A process of its own serves, with the standard library's
+ThreadingHTTPServer, at http://HOST:PORT/:
+
+- ``/``: the page (``static/index.html``, ``live.js``, ``live.css``: shipped
+  in the package, nothing fetched from other hosts), which draws on
+  <canvas> elements the twelve quantities of the last 10 s scrolling with
+  their 95 % bands, shows the latest camera frame with the tracked markers
+  drawn on it, and the session's counters;
+- ``/data?after=SEQ``: JSON of the rows after row SEQ (the last 12 s when the
+  page is new or reloaded), the counters and latency figures;
+- ``/frame.jpg``: the latest camera frame (JPEG, from the camera process).
+
+The page polls ``/data`` and the frame 10 times a second.  The estimator
+only sends each block's rows down a pipe, so serving costs it no latency.
+"""
+from __future__ import annotations
+
+import collections
+import json
+import math
+import multiprocessing as mp
+import threading
+import time
+import uuid
+from importlib import resources
+
+import numpy as np
+
+from .. import QUANTITIES
+from ..io.errors import TrialError
+
+HISTORY_S = 12.0
+STATIC = {"/": ("index.html", "text/html; charset=utf-8"),
+          "/index.html": ("index.html", "text/html; charset=utf-8"),
+          "/live.js": ("live.js", "text/javascript; charset=utf-8"),
+          "/live.css": ("live.css", "text/css; charset=utf-8")}
+
+
+def static_file(name: str) -> bytes:
+    return (resources.files("seatforce") / "live" / "static" / name).read_bytes()
+
+
+def _num(v):
+    v = float(v)
+    return round(v, 5) if math.isfinite(v) else None
+
+
+class _State:
+    """What the page shows, shared by the server's threads."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.rows = collections.deque()        # (seq, t, latency, x (12,), lo, hi)
+        self.seq = 0
+        self.counters = {}
+        self.jpeg = None
+        self.jpeg_seq = 0
+        self.session = uuid.uuid4().hex[:12]
+        self.ended = False
+
+    def add(self, t, x, lo, hi, lat, counters):
+        with self.lock:
+            for i in range(len(t)):
+                self.seq += 1
+                self.rows.append((self.seq, float(t[i]), float(lat), x[i], lo[i], hi[i]))
+            while self.rows and self.rows[0][1] < self.rows[-1][1] - HISTORY_S:
+                self.rows.popleft()
+            self.counters = counters
+
+    def data(self, after: int) -> bytes:
+        with self.lock:
+            rows = [r for r in self.rows if r[0] > after] if after >= 0 else list(self.rows)
+            t_last = self.rows[-1][1] if self.rows else None
+            lat = np.array([r[2] for r in self.rows if t_last is not None and r[1] >= t_last - 10.0])
+            body = {"session": self.session, "names": list(QUANTITIES), "ended": self.ended,
+                    "counters": self.counters, "frame": self.jpeg_seq, "seq": self.seq,
+                    "latency_ms": {"last": _num(1000 * lat[-1]) if lat.size else None,
+                                   "p50": _num(1000 * np.percentile(lat, 50)) if lat.size else None,
+                                   "p99": _num(1000 * np.percentile(lat, 99)) if lat.size else None},
+                    "rows": [[seq, _num(t), _num(la), [_num(v) for v in x], [_num(v) for v in lo],
+                              [_num(v) for v in hi]] for seq, t, la, x, lo, hi in rows]}
+        return json.dumps(body, allow_nan=False).encode()
+
+
+def _handler(state: _State):
+    from http.server import BaseHTTPRequestHandler
+    from urllib.parse import parse_qs, urlsplit
+
+    class Handler(BaseHTTPRequestHandler):
+        def log_message(self, *a):   # quiet: the session's stderr is the operator's
+            pass
+
+        def _send(self, body: bytes, ctype: str, status: int = 200):
+            self.send_response(status)
+            self.send_header("Content-Type", ctype)
+            self.send_header("Content-Length", str(len(body)))
+            self.send_header("Cache-Control", "no-store")
+            self.end_headers()
+            self.wfile.write(body)
+
+        def do_GET(self):
+            url = urlsplit(self.path)
+            try:
+                if url.path in STATIC:
+                    name, ctype = STATIC[url.path]
+                    self._send(static_file(name), ctype)
+                elif url.path == "/data":
+                    q = parse_qs(url.query)
+                    try:
+                        after = int(q.get("after", ["-1"])[0])
+                    except ValueError:
+                        after = -1
+                    self._send(state.data(after), "application/json")
+                elif url.path == "/frame.jpg":
+                    with state.lock:
+                        jpg = state.jpeg
+                    if jpg is None:
+                        self._send(b"no frame yet", "text/plain", 404)
+                    else:
+                        self._send(jpg, "image/jpeg")
+                else:
+                    self._send(b"not found", "text/plain", 404)
+            except (BrokenPipeError, ConnectionResetError):
+                pass   # the browser went away (a reload): nothing to do
+
+    return Handler
+
+
+def _serve_main(host, port, rows_conn, jpeg_conn, ready):
+    from http.server import ThreadingHTTPServer
+    state = _State()
+    try:
+        httpd = ThreadingHTTPServer((host, port), _handler(state))
+    except OSError as exc:
+        ready.send(("error", str(exc)))
+        return
+    httpd.daemon_threads = True
+    ready.send(("ok", httpd.server_address[1]))
+
+    def rows():
+        try:
+            while True:
+                state.add(*rows_conn.recv())
+        except (EOFError, OSError):
+            state.ended = True
+            time.sleep(0.5)          # the page shows "ended" before the server goes
+            httpd.shutdown()
+
+    def frames():
+        try:
+            while True:
+                jpg = jpeg_conn.recv_bytes()
+                with state.lock:
+                    state.jpeg = jpg
+                    state.jpeg_seq += 1
+        except (EOFError, OSError):
+            pass
+
+    threading.Thread(target=rows, daemon=True).start()
+    threading.Thread(target=frames, daemon=True).start()
+    try:
+        httpd.serve_forever(poll_interval=0.1)
+    finally:
+        httpd.server_close()
+
+
+class PageServer:
+    """The page's process, seen from the session: :meth:`publish` each block's
+    rows, :meth:`jpeg_sender` is the pipe end the camera process sends frames
+    down.  address : (host, port); port 0 picks a free one (``url`` tells)."""
+
+    def __init__(self, address, *, bands: bool = True):
+        host, port = address
+        ctx = mp.get_context("spawn")
+        rows_r, self._rows = ctx.Pipe(duplex=False)
+        self._jpeg_r, self._jpeg_w = ctx.Pipe(duplex=False)
+        ready_r, ready_w = ctx.Pipe(duplex=False)
+        self._proc = ctx.Process(target=_serve_main, name="seatforce-page", daemon=True,
+                                 args=(host, int(port), rows_r, self._jpeg_r, ready_w))
+        self._proc.start()
+        rows_r.close(); ready_w.close()
+        try:
+            status, value = ready_r.recv()
+        except EOFError:
+            status, value = "error", "the page server ended before it started"
+        ready_r.close()
+        if status != "ok":
+            self._proc.join(timeout=5)
+            raise TrialError(f"--serve {host}:{port}", f"cannot serve the page: {value}")
+        self.port = int(value)
+        shown = f"[{host}]" if ":" in host else host
+        self.url = f"http://{shown}:{self.port}/"
+        self.bands = bands
+
+    def jpeg_sender(self):
+        return self._jpeg_w
+
+    def publish(self, res, latency: float, counters: dict) -> None:
+        m = res.t.size
+        nan = np.full((m, 12), np.nan)
+        lo = res.lo if self.bands and res.lo is not None else nan
+        hi = res.hi if self.bands and res.hi is not None else nan
+        try:
+            self._rows.send((res.t, res.x, lo, hi, latency, counters))
+        except OSError:
+            pass       # the page has gone: the session goes on
+
+    def close(self) -> None:
+        for c in (self._rows, self._jpeg_w, self._jpeg_r):
+            try:
+                c.close()
+            except OSError:
+                pass
+        self._proc.join(timeout=3)
+        if self._proc.is_alive():
+            self._proc.terminate()
+            self._proc.join(timeout=2)

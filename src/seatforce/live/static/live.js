@@ -1,0 +1,160 @@
+// The operator's page of `seatforce live --serve`: polls /data and /frame.jpg
+// ten times a second and draws the last 10 s of the twelve quantities with
+// their 95 % bands on <canvas> elements.  Plain JavaScript, nothing fetched
+// from other hosts.
+"use strict";
+const WINDOW_S = 10.0;
+const PANELS = [
+  {title: "normal forces (N)", names: ["F_aN", "F_BN", "F_CN"]},
+  {title: "tangential forces (N)", names: ["F_aT", "F_BT", "F_CT"]},
+  {title: "joint forces (N)", names: ["F_kx", "F_ky", "F_hx", "F_hy"]},
+  {title: "joint torques (N m)", names: ["tau_k", "tau_h"]},
+];
+const COLOURS = {
+  F_aN: "#d62728", F_BN: "#1f77b4", F_CN: "#2ca02c",
+  F_aT: "#e377c2", F_BT: "#17becf", F_CT: "#bcbd22",
+  F_kx: "#8c564b", F_ky: "#7f7f7f", F_hx: "#ff7f0e", F_hy: "#9467bd",
+  tau_k: "#9400d3", tau_h: "#ff8c00",
+};
+let names = null, session = null, lastSeq = -1;
+let rows = [];            // [t, x[12], lo[12], hi[12]]
+let frameSeq = -1, lastOk = 0;
+
+function hexA(hex, a) {
+  const n = parseInt(hex.slice(1), 16);
+  return `rgba(${n >> 16}, ${(n >> 8) & 255}, ${n & 255}, ${a})`;
+}
+
+function niceTicks(lo, hi, n) {
+  const span = hi - lo, raw = span / n, mag = Math.pow(10, Math.floor(Math.log10(raw)));
+  const step = [1, 2, 5, 10].map(s => s * mag).find(s => span / s <= n) || 10 * mag;
+  const out = [];
+  for (let v = Math.ceil(lo / step) * step; v <= hi + 1e-9 * span; v += step) out.push(v);
+  return out;
+}
+
+function draw(canvas, panel) {
+  const ctx = canvas.getContext("2d"), W = canvas.width, H = canvas.height;
+  const L = 56, R = 8, T = 20, B = 22, pw = W - L - R, ph = H - T - B;
+  ctx.clearRect(0, 0, W, H);
+  ctx.font = "12px sans-serif"; ctx.fillStyle = "#333"; ctx.textBaseline = "alphabetic";
+  ctx.fillText(panel.title, L, 14);
+  if (!names || rows.length === 0) {
+    ctx.fillStyle = "#999"; ctx.fillText("waiting for rows\u2026", L + 10, T + ph / 2); return;
+  }
+  const t1 = rows[rows.length - 1][0], t0 = t1 - WINDOW_S;
+  const idx = panel.names.map(n => names.indexOf(n));
+  let ylo = Infinity, yhi = -Infinity;
+  for (const r of rows) {
+    if (r[0] < t0) continue;
+    for (const j of idx) for (const v of [r[1][j], r[2][j], r[3][j]])
+      if (v !== null) { ylo = Math.min(ylo, v); yhi = Math.max(yhi, v); }
+  }
+  if (!isFinite(ylo)) { ylo = -1; yhi = 1; }
+  if (yhi - ylo < 1e-6) { ylo -= 1; yhi += 1; }
+  const pad = 0.06 * (yhi - ylo); ylo -= pad; yhi += pad;
+  const X = t => L + (t - t0) / WINDOW_S * pw, Y = v => T + (yhi - v) / (yhi - ylo) * ph;
+  ctx.strokeStyle = "#ddd"; ctx.lineWidth = 1; ctx.fillStyle = "#555"; ctx.textAlign = "right";
+  for (const v of niceTicks(ylo, yhi, 4)) {
+    ctx.beginPath(); ctx.moveTo(L, Y(v)); ctx.lineTo(L + pw, Y(v)); ctx.stroke();
+    ctx.fillText(Math.abs(v) >= 1000 ? v.toExponential(1) : String(+v.toFixed(2)), L - 4, Y(v) + 4);
+  }
+  ctx.textAlign = "center";
+  for (const v of niceTicks(t0, t1, 5)) ctx.fillText(v.toFixed(0) + " s", X(v), H - 6);
+  ctx.strokeStyle = "#999"; ctx.strokeRect(L, T, pw, ph);
+  ctx.save(); ctx.beginPath(); ctx.rect(L, T, pw, ph); ctx.clip();
+  const vis = rows.filter(r => r[0] >= t0 - 0.1);
+  panel.names.forEach((name, k) => {
+    const j = idx[k], col = COLOURS[name];
+    // the band: a polygon over each run of rows that have one
+    ctx.fillStyle = hexA(col, 0.18);
+    let run = [];
+    const flush = () => {
+      if (run.length > 1) {
+        ctx.beginPath();
+        run.forEach((r, i) => i ? ctx.lineTo(X(r[0]), Y(r[3][j])) : ctx.moveTo(X(r[0]), Y(r[3][j])));
+        for (let i = run.length - 1; i >= 0; i--) ctx.lineTo(X(run[i][0]), Y(run[i][2][j]));
+        ctx.closePath(); ctx.fill();
+      }
+      run = [];
+    };
+    for (const r of vis) { if (r[2][j] !== null && r[3][j] !== null) run.push(r); else flush(); }
+    flush();
+    // the estimate: broken where a row has none (skipped or unsolved)
+    ctx.strokeStyle = col; ctx.lineWidth = 2; ctx.beginPath();
+    let pen = false;
+    for (const r of vis) {
+      const v = r[1][j];
+      if (v === null) { pen = false; continue; }
+      if (pen) ctx.lineTo(X(r[0]), Y(v)); else ctx.moveTo(X(r[0]), Y(v));
+      pen = true;
+    }
+    ctx.stroke();
+  });
+  ctx.restore();
+  // legend
+  ctx.textAlign = "left";
+  let x = L + 170;
+  for (const name of panel.names) {
+    const last = rows[rows.length - 1][1][names.indexOf(name)];
+    ctx.fillStyle = hexA(COLOURS[name], 0.6); ctx.fillRect(x, 6, 14, 8);   // (only the curves are opaque)
+    ctx.fillStyle = "#333";
+    const label = `${name} ${last === null ? "\u2013" : last.toFixed(1)}`;
+    ctx.fillText(label, x + 18, 14); x += ctx.measureText(label).width + 34;
+  }
+}
+
+function redraw() {
+  PANELS.forEach((p, i) => draw(document.getElementById("p" + i), p));
+}
+
+function setCounters(d) {
+  const c = d.counters || {}, el = id => document.getElementById(id);
+  const last = rows.length ? rows[rows.length - 1][0] : null;
+  el("c_time").textContent = last === null ? "\u2013" : last.toFixed(2) + " s";
+  el("c_frames").textContent = c.frames ?? "\u2013";
+  el("c_rows").textContent = c.rows ?? "\u2013";
+  el("c_lost").textContent = c.lost ?? "\u2013";
+  el("c_invalid").textContent = (c.invalid ?? "\u2013") + " / " + (c.malformed ?? "\u2013");
+  el("c_skipped").textContent = c.skipped ?? "\u2013";
+  const l = d.latency_ms || {}, f = v => v === null || v === undefined ? "\u2013" : v.toFixed(1);
+  el("c_latency").textContent = `${f(l.last)} / ${f(l.p50)} / ${f(l.p99)} ms`;
+}
+
+async function poll() {
+  try {
+    const resp = await fetch(`data?after=${lastSeq}`, {cache: "no-store"});
+    const d = await resp.json();
+    if (d.session !== session) { session = d.session; rows = []; lastSeq = -1; }
+    names = d.names;
+    for (const r of d.rows) { rows.push([r[1], r[3], r[4], r[5]]); lastSeq = r[0]; }
+    if (rows.length) {
+      const t0 = rows[rows.length - 1][0] - WINDOW_S - 1;
+      let k = 0; while (k < rows.length && rows[k][0] < t0) k++;
+      if (k) rows.splice(0, k);
+    }
+    setCounters(d);
+    if (d.frame !== frameSeq && d.frame > 0) {
+      frameSeq = d.frame;
+      const img = new Image();
+      img.onload = () => {
+        const el = document.getElementById("frame");
+        el.src = img.src; el.style.display = "block";
+        document.getElementById("noframe").style.display = "none";
+      };
+      img.src = `frame.jpg?n=${frameSeq}`;
+    }
+    lastOk = Date.now();
+    const st = document.getElementById("status");
+    st.textContent = d.ended ? "session ended" : `live: ${rows.length ? rows[rows.length - 1][0].toFixed(2) : "0"} s`;
+    st.className = "";
+    redraw();
+  } catch (e) {
+    const st = document.getElementById("status");
+    st.textContent = "no answer from the session"; st.className = "stale";
+  }
+  setTimeout(poll, 100);
+}
+
+redraw();
+poll();
