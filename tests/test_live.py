@@ -210,7 +210,7 @@ def test_live_rows_equal_the_same_core_offline(raw, tmp_path):
 
 
 def test_a_slow_machine_skips_rows_and_latency_stays_bounded(raw, tmp_path):
-    opts = LiveOptions(max_delay_s=0.04)
+    opts = LiveOptions(max_delay_s=0.04, stride=1)
     cost = 0.05                          # each window costs 1.5 frame intervals at 30 fps
     st, sess, said = _session(raw, tmp_path, cost=cost, opts=opts)
     cols = _read(tmp_path / "live.csv")
@@ -296,6 +296,10 @@ def test_live_command_on_a_virtual_bus_and_replay_command(raw, tmp_path, capsys)
     assert "replayed" in capsys.readouterr().err
     assert main(["live", "--config", str(raw / "trial.toml"), "--camera", str(tmp_path / "none.avi"),
                  "--can-interface", "virtual", "--can-channel", "y", "-o", str(tmp_path / "z.csv")]) == 2
+    assert main(["live", "--config", str(raw / "trial.toml"), "--camera", str(raw / "video.avi"),
+                 "--can-interface", "virtual", "--can-channel", "y", "-o", str(tmp_path / "z.csv"),
+                 "--serve", "8765"]) == 2
+    assert "HOST:PORT" in capsys.readouterr().err and not (tmp_path / "z.csv").exists()
 
 
 def _live_process(raw, tmp_path, ns, *, record=None, serve=None, extra=()):

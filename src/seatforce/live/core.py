@@ -9,8 +9,8 @@ which uses the shared estimation core (:class:`ForceProblem`, its binning
 rule and its QP) on one window, exactly as it would on the same window of a
 recording read offline (:func:`offline_rows`).
 
-Rows come in blocks of ``stride`` consecutive frames j0..j1 (stride = 1 at
-60 fps, 2 at 120 fps); a block is estimated from the window of frames that
+Rows come in blocks of ``stride`` consecutive frames j0..j1 (2 at 30 fps,
+4 at 60 fps, 8 at 120 fps); a block is estimated from the window of frames that
 ends ``lag`` frames after j1 (the smoother's fixed lag), once the force plate
 has passed j1's interval; at the end of the video the remaining frames form
 one last block.  The blocks are a function of the frame indices only, never
@@ -42,7 +42,9 @@ class LiveOptions:
 
     lag : frames of fixed lag of the smoother; window : frames the smoother
     sees; qp_frames : frames of the QP (the block plus context before it);
-    stride : rows per block (None: ceil(fps / 60)); force_wait_s : s to wait
+    stride : rows per block (None: ceil(fps / 15): a window every 67 ms at
+    most, which a 2-core PC estimates in time; the latency of a row is one
+    window's cost, whatever the stride); force_wait_s : s to wait
     for the force plate to pass a block before estimating it without;
     max_delay_s : a block whose data have waited longer than this when its
     turn comes is not estimated (its rows are written without forces and
@@ -59,7 +61,7 @@ class LiveOptions:
     bands: bool = True
 
     def stride_at(self, fps: float) -> int:
-        return self.stride or max(1, math.ceil(fps / 60.0 - 1e-9))
+        return self.stride or max(1, math.ceil(fps / 15.0 - 1e-9))
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ any moment leaves a trial directory that ``identify`` reads.
 from __future__ import annotations
 
 import collections
+import gc
 import os
 import shutil
 import threading
@@ -169,6 +170,8 @@ class LiveSession:
             publish = self.page.publish if self.page is not None else None
             self.core = core = LiveCore(self.cfg, self.msg, frames.fps, writer, self.clock, opts=self.opts,
                                         say=self.say, publish=publish)
+            gc.collect()
+            gc.freeze()          # what exists now is never collected again: shorter collector pauses
             self.say("ready")
             if self.url:
                 self.say(f"operator's page: {self.url}")
