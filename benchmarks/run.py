@@ -249,7 +249,8 @@ def _live_run(d, ns, *, serve: bool):
           f"{e_est:.3f} over the rows with forces); load average {load0[0]:.1f} -> "
           f"{load1[0]:.1f} on {os.cpu_count()} cores")
     for line in err.splitlines():
-        if line.startswith("seatforce: force plate") or "warning" in line and "keep up" not in line:
+        if line.startswith("seatforce: force plate") or "windows estimated" in line or \
+                "warning" in line and "keep up" not in line:
             print("   ", line)
 
 

@@ -7,7 +7,8 @@ tracked (:class:`~seatforce.camera.track.MarkerTracker`, the same tracker as
 estimator down a pipe, then it is appended to the recording's video.avi
 (:class:`~seatforce.io.video.MjpegAviWriter`, on disk frame by frame).  For
 the operator's page, a JPEG of the latest frame with the tracked markers
-drawn on it goes to the page server every ``jpeg_period`` seconds.  Running
+drawn on it (480 pixels wide) goes to the page server every ``jpeg_period``
+seconds.  Running
 apart from the estimator, tracking and JPEG coding use the second core.
 """
 from __future__ import annotations
@@ -87,7 +88,8 @@ def _main(conn, src, config_path, video_path, jpeg_conn, jpeg_period, stop):
                 writer.write(img)
             if jpeg_conn is not None and arrival - last_jpeg >= jpeg_period:
                 last_jpeg = arrival
-                ok, jpg = cv2.imencode(".jpg", overlay(img, UV), [cv2.IMWRITE_JPEG_QUALITY, 70])
+                small = cv2.resize(overlay(img, UV), (480, int(round(480 * h / w))), interpolation=cv2.INTER_AREA)
+                ok, jpg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 70])
                 if ok:
                     try:
                         jpeg_conn.send_bytes(jpg.tobytes())
@@ -120,7 +122,7 @@ class CameraProcess:
     or None; jpeg_period : s between page frames.
     """
 
-    def __init__(self, src, config_path, *, video_path=None, jpeg_conn=None, jpeg_period: float = 0.1):
+    def __init__(self, src, config_path, *, video_path=None, jpeg_conn=None, jpeg_period: float = 0.2):
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe(duplex=False)
         self._stop = ctx.Event()

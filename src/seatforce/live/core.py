@@ -41,7 +41,11 @@ class LiveOptions:
     """Options of a live session.
 
     lag : frames of fixed lag of the smoother; window : frames the smoother
-    sees; qp_frames : frames of the QP (the block plus context before it);
+    sees (its process density is tuned on the first full window: a shorter one
+    may catch the subject still and tune it orders of magnitude off);
+    smoother_iterations : its Gauss-Newton iterations (warm-started: on the
+    40 s benchmark recording 3 give the rows of 8, at three quarters of the
+    cost); qp_frames : frames of the QP (the block plus context before it);
     stride : rows per block (None: ceil(fps / 15): a window every 67 ms at
     most, which a 2-core PC estimates in time; the latency of a row is one
     window's cost, whatever the stride); force_wait_s : s to wait
@@ -54,6 +58,7 @@ class LiveOptions:
 
     lag: int = 6
     window: int = 30
+    smoother_iterations: int = 3
     qp_frames: int = 5
     stride: int | None = None
     force_wait_s: float = 0.5
@@ -161,8 +166,8 @@ class WindowEstimator:
             init = np.stack([np.interp(ks, np.arange(p_lo, p_lo + p_q.shape[0]), p_q[:, i])
                              for i in range(p_q.shape[1])], 1)
         est = smooth_chain(tt, Y, self.model, meas_sd=self.cfg.noise.marker_sd,
-                           q_c=None if tune else (self.q_c or 10.0), tune=tune, max_iter=8, init=init,
-                           covariance="batch", tune_tol=0.05, smoothest=False)
+                           q_c=None if tune else (self.q_c or 10.0), tune=tune, max_iter=o.smoother_iterations,
+                           init=init, covariance="batch", tune_tol=0.05, smoothest=False)
         self._prev = (lo_k, est.q)
         if tune:
             self.q_c = float(np.atleast_1d(est.q_c)[0])
@@ -208,8 +213,8 @@ class LiveStats:
     """What a session counted: frames tracked, rows written, rows written
     without estimation (skipped: the machine could not keep up), blocks
     estimated without waiting longer for the force (force_timeouts), rows the
-    solver left unsolved, the latency of every row (s) and a camera or bus
-    error, if any."""
+    solver left unsolved, the latency of every row (s), what each window's
+    estimate cost (s) and a camera or bus error, if any."""
 
     frames: int = 0
     rows: int = 0
@@ -217,6 +222,7 @@ class LiveStats:
     force_timeouts: int = 0
     unsolved: int = 0
     latencies: list = field(default_factory=list)
+    window_s: list = field(default_factory=list)
     camera_error: str | None = None
     bus_error: str | None = None
 
@@ -314,7 +320,9 @@ class LiveCore:
             if late > self.opts.max_delay_s and j1 < self.frames.n - 1:   # the last row is always estimated
                 self._skip(j0, j1, frame_at)
             else:
+                t_est = self.clock()
                 res = self.estimator.estimate(j0, j1, hi_k, self.k_led, self.frames, self.plate)
+                self.stats.window_s.append(self.clock() - t_est)
                 if res.status:
                     self.statuses[res.status] = self.statuses.get(res.status, 0) + 1
                 newest = max(frame_at, res.force_arrival)

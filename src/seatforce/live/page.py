@@ -12,7 +12,7 @@ ThreadingHTTPServer, at http://HOST:PORT/:
   page is new or reloaded), the counters and latency figures;
 - ``/frame.jpg``: the latest camera frame (JPEG, from the camera process).
 
-The page polls ``/data`` and the frame 10 times a second.  The estimator
+The page polls ``/data`` about 7 times a second, the frame (5 a second) when new.  The estimator
 only sends each block's rows down a pipe, so serving costs it no latency.
 """
 from __future__ import annotations

@@ -1,5 +1,5 @@
-// The operator's page of `seatforce live --serve`: polls /data and /frame.jpg
-// ten times a second and draws the last 10 s of the twelve quantities with
+// The operator's page of `seatforce live --serve`: polls /data about seven
+// times a second (and /frame.jpg when a new frame is there) and draws the last 10 s of the twelve quantities with
 // their 95 % bands on <canvas> elements.  Plain JavaScript, nothing fetched
 // from other hosts.
 "use strict";
@@ -153,7 +153,7 @@ async function poll() {
     const st = document.getElementById("status");
     st.textContent = "no answer from the session"; st.className = "stale";
   }
-  setTimeout(poll, 100);
+  setTimeout(poll, 150);
 }
 
 redraw();
