@@ -465,3 +465,20 @@ def test_operator_page_in_a_headless_browser(raw, tmp_path):
             assert _colour_pixels(plots, col) > 80, q                # each curve drawn in the plots
         cam = shot[40:420, 800:1300].astype(int)
         assert cam.std() > 20                                        # the camera frame is shown
+
+
+def test_seat_contact_auto_live(tmp_path):
+    """Seat contact "auto": the open chain smoothed per window, the contact
+    dropped where ForceProblem.seat_lifted (identify's rule) says so."""
+    d = tmp_path / "lift"
+    write_raw_trial(SimOptions(kind="liftoff", seed=9, seat_mode="auto", duration=2.4), RawOptions(seed=5), d)
+    st, sess, _ = _session(d, tmp_path)
+    cols = _read(tmp_path / "live.csv")
+    truth = _read(d / "truth.csv")
+    idx = np.searchsorted(truth["time"], cols["time"] - 1e-9)
+    off = truth["F_BN"][idx] == 0
+    assert off.mean() > 0.5
+    ok = np.isfinite(cols["F_BN"])
+    assert ok.mean() > 0.9
+    assert np.mean(cols["F_BN"][off & ok] == 0) > 0.9          # no seat force while lifted
+    assert _nrmse(cols, truth) < 0.2

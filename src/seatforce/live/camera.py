@@ -49,7 +49,9 @@ def overlay(img, uv: np.ndarray, names=MARKERS):
 
 
 def _main(conn, src, config_path, video_path, jpeg_conn, jpeg_period, stop):
+    import signal
     import cv2
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the session's: it stops us through ``stop``
     from ..camera.track import MarkerTracker
     from ..io.config import load_config
     from ..io.video import MjpegAviWriter

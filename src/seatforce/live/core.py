@@ -294,9 +294,11 @@ class LiveCore:
         """The camera has ended (now, by the clock)."""
         self.ended_at = self.clock()
 
-    def poll(self, *, done: bool = False) -> int:
+    def poll(self, *, done: bool = False, wait: bool = True) -> int:
         """Write every row that can be written now; returns how many.
-        done : the camera has ended (the last frames form one block)."""
+        done : the camera has ended (the last frames form one block); wait :
+        False writes every remaining row now, with the force samples there are
+        (Ctrl-C)."""
         written = 0
         while True:
             blk = self._block(done)
@@ -309,7 +311,7 @@ class LiveCore:
             ready_at = frame_at
             if done:
                 frame_at = max(frame_at, self.ended_at)     # the end of the video readied the last block
-            if not self.plate.has_reached(t_end):
+            if not self.plate.has_reached(t_end) and wait:
                 if now - frame_at < self.opts.force_wait_s:
                     return written
                 self.stats.force_timeouts += 1

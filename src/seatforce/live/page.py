@@ -129,7 +129,9 @@ def _handler(state: _State):
 
 
 def _serve_main(host, port, rows_conn, jpeg_conn, ready):
+    import signal
     from http.server import ThreadingHTTPServer
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the session's: it ends us by closing the pipes
     state = _State()
     try:
         httpd = ThreadingHTTPServer((host, port), _handler(state))

@@ -194,7 +194,8 @@ class LiveSession:
                 self.say("interrupted: finishing the rows and the recording")
                 for fr in can_src.drain():
                     core.add_can(*fr)
-                core.poll(done=True)
+                core.end()
+                core.poll(done=True, wait=False)
         finally:
             if frames is not None:
                 frames.close()
