@@ -223,6 +223,16 @@ def _live_run(d, ns, *, serve: bool):
                                              "--remote-debugging-port=0", "--window-size=1300,900",
                                              "http://127.0.0.1:8765/"],
                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    shot = None
+    if browser is not None and os.environ.get("SEATFORCE_BENCH_SHOT"):
+        # what the operator sees 30 s into the session (a second browser starting costs the session rows)
+        time.sleep(30.0)
+        shot = d.parent / f"{d.name}-page.png"
+        subprocess.run(ex + [shutil.which("chromium"), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                             "--no-first-run", "--disable-background-networking", "--disable-component-update",
+                             "--disable-sync", "--disable-dev-shm-usage", f"--user-data-dir={prof}-shot",
+                             "--hide-scrollbars", "--window-size=1300,900", "--virtual-time-budget=2000",
+                             f"--screenshot={shot}", "http://127.0.0.1:8765/"], capture_output=True, timeout=120)
     err = live.communicate(timeout=600)[1]
     load1 = os.getloadavg()
     player.communicate(timeout=30)
@@ -248,6 +258,8 @@ def _live_run(d, ns, *, serve: bool):
           f"{1000 * np.percentile(lat[last], 99):.1f} ms; nRMSE {e:.3f} (missing rows as full-range errors; "
           f"{e_est:.3f} over the rows with forces); load average {load0[0]:.1f} -> "
           f"{load1[0]:.1f} on {os.cpu_count()} cores")
+    if shot is not None and shot.exists():
+        print(f"    the page 30 s into the session: {shot}")
     for line in err.splitlines():
         if line.startswith("seatforce: force plate") or "windows estimated" in line or \
                 "warning" in line and "keep up" not in line:
