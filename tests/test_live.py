@@ -295,7 +295,9 @@ def test_live_command_on_a_virtual_bus_and_replay_command(raw, tmp_path, capsys)
     assert main(["replay", str(raw), "--can-interface", "virtual", "--can-channel", "x", "--speed", "50"]) == 0
     assert "replayed" in capsys.readouterr().err
     assert main(["live", "--config", str(raw / "trial.toml"), "--camera", str(tmp_path / "none.avi"),
-                 "--can-interface", "virtual", "--can-channel", "y", "-o", str(tmp_path / "z.csv")]) == 2
+                 "--can-interface", "virtual", "--can-channel", "y", "-o", str(tmp_path / "z.csv"),
+                 "--record", str(tmp_path / "never")]) == 2
+    assert not (tmp_path / "never").exists() and not (tmp_path / "z.csv").exists()     # no partial output
     assert main(["live", "--config", str(raw / "trial.toml"), "--camera", str(raw / "video.avi"),
                  "--can-interface", "virtual", "--can-channel", "y", "-o", str(tmp_path / "z.csv"),
                  "--serve", "8765"]) == 2

@@ -140,13 +140,26 @@ class LiveSession:
         return self.core.plate if self.core is not None else None
 
     def _open(self):
-        if self.record_dir is not None:
-            self.record_dir.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(self.config_path, self.record_dir / "trial.toml")
+        """The page, the recording, the camera and the bus; on a failure, no recording is left behind."""
         if self.serve is not None:
             from .page import PageServer
             self.page = PageServer(self.serve, bands=self.opts.bands)
             self.url = self.page.url
+        made = self.record_dir is not None and not self.record_dir.exists()
+        try:
+            return self._open_sources()
+        except BaseException:
+            if made:
+                shutil.rmtree(self.record_dir, ignore_errors=True)
+            if self.page is not None:
+                self.page.close()
+                self.page = None
+            raise
+
+    def _open_sources(self):
+        if self.record_dir is not None:
+            self.record_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(self.config_path, self.record_dir / "trial.toml")
         if hasattr(self._camera_arg, "get") and hasattr(self._camera_arg, "close"):
             frames = self._camera_arg
         else:
