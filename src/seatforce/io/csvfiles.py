@@ -113,23 +113,24 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
     return Table(where, cols)
 
 
-def _fmt(v: float) -> str:
-    return "" if not np.isfinite(v) else f"{v:.10g}"
+def format_rows(columns: dict[str, np.ndarray]) -> list[str]:
+    """The data lines of a CSV of these columns (FORMATS.md numbers: ``%.10g``,
+    NaN and inf as empty fields), each ending in a newline.  The one number
+    format of every seatforce CSV, written whole or row by row."""
+    text_cols = []
+    for k in columns:
+        a = np.asarray(columns[k], float)
+        c = np.char.mod("%.10g", a).astype(object)
+        c[~np.isfinite(a)] = ""
+        text_cols.append(c)
+    return [",".join(r) + "\n" for r in zip(*text_cols)] if text_cols else []
 
 
 def write_table(path, columns: dict[str, np.ndarray]) -> None:
     """Write a CSV atomically (a temporary file renamed into place): a failure
     never leaves a partial output.  NaN becomes an empty field."""
     names = list(columns)
-    # format column by column (vectorised); NaN and inf become empty fields
-    text_cols = []
-    for k in names:
-        a = np.asarray(columns[k], float)
-        c = np.char.mod("%.10g", a).astype(object)
-        c[~np.isfinite(a)] = ""
-        text_cols.append(c)
-    rows = zip(*text_cols) if text_cols else iter(())
-    write_atomic(path, [",".join(names) + "\n", *(",".join(r) + "\n" for r in rows)])
+    write_atomic(path, [",".join(names) + "\n", *format_rows(columns)])
 
 
 def write_atomic(path, chunks) -> None:
