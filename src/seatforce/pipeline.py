@@ -94,7 +94,10 @@ class Identification:
 
 
 def measurements(trial: Trial) -> Measurements:
-    """Gather kinematics and force of a trial (angles.csv, else markers.csv, else video)."""
+    """Gather kinematics and forces of a trial: angles.csv, else markers.csv,
+    else video; F_aN (and F_aT) from footrest.csv, else forceplate.log (with
+    the quantities [forceplate] signals maps); F_CN from seatback.csv, F_BN
+    from seat.csv."""
     cfg = trial.config
     markers = None
     if trial.angles is not None:
@@ -129,13 +132,18 @@ def measurements(trial: Trial) -> Measurements:
     plate = None
     forces = []
     if trial.footrest is not None:
-        forces.append(ForceSamples("F_aN", trial.footrest.time, trial.footrest.columns["F_aN"]))
+        forces += [ForceSamples(q, trial.footrest.time, trial.footrest.columns[q])
+                   for q in ("F_aN", "F_aT") if trial.footrest.has(q)]
     elif trial.forceplate_log is not None:
-        from .io.forceplate import decode_forceplate
+        from .io.forceplate import decode_forceplate, mapped_quantities
         if cfg.forceplate is None:
             raise TrialError(cfg.path, "missing section [forceplate] (needed to decode forceplate.log)")
         plate = decode_forceplate(trial.forceplate_log, cfg.forceplate, trial_dir=trial.directory)
         forces.append(ForceSamples("F_aN", plate.t, plate.F_aN))
+        forces += [ForceSamples(q, plate.t, v) for q, v in mapped_quantities(plate, cfg.forceplate).items()]
+    for tab, q in ((trial.seatback, "F_CN"), (trial.seat, "F_BN")):
+        if tab is not None:
+            forces.append(ForceSamples(q, tab.time, tab.columns[q]))
     return Measurements(t, ang, tuple(avail), source, tuple(forces), markers, plate)
 
 
@@ -287,12 +295,7 @@ def decide_contact(trial: Trial, meas: Measurements, rows, *, smoother: str):
         on, note = seat_contact(trial, meas, rows)
         return on, np.full(n, on), note
     state, cov, _, _, est = smooth_kinematics(trial, meas, rows, smoother="kalman", seat_on=False)
-    cfg = trial.config
-    from .kinematics.derived import state_jacobian
-    J = state_jacobian(est.q[rows], est.dq[rows], est.ddq[rows], cfg.body, cfg.chair, seat_on=False,
-                       fn=lambda st: st.gap_B[:, None])
-    gap_sd = np.sqrt(np.einsum("nij,njk,nik->n", J, est.cov[rows], J))
-    lifted = state.gap_B > np.maximum(0.003, 3 * gap_sd)
+    lifted = ForceProblem.from_config(trial.config).seat_lifted(est, rows)
     if not lifted.any():
         return True, np.ones(n, bool), "seat contact auto: the thigh never clears the seat edge -> on"
     if lifted.all():

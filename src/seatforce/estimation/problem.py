@@ -166,6 +166,18 @@ class ForceProblem:
             noise.append(QuantityNoise(name, sd, "trial.toml" if sd is not None else "unknown"))
         return cls(cfg.body, cfg.chair, cfg.seat_contact, opts, tuple(noise), bands)
 
+    def seat_lifted(self, est, rows) -> np.ndarray:
+        """The "auto" seat-contact rule, (n,) bool: where the thigh, smoothed
+        without the seat constraint (``est`` of the open chain), clears the
+        seat edge B by more than max(3 mm, 3 sigma of the clearance)."""
+        from ..kinematics.derived import state_jacobian
+        from ..model.chain import chain_state
+        q, dq, ddq = est.q[rows], est.dq[rows], est.ddq[rows]
+        gap = chain_state(q, dq, ddq, self.body, self.chair, seat_on=False).gap_B
+        J = state_jacobian(q, dq, ddq, self.body, self.chair, seat_on=False, fn=lambda st: st.gap_B[:, None])
+        gap_sd = np.sqrt(np.einsum("nij,njk,nik->n", J, est.cov[rows], J))
+        return gap > np.maximum(0.003, 3 * gap_sd)
+
     def noise_of(self, name: str) -> QuantityNoise:
         return next(q for q in self.noise if q.name == name)
 
@@ -197,12 +209,18 @@ class ForceProblem:
         return ForceQP(np.asarray(seat_on, bool))
 
     def estimate(self, t, kin: KinematicRows, forces: MeasuredForces, seat_on, *,
-                 qp: ForceQP | None = None) -> ForceEstimate:
+                 qp: ForceQP | None = None, friction: FrictionEstimate | None = None) -> ForceEstimate:
         """The constrained estimate (QP with bands) of frames t from their
-        kinematics and measurements; seat_on (n,) bool."""
+        kinematics and measurements; seat_on (n,) bool.
+
+        friction : coefficients to use as given (e.g. a whole session's
+        estimate, for the windows of live mode); None: trial.toml's prior,
+        estimated from the data where ``options.estimate_mu`` says so.
+        """
         return estimate_forces(np.asarray(t, float), kin.q, kin.dq, kin.ddq, kin.cov, forces.y, forces.var,
                                self.body, self.chair, np.asarray(seat_on, bool), closed=kin.closed,
-                               opts=self.options, bands=self.bands, qp=qp, P_exempt=kin.cov_exempt)
+                               opts=self.options, bands=self.bands, qp=qp, friction=friction,
+                               P_exempt=kin.cov_exempt)
 
     def exact(self, t, state, F_aN, seat_on) -> ForceEstimate:
         """The paper's method: G2 with the measured F_aN (read at each frame's

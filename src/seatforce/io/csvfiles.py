@@ -113,35 +113,47 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
     return Table(where, cols)
 
 
-def _fmt(v: float) -> str:
-    return "" if not np.isfinite(v) else f"{v:.10g}"
+def format_rows(columns: dict[str, np.ndarray]) -> list[str]:
+    """The data lines of a CSV of these columns (FORMATS.md numbers: ``%.10g``,
+    NaN and inf as empty fields), each ending in a newline.  The one number
+    format of every seatforce CSV, written whole or row by row."""
+    text_cols = []
+    for k in columns:
+        a = np.asarray(columns[k], float)
+        c = np.char.mod("%.10g", a).astype(object)
+        c[~np.isfinite(a)] = ""
+        text_cols.append(c)
+    return [",".join(r) + "\n" for r in zip(*text_cols)] if text_cols else []
 
 
 def write_table(path, columns: dict[str, np.ndarray]) -> None:
     """Write a CSV atomically (a temporary file renamed into place): a failure
     never leaves a partial output.  NaN becomes an empty field."""
     names = list(columns)
-    # format column by column (vectorised); NaN and inf become empty fields
-    text_cols = []
-    for k in names:
-        a = np.asarray(columns[k], float)
-        c = np.char.mod("%.10g", a).astype(object)
-        c[~np.isfinite(a)] = ""
-        text_cols.append(c)
-    rows = zip(*text_cols) if text_cols else iter(())
-    write_atomic(path, [",".join(names) + "\n", *(",".join(r) + "\n" for r in rows)])
+    write_atomic(path, [",".join(names) + "\n", *format_rows(columns)])
 
 
 def write_atomic(path, chunks) -> None:
     """Write text (an iterable of strings) to ``path`` through a uniquely named
     temporary file beside it, renamed into place: a failure or an interrupt
     never leaves a partial output."""
+    def write(tmp):
+        with open(tmp, "w", newline="") as fh:
+            fh.writelines(chunks)
+    write_file_atomic(path, write)
+
+
+def write_file_atomic(path, write) -> None:
+    """Atomic output by any writer: ``write(tmp)`` fills a temporary file (a
+    path) beside ``path``, which is then renamed into place; a failure or an
+    interrupt never leaves a partial output.  (For writers that want a file
+    name, such as ezc3d.)"""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.writelines(chunks)
+        write(tmp)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes it private; an output is an ordinary file

@@ -26,6 +26,8 @@ class Trial:
     footrest: Table | None
     video: str | None
     forceplate_log: str | None
+    seatback: Table | None = None       # seatback.csv: time,F_CN
+    seat: Table | None = None           # seat.csv: time,F_BN
 
     @property
     def kinematic_source(self) -> str:
@@ -62,8 +64,45 @@ def read_markers(path) -> Table:
     return t
 
 
+FORCE_FILES = {"footrest": (("F_aN",), ("F_aT",)), "seatback": (("F_CN",), ()), "seat": (("F_BN",), ())}
+"""[data] key -> (required, optional) force columns of each force file (FORMATS.md)."""
+
+
+def read_forces(path, key: str) -> Table:
+    """A force file of FORCE_FILES: footrest.csv (time,F_aN[,F_aT]), seatback.csv
+    (time,F_CN) or seat.csv (time,F_BN)."""
+    need, extra = FORCE_FILES[key]
+    cols = need + extra
+    return read_table(path, allowed=lambda h: h in cols, required=need, what=", ".join(cols))
+
+
 def read_footrest(path) -> Table:
-    return read_table(path, allowed=lambda h: h == "F_aN", required=("F_aN",), what="F_aN")
+    return read_forces(path, "footrest")
+
+
+def _optional_forces(d: Path, cfg: TrialConfig, key: str) -> Table | None:
+    """seatback.csv / seat.csv if present; a name given in [data] must exist."""
+    p = d / cfg.files[key]
+    if p.exists():
+        return read_forces(p, key)
+    if cfg.files[key] != f"{key}.csv":
+        raise TrialError(f"{cfg.path}: [data] {key}", f"no such file {p}")
+    return None
+
+
+def lab_tables(d: Path, cfg: TrialConfig) -> tuple[Table | None, Table | None]:
+    """markers.csv and footrest.csv in memory from the C3D, or the TRC and MOT,
+    that ``[data]`` names, mapped by ``[lab]`` (None where there is none)."""
+    lab, files = cfg.lab, cfg.files
+    if lab is None:
+        return None, None
+    from .lab import chair_forces, chair_markers, read_lab_files
+    rec, storage = read_lab_files(d, cfg.path, files, lab)
+    markers = chair_markers(rec, lab, BODY_MARKERS) if rec is not None else None
+    force = None
+    if "footrest" in lab.forces:
+        force = chair_forces(rec, storage, lab, cfg.chair.footrest)
+    return markers, force
 
 
 def load_trial(directory) -> Trial:
@@ -81,12 +120,18 @@ def load_trial(directory) -> Trial:
         return p if p.exists() else None
 
     angles = markers = footrest = None
-    if (p := present("angles")) is not None:
+    lab_markers, lab_force = lab_tables(d, cfg)
+    if lab_markers is not None:       # a C3D or TRC named in [data] is what the user asked for
+        markers = lab_markers
+    elif (p := present("angles")) is not None:
         angles = read_angles(p)
     elif (p := present("markers")) is not None:
         markers = read_markers(p)
-    if (p := present("footrest")) is not None:
+    if lab_force is not None:
+        footrest = lab_force
+    elif (p := present("footrest")) is not None:
         footrest = read_footrest(p)
+    seatback, seat = (_optional_forces(d, cfg, k) for k in ("seatback", "seat"))
     video = None
     if files.get("video"):
         vp = d / files["video"]
@@ -100,5 +145,5 @@ def load_trial(directory) -> Trial:
                 break
     log = present("forceplate")
     if angles is None and markers is None and video is None:
-        raise TrialError(d, f"no kinematics: none of {files['angles']}, {files['markers']} or a video")
-    return Trial(str(d), cfg, angles, markers, footrest, video, None if log is None else str(log))
+        raise TrialError(d, f"no kinematics: none of {files['angles']}, {files['markers']}, a lab file or a video")
+    return Trial(str(d), cfg, angles, markers, footrest, video, None if log is None else str(log), seatback, seat)
