@@ -164,6 +164,12 @@ class ForceQP:
         s.input_sparse_dropzeros = False
         s.tol_gap_abs = tol; s.tol_gap_rel = tol; s.tol_feas = tol
         s.max_iter = max_iter
+        # written in the step from a good first estimate, the problem is well scaled already:
+        # equilibration only adds iterations (16 -> 14 on 6000 frames) and iterative refinement
+        # of every KKT solve a third of the time, for changes below 1e-5 N (benchmarks/speed.py).
+        # The fallback below restores both.
+        s.equilibrate_enable = False
+        s.iterative_refinement_enable = False
         self.tol = tol
         self.fallback_tol = 1e-7
         self._settings = s
@@ -219,7 +225,7 @@ class ForceQP:
                      SolverStatus.MAX_ITERATIONS, SolverStatus.ALMOST_SOLVED):
             # a fresh solver (its own scaling: an updated one keeps the first data's) at a looser
             # tolerance; the report says so
-            s2 = clarabel.DefaultSettings()
+            s2 = clarabel.DefaultSettings()     # Clarabel's own equilibration and refinement
             for k in ("verbose", "presolve_enable", "input_sparse_dropzeros"):
                 setattr(s2, k, getattr(self._settings, k))
             s2.max_iter = max(4 * self._settings.max_iter, 200)
