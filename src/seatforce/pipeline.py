@@ -72,7 +72,9 @@ class Identification:
     lo, hi : (n, 12) central 95 % bands, or None; state : ChainState of the
     smoothed kinematics; measured : MeasuredForces per frame (frame means);
     seat_on : (n,) bool; estimate : ForceEstimate (solver, contacts, friction,
-    band contributions); report : IdentifyReport, the run's facts.
+    band contributions); report : IdentifyReport, the run's facts;
+    kinematics : the Kalman smoother's KinematicEstimate over every kinematic
+    sample (None for the per-angle smoothers and for a windowed run).
     """
 
     time: np.ndarray
@@ -86,11 +88,30 @@ class Identification:
     smoother: str
     estimate: ForceEstimate
     report: IdentifyReport
+    kinematics: object | None = None
 
     @property
     def F_aN_measured(self) -> np.ndarray:
         """(n,) frame means of the measured footrest force (NaN where none)."""
         return self.measured.column("F_aN")
+
+
+@dataclass(frozen=True)
+class FixedChoices:
+    """Choices made once for a whole recording that each of its windows reuses
+    (:mod:`seatforce.windowed`) instead of making them again from its own span.
+
+    problem : ForceProblem with every force's noise level already set;
+    kin_noise : (q_c (d,), meas_sd) of the Kalman smoother, or None to tune;
+    closed : the chain closes at B; seat_on : (rows,) bool over the window's
+    output rows; seat_note : how the contact was decided.
+    """
+
+    problem: ForceProblem
+    kin_noise: tuple | None
+    closed: bool
+    seat_on: np.ndarray
+    seat_note: str
 
 
 def measurements(trial: Trial) -> Measurements:
@@ -181,8 +202,10 @@ def seat_contact(trial: Trial, meas: Measurements, rows) -> tuple[bool, str]:
 
 
 def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, seat_on: bool,
-                      use_all_angles: bool = True):
-    """Smoothed kinematics of the chain at the output rows.
+                      use_all_angles: bool = True, kin_noise=None):
+    """Smoothed kinematics of the chain at the output rows; ``kin_noise`` =
+    (process density (d,), measurement sd) fixes the Kalman smoother's noise
+    instead of tuning it.
 
     Returns
     -------
@@ -238,7 +261,8 @@ def smooth_kinematics(trial: Trial, meas: Measurements, rows, *, smoother: str, 
         sd = cfg.noise.angle_sd
         unit, scale = "deg", np.degrees(1.0)
     try:
-        est = smooth_chain(meas.t, y, model, meas_sd=sd)
+        est = (smooth_chain(meas.t, y, model, meas_sd=sd) if kin_noise is None else
+               smooth_chain(meas.t, y, model, q_c=kin_noise[0], meas_sd=kin_noise[1]))
     except ValueError as exc:
         raise TrialError(trial.directory, f"cannot smooth the kinematics: {exc}") from None
     state, cov = chain_with_covariance(est, rows, cfg.body, cfg.chair, seat_on=seat_on)
@@ -286,7 +310,7 @@ def decide_contact(trial: Trial, meas: Measurements, rows, *, smoother: str):
 
 
 def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", bands: bool = True,
-             use_all_angles: bool = True, options=None) -> Identification:
+             use_all_angles: bool = True, options=None, windows=None) -> Identification:
     """Identify the forces of a trial.
 
     Parameters
@@ -300,6 +324,9 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
         them all (the paper's case 1); False drives the closed chain from one
         (case 2).
     options : EstimationOptions for the QP.
+    windows : :class:`seatforce.windowed.WindowOptions` to identify a long
+        trial in overlapping windows (bounded memory, Dask); None windows
+        in-process above :data:`seatforce.windowed.AUTO_WINDOW_FRAMES` frames.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}")
@@ -307,18 +334,39 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
         raise ValueError(f"unknown smoother {smoother!r}")
     clock = time.perf_counter
     t_start = clock()
-    timings = {}
-    cfg = trial.config
     meas = measurements(trial)
-    timings["read"] = clock() - t_start
+    t_read = clock() - t_start
     rows = output_rows(meas)
     if rows.size < 6:
         raise TrialError(trial.directory, f"only {rows.size} kinematic samples between time zero and "
                          "the end of the force recording")
+    from .windowed import use_windows
+    win = use_windows(windows, rows.size)
+    kw = dict(method=method, smoother=smoother, bands=bands, use_all_angles=use_all_angles, options=options)
+    if win is not None:
+        from .windowed import identify_windowed
+        return identify_windowed(trial, meas, rows, windows=win, t_start=t_start, **kw)
+    return identify_measured(trial, meas, rows, t_start=t_start, t_read=t_read, **kw)
+
+
+def identify_measured(trial: Trial, meas: Measurements, rows, *, method: str, smoother: str, bands: bool,
+                      use_all_angles: bool, options, fixed: FixedChoices | None = None,
+                      t_start: float | None = None, t_read: float = 0.0) -> Identification:
+    """:func:`identify` from the trial's measurements at the output rows
+    (indices into meas.t); ``fixed`` imposes the choices of a whole recording
+    on one of its windows."""
+    clock = time.perf_counter
+    t_start = clock() if t_start is None else t_start
+    timings = {"read": t_read}
+    cfg = trial.config
     t = meas.t[rows]
-    problem = ForceProblem.from_config(cfg, bands=bands and method == "qp", options=options)
+    problem = (fixed.problem if fixed is not None else
+               ForceProblem.from_config(cfg, bands=bands and method == "qp", options=options))
     t0 = clock()
-    closed, seat_mask, seat_note = decide_contact(trial, meas, rows, smoother=smoother)
+    if fixed is not None:
+        closed, seat_mask, seat_note = fixed.closed, np.asarray(fixed.seat_on, bool), fixed.seat_note
+    else:
+        closed, seat_mask, seat_note = decide_contact(trial, meas, rows, smoother=smoother)
     if not closed and not (meas.available[0] and meas.available[1]):
         raise TrialError(cfg.path, "seat contact off needs theta1 and theta2 (or markers): "
                          "the angles file has only " + ",".join(
@@ -326,12 +374,14 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
     if method == "qp" and smoother != "kalman":
         use_all_angles = False      # the QP needs the chain's coordinates: drive it from one angle
     state, kin_cov, notes, kin_report, est = smooth_kinematics(
-        trial, meas, rows, smoother=smoother, seat_on=closed, use_all_angles=use_all_angles)
+        trial, meas, rows, smoother=smoother, seat_on=closed, use_all_angles=use_all_angles,
+        kin_noise=fixed.kin_noise if fixed is not None else None)
     _check_closure(state, trial, t, seat_mask)
     timings["kinematics"] = clock() - t0
 
     # measured forces: every quantity's samples, binned per frame
-    problem = problem.with_noise_from(meas.forces)
+    if fixed is None:
+        problem = problem.with_noise_from(meas.forces)
     measured = problem.bin(t, meas.forces)
     F_aN = meas.samples_of("F_aN")
     usable = [s for s in meas.forces if np.isfinite(measured.column(s.name)).any()]
@@ -369,20 +419,11 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
     warnings = list(cfg.warnings) + list(notes)
     if estimate.solver is not None and estimate.solver.status.value != "solved":
         warnings.append(f"the QP solver reached only reduced accuracy ({estimate.solver.describe()})")
-    rmse = None
-    if (~seat_mask).any() and F_aN is not None:
-        Fm = measured.column("F_aN")
-        off = ~seat_mask & np.isfinite(Fm) & np.isfinite(x[:, 0])
-        if off.any():
-            rmse = float(np.sqrt(np.mean((x[off, 0] - Fm[off]) ** 2)))
+    rmse, contacts = run_summary(x, seat_mask, measured, estimate.contacts, has_F_aN=F_aN is not None)
     force_reports = tuple(
         ForceDataReport(s.name, int(s.t.size), s.missing, frames_without.get(s.name, measured.frames_without(s.name)),
                         problem.noise_of(s.name).sd, problem.noise_of(s.name).source)
         for s in meas.forces)
-    contacts = None
-    if estimate.contacts is not None:
-        c = estimate.contacts
-        contacts = {"B": c.slip_counts("B"), "C": c.slip_counts("C"), "active": c.active_counts()}
     timings["total"] = clock() - t_start
     report = IdentifyReport(
         trial=cfg.name, method=method, smoother=smoother, frames=int(rows.size),
@@ -392,7 +433,23 @@ def identify(trial: Trial, *, method: str = "qp", smoother: str = "kalman", band
         unsolved_frames=int(np.isnan(x).any(1).sum()), F_aN_rmse_vs_measured=rmse,
         warnings=tuple(warnings), timings_s=timings, version=__version__)
     lo, hi = (estimate.lo, estimate.hi) if bands else (None, None)
-    return Identification(t, x, lo, hi, state, measured, seat_mask, method, smoother, estimate, report)
+    return Identification(t, x, lo, hi, state, measured, seat_mask, method, smoother, estimate, report, est)
+
+
+def run_summary(x, seat_mask, measured: MeasuredForces, contacts, *, has_F_aN: bool):
+    """The report's G1 validation (RMSE of the estimated against the measured
+    F_aN where the seat contact is off; None without such frames) and the
+    contact counts ({"B": .., "C": .., "active": ..}; None without diagnostics)."""
+    rmse = None
+    if (~seat_mask).any() and has_F_aN:
+        Fm = measured.column("F_aN")
+        off = ~seat_mask & np.isfinite(Fm) & np.isfinite(x[:, 0])
+        if off.any():
+            rmse = float(np.sqrt(np.mean((x[off, 0] - Fm[off]) ** 2)))
+    counts = None
+    if contacts is not None:
+        counts = {"B": contacts.slip_counts("B"), "C": contacts.slip_counts("C"), "active": contacts.active_counts()}
+    return rmse, counts
 
 
 def _kinematics_report(kin: dict, meas: Measurements, est) -> KinematicsReport:

@@ -88,6 +88,7 @@ class IdentifyReport:
     warnings: tuple[str, ...] = ()
     timings_s: dict | None = None
     version: str = ""
+    windows: dict | None = None
 
     def force(self, name: str) -> ForceDataReport | None:
         return next((f for f in self.forces if f.quantity == name), None)
