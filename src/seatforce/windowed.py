@@ -51,16 +51,18 @@ DEFAULT_MARGIN_FRAMES = 300
 class WindowOptions:
     """How to cut and where to solve a long trial.
 
-    frames : rows per window's core (0: never window); margin : rows solved
-    on either side of a core and discarded; scheduler : tcp://host:port of a
-    running Dask scheduler; workers : local Dask worker processes (None: one
-    per core; 1: in this process); progress : a tqdm bar on stderr;
+    frames : rows per window's core; None: automatic (windows of
+    DEFAULT_WINDOW_FRAMES above AUTO_WINDOW_FRAMES rows, else one solve);
+    0: never window.  margin : rows solved on either side of a core and
+    discarded.  scheduler : tcp://host:port of a running Dask scheduler;
+    workers : local Dask worker processes (None: one per core; 1: in this
+    process, as for fewer than 3 windows); progress : a tqdm bar on stderr;
     kin_noise : (process density (d,), measurement sd) of the Kalman smoother
     for every window instead of tuning them on the first window (e.g. those
     of a whole-trial solve).
     """
 
-    frames: int = DEFAULT_WINDOW_FRAMES
+    frames: int | None = None
     margin: int = DEFAULT_MARGIN_FRAMES
     scheduler: str | None = None
     workers: int | None = None
@@ -69,11 +71,15 @@ class WindowOptions:
 
 
 def use_windows(windows: WindowOptions | None, n_rows: int) -> WindowOptions | None:
-    """The window options to use for a trial of n_rows output rows, or None
-    for one whole-trial solve (a trial that fits in one window; frames 0)."""
+    """The window options (frames resolved) for a trial of n_rows output rows,
+    or None for one whole-trial solve.  Without options (the API's default)
+    a long trial is windowed in this process."""
     if windows is None:
-        return WindowOptions(workers=1) if n_rows > AUTO_WINDOW_FRAMES else None
-    if windows.frames <= 0 or n_rows <= windows.frames:
+        windows = WindowOptions(workers=1)
+    frames = windows.frames
+    if frames is None:
+        return replace(windows, frames=DEFAULT_WINDOW_FRAMES) if n_rows > AUTO_WINDOW_FRAMES else None
+    if frames <= 0 or n_rows <= frames:
         return None
     return windows
 

@@ -31,7 +31,12 @@ def _identify(args) -> int:
     trial = load_trial(args.trial)
     for w in trial.config.warnings:
         _say(f"warning: {w}")
-    ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands)
+    from ..windowed import WindowOptions
+    if args.window_frames is not None and args.window_frames < 0:
+        raise TrialError("--window-frames", f"must be 0 (one solve) or a number of frames, not {args.window_frames}")
+    win = WindowOptions(frames=args.window_frames, scheduler=args.scheduler, workers=args.workers,
+                        progress=sys.stderr.isatty())
+    ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands, windows=win)
     write_forces(args.output, ident, bands=not args.no_bands)
     for line in report_lines(ident.report):
         _say(line)
@@ -328,6 +333,13 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--report", metavar="FILE.json",
                    help="the run's facts as one JSON object (solver status, friction used, noise levels, "
                         "missing samples, timings; docs/report.md)")
+    q.add_argument("--window-frames", type=int, metavar="N",
+                   help="identify in overlapping windows of N frames (bounded memory; docs/long-recordings.md); "
+                        "default: windows of 5000 above 20000 frames; 0: always one solve")
+    q.add_argument("--scheduler", help="tcp://host:port of a running Dask scheduler for the windows "
+                                       "(default: a local cluster, or this process for a few windows)")
+    q.add_argument("--workers", type=int, help="local Dask worker processes for the windows (default: one per core; "
+                                               "1: this process)")
     q.set_defaults(func=_identify)
 
     f = sub.add_parser("forceplate", help="decode a force-plate CAN log into footrest.csv")

@@ -37,7 +37,8 @@ class Window:
 
 def plan_windows(n: int, frames: int, margin: int) -> tuple[Window, ...]:
     """Windows over n rows: cores of ``frames`` rows (the last one takes the
-    remainder; a remainder shorter than ``margin`` joins the previous core),
+    remainder; a remainder shorter than min(margin, frames) joins the
+    previous core),
     spans reaching ``margin`` rows beyond each core.
 
     Raises ValueError for frames < 1, margin < 0 or n < 1.
@@ -45,7 +46,7 @@ def plan_windows(n: int, frames: int, margin: int) -> tuple[Window, ...]:
     if n < 1 or frames < 1 or margin < 0:
         raise ValueError(f"cannot plan windows of {frames} frames with margin {margin} over {n} rows")
     edges = list(range(0, n, frames)) + [n]
-    if len(edges) > 2 and edges[-1] - edges[-2] < margin:
+    if len(edges) > 2 and edges[-1] - edges[-2] < min(margin, frames):
         del edges[-2]
     return tuple(Window(max(0, a - margin), min(n, b + margin), a, b) for a, b in zip(edges[:-1], edges[1:]))
 
