@@ -30,15 +30,19 @@ def _linear_problem(seed=0, n=120, p=3, gaps=True):
     return t, F, Q, H, R, y, m0, P0
 
 
-def test_discretisation_is_the_integrated_wiener_process():
-    # Q = int_0^dt e^{A s} L L^T e^{A^T s} ds, computed numerically
-    dt, p = 0.03, 3
-    A = np.diag(np.ones(p - 1), 1)
-    s = np.linspace(0, dt, 20001)
+@pytest.mark.parametrize("p", [3, 4])
+def test_discretisation_is_the_integrated_wiener_process(p):
+    # Q = int_0^dt e^{A s} L L^T e^{A^T s} ds by Van Loan's method: one matrix exponential
+    # of [[-A, L L^T], [0, A^T]] dt holds both e^{A dt} and the integral (Van Loan 1978)
     from scipy.linalg import expm
-    vals = np.stack([expm(A * si)[:, -1] for si in s])
-    Qn = np.trapezoid(vals[:, :, None] * vals[:, None, :], s, axis=0)
-    np.testing.assert_allclose(process_noise(dt, p), Qn, rtol=1e-6, atol=1e-14)
+    dt = 0.03
+    A = np.diag(np.ones(p - 1), 1)
+    L = np.zeros((p, 1)); L[-1] = 1.0
+    C = expm(np.block([[-A, L @ L.T], [np.zeros((p, p)), A.T]]) * dt)
+    F = C[p:, p:].T
+    Qn = F @ C[:p, p:]
+    np.testing.assert_allclose(process_noise(dt, p), Qn, rtol=1e-9, atol=1e-16)
+    np.testing.assert_allclose(transition(dt, p), F, rtol=1e-12)
     np.testing.assert_allclose(transition(dt, p), expm(A * dt))
 
 

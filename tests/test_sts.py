@@ -114,8 +114,21 @@ def sts():
     return load_sts_trial(sample("sample_sts"))
 
 
-def test_torques_with_bands_on_the_sample(sts):
-    tq, meas, _, _, _ = measured_motion(sts)
+@pytest.fixture(scope="module")
+def motion(sts):
+    """The measured motion of the sample, smoothed once for the module."""
+    return measured_motion(sts)
+
+
+@pytest.fixture(scope="module")
+def learned(sts, motion):
+    """One full Q-learning run (seed 3) with its discrete problem."""
+    _, _, phi0, target, t_f = motion
+    return learn(phi0, target, t_f, sts.body, sts.r, opts=QLearningOptions(seed=3))
+
+
+def test_torques_with_bands_on_the_sample(sts, motion):
+    tq, meas, _, _, _ = motion
     tr = read_truth(SHARED / "samples" / "sample_sts" / "truth.csv")
     T = np.stack([tr[f"T{k}"] for k in (1, 2, 3)], 1)
     nrmse = np.mean(np.sqrt(np.mean((tq.T - T) ** 2, 0)) / np.ptp(T, 0))
@@ -124,12 +137,21 @@ def test_torques_with_bands_on_the_sample(sts):
     assert 0.9 <= cover <= 0.99
 
 
-def test_qlearning_is_seeded_and_reaches_the_optimum_of_its_discrete_problem(sts):
-    _, meas, phi0, target, t_f = measured_motion(sts)
-    opts = QLearningOptions(seed=3)
-    m1, rep1, (Q, cost, nxt, final, grid, K) = learn(phi0, target, t_f, sts.body, sts.r, opts=opts)
-    m2, rep2, _ = learn(phi0, target, t_f, sts.body, sts.r, opts=opts)
+def test_qlearning_is_seeded(sts, motion):
+    """The same seed gives the same learning (a short run shows it as well as a full one)."""
+    _, _, phi0, target, t_f = motion
+    opts = QLearningOptions(seed=3, episodes=2000)
+    _, rep1, (Q1, *_) = learn(phi0, target, t_f, sts.body, sts.r, opts=opts)
+    _, rep2, (Q2, *_) = learn(phi0, target, t_f, sts.body, sts.r, opts=opts)
     assert rep1["greedy_postures_rad"] == rep2["greedy_postures_rad"]
+    np.testing.assert_array_equal(Q1, Q2)
+    _, rep3, (Q3, *_) = learn(phi0, target, t_f, sts.body, sts.r, opts=QLearningOptions(seed=4, episodes=2000))
+    assert not np.array_equal(Q1, Q3)
+
+
+def test_qlearning_reaches_the_optimum_of_its_discrete_problem(motion, learned):
+    _, meas, phi0, target, t_f = motion
+    m1, rep1, (Q, cost, nxt, final, grid, K) = learned
     V = dynamic_programming(cost, nxt, final, int(grid.flat(grid.target)), int(3 * K))
     best = V[int(grid.flat(grid.start))]
     assert best <= rep1["greedy_cost_discrete"] <= 1.05 * best
@@ -137,8 +159,9 @@ def test_qlearning_is_seeded_and_reaches_the_optimum_of_its_discrete_problem(sts
     assert np.all(np.abs(np.degrees(m1.final - target)) < 5)
 
 
-def test_optimal_and_learned_against_the_measured_motion(sts, tmp_path):
-    _, meas, phi0, target, t_f = measured_motion(sts)
+def test_optimal_and_learned_against_the_measured_motion(sts, motion, tmp_path, monkeypatch):
+    import seatforce.control.run as run
+    monkeypatch.setattr(run, "measured_motion", lambda trial: motion)    # the commands' own smoothing, once
     assert main(["sts", "optimal", str(sts.directory), "-o", str(tmp_path / "opt" / "result.json")]) == 0
     assert main(["sts", "learn", str(sts.directory), "-o", str(tmp_path / "ql" / "result.json")]) == 0
     opt = json.loads((tmp_path / "opt" / "result.json").read_text())

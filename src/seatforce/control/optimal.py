@@ -9,6 +9,8 @@ collocation point when the torques are those of the corrected equations
 (5)-(7) for the spline's angles, rates and accelerations.  J is integrated
 on a fine grid; L-BFGS-B minimises it from two starts (a minimum-jerk
 motion to the target, and the measured motion when given) and keeps the best.
+The spline's basis is computed once and the finite-difference gradient's
+points (scipy's own) are evaluated together in one vectorised call.
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize
+from threadpoolctl import threadpool_limits
 
 from ..model.sts import StsBody, cost_J, inverse_dynamics, mean_abs_torque, min_torque_support
 
@@ -70,9 +73,27 @@ def optimal_motion(phi0, target, t_f, body: StsBody, r, *, support=None, nodes: 
     def unpack(z):
         return np.vstack([phi0, z.reshape(nodes - 1, 3)])
 
+    # the clamped spline is linear in its node values: its basis on the fine grid, once
+    eye = np.eye(nodes)
+    basis = [np.concatenate([d[:, 0] for d in spline_motion(tn, np.repeat(e[:, None], 3, 1), tf_)]) for e in eye]
+    basis = np.stack(basis, -1)                         # (3 fine: angles, rates, accelerations; nodes)
+
+    def J_batch(Z):
+        """J of m motions at once, Z (m, 3 (nodes - 1)): one vectorised inverse dynamics."""
+        m = Z.shape[0]
+        V = np.concatenate([np.broadcast_to(phi0, (m, 1, 3)), Z.reshape(m, nodes - 1, 3)], 1)
+        pva = basis @ V                                 # (m, 3 fine, 3)
+        p, v, a = (pva[:, j * fine:(j + 1) * fine].reshape(m * fine, 3) for j in range(3))
+        T = (inverse_dynamics(p, v, a, body) if support is None
+             else min_torque_support(p, v, a, body, support, r)[1]).reshape(m, fine, 3)
+        return cost_J(tf_, p.reshape(m, fine, 3), T, target, r)
+
     def J_of(z):
-        p, v, a = spline_motion(tn, unpack(z), tf_)
-        return score(tf_, p, v, a, body, target, r, support).J
+        return J_batch(np.asarray(z)[None])[0]
+
+    def batch_map(_fun, xs):
+        """scipy's finite-difference points, evaluated together (the same points scipy would take)."""
+        return J_batch(np.stack(list(xs)))
 
     starts = []
     s = tn / t_f
@@ -83,9 +104,12 @@ def optimal_motion(phi0, target, t_f, body: StsBody, r, *, support=None, nodes: 
         starts.append(np.stack([np.interp(tn, tm, pm[:, i]) for i in range(3)], 1)[1:].ravel())
     best, runs = None, []
     for z0 in starts:
-        res = minimize(J_of, z0, method="L-BFGS-B", options={"maxiter": 3000, "maxfun": 200000, "ftol": 1e-12,
-                                                              "gtol": 1e-9},
-                       callback=(lambda *_: progress()) if progress is not None else None)
+        # L-BFGS-B's own small vector operations: threads only cost synchronisation
+        # (5x slower on a loaded 2-core machine)
+        with threadpool_limits(limits=1, user_api="blas"):
+            res = minimize(J_of, z0, method="L-BFGS-B", options={"maxiter": 3000, "maxfun": 200000, "ftol": 1e-12,
+                                                                  "gtol": 1e-9, "workers": batch_map},
+                           callback=(lambda *_: progress()) if progress is not None else None)
         runs.append({"start": "minimum-jerk" if len(runs) == 0 else "measured", "J": float(res.fun),
                      "iterations": int(res.nit), "converged": bool(res.success), "message": str(res.message)})
         if best is None or res.fun < best.fun:

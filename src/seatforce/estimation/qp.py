@@ -164,11 +164,10 @@ class ForceQP:
         s.input_sparse_dropzeros = False
         s.tol_gap_abs = tol; s.tol_gap_rel = tol; s.tol_feas = tol
         s.max_iter = max_iter
-        # written in the step from a good first estimate, the problem is well scaled already:
-        # equilibration only adds iterations (16 -> 14 on 6000 frames) and iterative refinement
-        # of every KKT solve a third of the time, for changes below 1e-5 N (benchmarks/speed.py).
-        # The fallback below restores both.
-        s.equilibrate_enable = False
+        # written in the step from a good first estimate, the KKT solves are accurate without
+        # iterative refinement, which costs a third of the solve (6000 frames: 1.77 -> 1.15 s,
+        # changes below 1e-5 N).  Equilibration stays: without it a badly scaled problem can
+        # end in a false infeasibility certificate.  The fallback restores Clarabel's defaults.
         s.iterative_refinement_enable = False
         self.tol = tol
         self.fallback_tol = 1e-7
@@ -221,11 +220,12 @@ class ForceQP:
         self.solves += 1
         first = SolverStatus.from_clarabel(sol.status)
         status, tol_used, fallback = first, self.tol, False
-        if first in (SolverStatus.INSUFFICIENT_PROGRESS, SolverStatus.NUMERICAL_ERROR,
-                     SolverStatus.MAX_ITERATIONS, SolverStatus.ALMOST_SOLVED):
-            # a fresh solver (its own scaling: an updated one keeps the first data's) at a looser
+        if first is not SolverStatus.SOLVED:
+            # the problem is always feasible (zero forces are) and bounded (H is positive
+            # definite): any other status, an infeasibility "certificate" too, is numerical.
+            # A fresh solver (its own scaling: an updated one keeps the first data's) at a looser
             # tolerance; the report says so
-            s2 = clarabel.DefaultSettings()     # Clarabel's own equilibration and refinement
+            s2 = clarabel.DefaultSettings()     # Clarabel's own iterative refinement
             for k in ("verbose", "presolve_enable", "input_sparse_dropzeros"):
                 setattr(s2, k, getattr(self._settings, k))
             s2.max_iter = max(4 * self._settings.max_iter, 200)

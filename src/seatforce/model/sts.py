@@ -161,10 +161,13 @@ def simulate(phi0, dphi0, torque_fn, t, body: StsBody, *, rtol=1e-9, atol=1e-11)
 
 
 def cost_J(t, phi, T, target, r):
-    """J = 1/2 sum (phi_i(t_f) - phi_i^des)^2 + 1/2 int sum r_i T_i^2 dt (trapezoid)."""
-    final = 0.5 * float(np.sum((phi[-1] - np.asarray(target)) ** 2))
-    integrand = np.sum(np.asarray(r) * T**2, 1)
-    return final + 0.5 * float(np.trapezoid(integrand, t))
+    """J = 1/2 sum (phi_i(t_f) - phi_i^des)^2 + 1/2 int sum r_i T_i^2 dt (trapezoid).
+
+    phi, T : (n, 3), or (m, n, 3) for m motions at once (then J is (m,))."""
+    final = 0.5 * np.sum((phi[..., -1, :] - np.asarray(target)) ** 2, -1)
+    integrand = np.sum(np.asarray(r) * T**2, -1)
+    J = final + 0.5 * np.trapezoid(integrand, t, axis=-1)
+    return float(J) if np.ndim(J) == 0 else J
 
 
 def mean_abs_torque(T) -> float:
