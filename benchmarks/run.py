@@ -1,7 +1,7 @@
 """seatforce benchmarks: accuracy and speed of every method side by side, on
 simulated trials with known truth.
 
-    python benchmarks/run.py [--only identify]
+    python benchmarks/run.py [--only identify|smoother|raw|live|sts|speed]
 """
 from __future__ import annotations
 
@@ -291,7 +291,7 @@ def bench_sts():
 
 def main(argv=None):
     p = argparse.ArgumentParser()
-    p.add_argument("--only", choices=["identify", "smoother", "raw", "live", "sts"], default=None)
+    p.add_argument("--only", choices=["identify", "smoother", "raw", "live", "sts", "speed"], default=None)
     args = p.parse_args(argv)
     if args.only in (None, "smoother", "identify"):
         print("simulated trials:", ", ".join(SUITE))
@@ -306,6 +306,9 @@ def main(argv=None):
         bench_live()
     if args.only in (None, "sts"):
         bench_sts()
+    if args.only in (None, "speed"):
+        from speed import bench_speed
+        bench_speed()
 
 
 if __name__ == "__main__":

@@ -1,0 +1,160 @@
+"""Speed and memory of ``seatforce identify`` on long trials (issue 16).
+
+For each size (600, 6000, 60 000 frames: 6, 60, 600 s at 100 Hz) it measures
+
+- ``seatforce identify`` with bands as a subprocess, process start to exit
+  (wall time, peak memory: the largest single process, ru_maxrss, and the
+  peak summed over the process tree, Dask workers included, sampled with
+  psutil every 50 ms), its report's breakdown (read, kinematics, forces,
+  windows) and the QP solver's own time;
+- the paper's exact method (``--method exact --smoother poly4``) the same way;
+- one bare Clarabel solve of the whole-trial QP of the same size: the QP of
+  a whole-trial ``identify`` (captured at ``ForceQP.solve``), written
+  plainly (P, q, A, b, no step form) and solved once by a fresh Clarabel
+  solver with its default settings, constructor to solution.
+
+    python benchmarks/run.py --only speed [--sizes 600,6000,60000]
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+SIZES = (600, 6000, 60000)
+FPS = 100.0
+
+
+def make_trial(frames: int, root: Path) -> Path:
+    from seatforce.sim import SimOptions, simulate, write_trial
+    d = root / f"long_{frames}"
+    if not (d / "trial.toml").is_file():
+        write_trial(simulate(SimOptions(kind="long", fps=FPS, duration=frames / FPS, seed=16)), d)
+    return d
+
+
+def run_cli(args, *, env=None) -> dict:
+    """Run ``python -m seatforce ARGS``: wall time start to exit, peak RSS of
+    the largest process (wait4's ru_maxrss: the child or its largest reaped
+    descendant) and of the whole process tree (psutil, sampled)."""
+    import psutil
+    with tempfile.TemporaryFile("w+") as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "seatforce", *args], stdout=subprocess.DEVNULL,
+                                stderr=err, text=True, env=env)
+        ps = psutil.Process(proc.pid)
+        peak_tree = 0
+        while True:
+            pid, status, ru = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
+            try:
+                tree = [ps] + ps.children(recursive=True)
+                peak_tree = max(peak_tree, sum(p.memory_info().rss for p in tree))
+            except psutil.Error:
+                pass
+            time.sleep(0.05)
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        text = err.read()
+    if proc.returncode != 0:
+        raise RuntimeError(f"seatforce {' '.join(args)} failed ({proc.returncode}): {text.strip().splitlines()[-1:]}")
+    return {"wall_s": wall, "max_proc_MB": ru.ru_maxrss / 1024.0, "peak_tree_MB": peak_tree / 2**20, "stderr": text}
+
+
+def capture_qp(trial_dir: Path):
+    """The whole-trial QP's numbers (D, B, g and the bounds) of ``identify``
+    without bands, caught where ForceQP.solve receives them."""
+    from seatforce.estimation import qp as qpmod
+    from seatforce.io import load_trial
+    from seatforce.pipeline import identify
+    from seatforce.windowed import WindowOptions
+    caught = {}
+    original = qpmod.ForceQP.solve
+
+    def spy(self, D, B, g, **kw):
+        caught.update(qp=self, D=D, B=B, g=g, mu=(kw["mu_B_max"], kw["mu_C_max"]))
+        return original(self, D, B, g, **kw)
+
+    qpmod.ForceQP.solve = spy
+    try:
+        identify(load_trial(trial_dir), bands=False, windows=WindowOptions(frames=0))
+    finally:
+        qpmod.ForceQP.solve = original
+    return caught
+
+
+def bare_solve(c) -> dict:
+    """One fresh Clarabel solve of the plain QP with default settings."""
+    import clarabel
+    P, q, A, b, m_eq = c["qp"].matrices(c["D"], c["B"], c["g"], mu_B_max=c["mu"][0], mu_C_max=c["mu"][1])
+    cones = ([clarabel.ZeroConeT(m_eq)] if m_eq else []) + [clarabel.NonnegativeConeT(A.shape[0] - m_eq)]
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    t0 = time.perf_counter()
+    sol = clarabel.DefaultSolver(P, q, A, b, cones, s).solve()
+    return {"wall_s": time.perf_counter() - t0, "status": str(sol.status), "iterations": int(sol.iterations)}
+
+
+def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000):
+    root = Path(root or tempfile.mkdtemp(prefix="seatforce-speed-"))
+    env = dict(os.environ)
+    print("\n== speed: seatforce identify with bands, subprocess start to exit, against one bare Clarabel solve "
+          "of the whole-trial QP (the machine may be loaded by other work: see the load average) ==")
+    print(f"load average at start: {', '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    head = (f"{'frames':>7s} {'identify s':>10s} {'bare QP s':>9s} {'ratio':>6s} {'us/frame':>8s} "
+            f"{'max proc MB':>11s} {'tree MB':>8s} | {'exact+poly4 s':>13s} {'us/frame':>8s} {'tree MB':>8s} | breakdown")
+    print(head)
+    rows = []
+    for n in sizes:
+        d = make_trial(n, root)
+        ident = run_cli(["identify", str(d), "-o", str(root / f"f{n}.csv"), "--report", str(root / f"r{n}.json")],
+                        env=env)
+        rep = json.loads((root / f"r{n}.json").read_text())
+        exact = run_cli(["identify", str(d), "-o", str(root / f"e{n}.csv"), "--method", "exact",
+                         "--smoother", "poly4"], env=env)
+        bare = None
+        if n <= bare_max_frames:
+            try:
+                bare = bare_solve(capture_qp(d))
+            except MemoryError:
+                bare = None
+        tm = rep["timings_s"]
+        parts = ", ".join(f"{k} {v:.2f}" for k, v in tm.items())
+        solver = rep["solver"]
+        parts += f"; QP solver {solver['solve_time_s']:.2f} s, {solver['iterations']} it" if solver else ""
+        parts += f"; process start+write {ident['wall_s'] - tm['total']:.2f}"
+        if rep.get("windows"):
+            w = rep["windows"]
+            parts += f"; {w['count']} windows of {w['frames']} ({w['executor']})"
+        ratio = ident["wall_s"] / bare["wall_s"] if bare else float("nan")
+        bare_s = f"{bare['wall_s']:9.2f}" if bare else f"{'n/a':>9s}"
+        maxproc = f"{ident['max_proc_MB']:11.0f}"
+        print(f"{n:7d} {ident['wall_s']:10.2f} {bare_s} {ratio:6.2f} {1e6 * ident['wall_s'] / n:8.0f} {maxproc} "
+              f"{ident['peak_tree_MB']:8.0f} | {exact['wall_s']:13.2f} {1e6 * exact['wall_s'] / n:8.0f} "
+              f"{exact['peak_tree_MB']:8.0f} | {parts}", flush=True)
+        if bare:
+            print(f"{'':7s} bare solve: {bare['status']}, {bare['iterations']} iterations", flush=True)
+        rows.append({"frames": n, "identify": ident, "bare": bare, "exact": exact, "report": rep})
+    print(f"load average at end: {', '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    return rows
+
+
+def main(argv=None):
+    import argparse
+    p = argparse.ArgumentParser()
+    p.add_argument("--sizes", default=",".join(map(str, SIZES)))
+    p.add_argument("--bare-max-frames", type=int, default=60000)
+    a = p.parse_args(argv)
+    bench_speed(tuple(int(v) for v in a.sizes.split(",")), bare_max_frames=a.bare_max_frames)
+
+
+if __name__ == "__main__":
+    main()
