@@ -3,9 +3,9 @@
 For each size (600, 6000, 60 000 frames: 6, 60, 600 s at 100 Hz) it measures
 
 - ``seatforce identify`` with bands as a subprocess, process start to exit
-  (wall time, peak memory: the largest single process, ru_maxrss, and the
-  peak summed over the process tree, Dask workers included, sampled with
-  psutil every 50 ms), its report's breakdown (read, kinematics, forces,
+  (wall time, peak memory: the largest single process and the peak summed
+  over the process tree, Dask workers included, sampled with psutil every
+  20 ms), its report's breakdown (read, kinematics, forces,
   windows) and the QP solver's own time;
 - the paper's exact method (``--method exact --smoother poly4``) the same way;
 - one bare Clarabel solve of the whole-trial QP of the same size: the QP of
@@ -40,33 +40,39 @@ def make_trial(frames: int, root: Path) -> Path:
 
 
 def run_cli(args, *, env=None) -> dict:
-    """Run ``python -m seatforce ARGS``: wall time start to exit, peak RSS of
-    the largest process (wait4's ru_maxrss: the child or its largest reaped
-    descendant) and of the whole process tree (psutil, sampled)."""
+    """Run ``python -m seatforce ARGS``: wall time start to exit; peak RSS of
+    the largest process and of the whole process tree (Dask workers
+    included), sampled with psutil every 20 ms.  (getrusage's ru_maxrss of a
+    child is no use here: Linux carries the parent's size at fork into it.)"""
     import psutil
     with tempfile.TemporaryFile("w+") as err:
         t0 = time.perf_counter()
         proc = subprocess.Popen([sys.executable, "-m", "seatforce", *args], stdout=subprocess.DEVNULL,
                                 stderr=err, text=True, env=env)
         ps = psutil.Process(proc.pid)
-        peak_tree = 0
-        while True:
-            pid, status, ru = os.wait4(proc.pid, os.WNOHANG)
-            if pid:
-                break
+        peak_tree, peak_proc = 0, {}
+        while proc.poll() is None:
             try:
                 tree = [ps] + ps.children(recursive=True)
-                peak_tree = max(peak_tree, sum(p.memory_info().rss for p in tree))
             except psutil.Error:
-                pass
-            time.sleep(0.05)
+                continue
+            total = 0
+            for p in tree:
+                try:
+                    rss = p.memory_info().rss
+                except psutil.Error:
+                    continue
+                total += rss
+                peak_proc[p.pid] = max(peak_proc.get(p.pid, 0), rss)
+            peak_tree = max(peak_tree, total)
+            time.sleep(0.02)
         wall = time.perf_counter() - t0
-        proc.returncode = os.waitstatus_to_exitcode(status)
         err.seek(0)
         text = err.read()
     if proc.returncode != 0:
         raise RuntimeError(f"seatforce {' '.join(args)} failed ({proc.returncode}): {text.strip().splitlines()[-1:]}")
-    return {"wall_s": wall, "max_proc_MB": ru.ru_maxrss / 1024.0, "peak_tree_MB": peak_tree / 2**20, "stderr": text}
+    return {"wall_s": wall, "max_proc_MB": max(peak_proc.values(), default=0) / 2**20,
+            "peak_tree_MB": peak_tree / 2**20, "stderr": text}
 
 
 def capture_qp(trial_dir: Path):
@@ -103,7 +109,7 @@ def bare_solve(c) -> dict:
     return {"wall_s": time.perf_counter() - t0, "status": str(sol.status), "iterations": int(sol.iterations)}
 
 
-def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000):
+def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000, repeats=3):
     root = Path(root or tempfile.mkdtemp(prefix="seatforce-speed-"))
     env = dict(os.environ)
     print("\n== speed: seatforce identify with bands, subprocess start to exit, against one bare Clarabel solve "
@@ -115,17 +121,23 @@ def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000):
     rows = []
     for n in sizes:
         d = make_trial(n, root)
-        ident = run_cli(["identify", str(d), "-o", str(root / f"f{n}.csv"), "--report", str(root / f"r{n}.json")],
-                        env=env)
+        # under load, repeat (interleaved) and keep each one's fastest run
+        reps = repeats if n <= 10000 else 1
+        qp = capture_qp(d) if n <= bare_max_frames else None
+        runs = {"ident": [], "exact": [], "bare": []}
+        for _ in range(reps):
+            runs["ident"].append(run_cli(["identify", str(d), "-o", str(root / f"f{n}.csv"),
+                                          "--report", str(root / f"r{n}.json")], env=env))
+            if qp is not None:
+                runs["bare"].append(bare_solve(qp))
+            runs["exact"].append(run_cli(["identify", str(d), "-o", str(root / f"e{n}.csv"), "--method", "exact",
+                                          "--smoother", "poly4"], env=env))
+        del qp
+        ident, exact = (min(runs[k], key=lambda r: r["wall_s"]) for k in ("ident", "exact"))
+        bare = min(runs["bare"], key=lambda r: r["wall_s"]) if runs["bare"] else None
         rep = json.loads((root / f"r{n}.json").read_text())
-        exact = run_cli(["identify", str(d), "-o", str(root / f"e{n}.csv"), "--method", "exact",
-                         "--smoother", "poly4"], env=env)
-        bare = None
-        if n <= bare_max_frames:
-            try:
-                bare = bare_solve(capture_qp(d))
-            except MemoryError:
-                bare = None
+        walls = {k: ", ".join(f"{r['wall_s']:.2f}" for r in v) for k, v in runs.items()}
+        spread = f"identify runs {walls['ident']} s" + (f"; bare {walls['bare']} s" if runs["bare"] else "")
         tm = rep["timings_s"]
         parts = ", ".join(f"{k} {v:.2f}" for k, v in tm.items())
         solver = rep["solver"]
@@ -140,8 +152,8 @@ def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000):
         print(f"{n:7d} {ident['wall_s']:10.2f} {bare_s} {ratio:6.2f} {1e6 * ident['wall_s'] / n:8.0f} {maxproc} "
               f"{ident['peak_tree_MB']:8.0f} | {exact['wall_s']:13.2f} {1e6 * exact['wall_s'] / n:8.0f} "
               f"{exact['peak_tree_MB']:8.0f} | {parts}", flush=True)
-        if bare:
-            print(f"{'':7s} bare solve: {bare['status']}, {bare['iterations']} iterations", flush=True)
+        print(f"{'':7s} " + (f"bare solve: {bare['status']}, {bare['iterations']} iterations; " if bare else
+                             "bare solve not run (whole-trial QP above --bare-max-frames); ") + spread, flush=True)
         rows.append({"frames": n, "identify": ident, "bare": bare, "exact": exact, "report": rep})
     print(f"load average at end: {', '.join(f'{v:.1f}' for v in os.getloadavg())}")
     return rows
@@ -152,8 +164,11 @@ def main(argv=None):
     p = argparse.ArgumentParser()
     p.add_argument("--sizes", default=",".join(map(str, SIZES)))
     p.add_argument("--bare-max-frames", type=int, default=60000)
+    p.add_argument("--repeats", type=int, default=3, help="runs of each size up to 10 000 frames (fastest kept)")
+    p.add_argument("--root", help="where to keep the simulated trials (reused)")
     a = p.parse_args(argv)
-    bench_speed(tuple(int(v) for v in a.sizes.split(",")), bare_max_frames=a.bare_max_frames)
+    bench_speed(tuple(int(v) for v in a.sizes.split(",")), root=a.root, bare_max_frames=a.bare_max_frames,
+                repeats=a.repeats)
 
 
 if __name__ == "__main__":

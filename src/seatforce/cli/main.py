@@ -28,16 +28,20 @@ def _identify(args) -> int:
     from ..io.outputs import write_forces
     from ..io.trial import load_trial
     from ..pipeline import identify
-    trial = load_trial(args.trial)
-    for w in trial.config.warnings:
-        _say(f"warning: {w}")
     from ..windowed import WindowOptions
     if args.window_frames is not None and args.window_frames < 0:
         raise TrialError("--window-frames", f"must be 0 (one solve) or a number of frames, not {args.window_frames}")
-    win = WindowOptions(frames=args.window_frames, scheduler=args.scheduler, workers=args.workers,
-                        progress=sys.stderr.isatty())
-    ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands, windows=win)
-    write_forces(args.output, ident, bands=not args.no_bands)
+    trial = load_trial(args.trial)
+    for w in trial.config.warnings:
+        _say(f"warning: {w}")
+    tty = sys.stderr.isatty()
+    win = WindowOptions(frames=args.window_frames, scheduler=args.scheduler, workers=args.workers, progress=tty)
+    from tqdm import tqdm
+    with tqdm(total=2, desc="identify", unit="step", disable=not tty, leave=False) as bar:
+        ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands, windows=win)
+        bar.update(1)
+        write_forces(args.output, ident, bands=not args.no_bands)
+        bar.update(1)
     for line in report_lines(ident.report):
         _say(line)
     for w in ident.report.warnings:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +45,32 @@ def _number(text: str):
     return v
 
 
+def _fast_table(text: str):
+    """([header fields], (rows, columns) numbers) of a plain file: every data
+    line a row of finite numbers or NaN of the header's width, nothing quoted,
+    no blank line; else None, and the caller reads the file cell by cell
+    (and names what is wrong).  numpy's C parser: a long recording's 10^6
+    cells in a fraction of a second instead of seconds."""
+    lines = text.splitlines()
+    while lines and not lines[-1].replace(",", "").strip():
+        lines.pop()
+    if len(lines) < 2 or '"' in text:
+        return None
+    header = next(csv.reader(lines[:1]))
+    body = lines[1:]
+    try:
+        out = np.loadtxt(body, delimiter=",", dtype=float, ndmin=2, comments=None)
+    except ValueError:
+        try:    # empty fields (missing samples) as nan
+            body = re.sub(r"(?m)(^|,)[ \t]*(?=,|$)", r"\1nan", "\n".join(body)).split("\n")
+            out = np.loadtxt(body, delimiter=",", dtype=float, ndmin=2, comments=None)
+        except ValueError:
+            return None
+    if out.shape != (len(lines) - 1, len(header)) or np.isinf(out).any():
+        return None
+    return [header], out
+
+
 def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] = (),
                what: str = "", timed: bool = True) -> Table:
     """Read and validate one CSV file.
@@ -63,7 +90,11 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise TrialError(where, "not a UTF-8 text file") from None
-    rows = list(csv.reader(text.splitlines()))
+    fast = _fast_table(text)
+    if fast is not None:
+        rows, out = fast
+    else:
+        rows, out = list(csv.reader(text.splitlines())), None
     while rows and not any(f.strip() for f in rows[-1]):
         rows.pop()
     if not rows:
@@ -82,21 +113,22 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
         if need not in header:
             raise TrialError(f"{where}: row 1", f"missing column {need!r}")
     data = rows[1:]
-    if not data:
+    if out is None and not data:
         raise TrialError(where, "no data rows after the header")
-    out = np.empty((len(data), len(header)))
-    for r, row in enumerate(data):
-        line = r + 2
-        if len(row) != len(header):
-            if not any(f.strip() for f in row):
-                raise TrialError(f"{where}: row {line}", "empty row")
-            raise TrialError(f"{where}: row {line}", f"has {len(row)} fields, the header has {len(header)}")
-        for c, field in enumerate(row):
-            try:
-                out[r, c] = _number(field)
-            except ValueError:
-                raise TrialError(f"{where}: row {line}, column {header[c]}",
-                                 f"not a number: {field.strip()!r}") from None
+    if out is None:
+        out = np.empty((len(data), len(header)))
+        for r, row in enumerate(data):
+            line = r + 2
+            if len(row) != len(header):
+                if not any(f.strip() for f in row):
+                    raise TrialError(f"{where}: row {line}", "empty row")
+                raise TrialError(f"{where}: row {line}", f"has {len(row)} fields, the header has {len(header)}")
+            for c, field in enumerate(row):
+                try:
+                    out[r, c] = _number(field)
+                except ValueError:
+                    raise TrialError(f"{where}: row {line}, column {header[c]}",
+                                     f"not a number: {field.strip()!r}") from None
     cols = {h: out[:, i].copy() for i, h in enumerate(header)}
     if not timed:
         return Table(where, cols)
