@@ -128,6 +128,7 @@ def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000, repeats=3):
         for _ in range(reps):
             runs["ident"].append(run_cli(["identify", str(d), "-o", str(root / f"f{n}.csv"),
                                           "--report", str(root / f"r{n}.json")], env=env))
+            runs["ident"][-1]["report"] = json.loads((root / f"r{n}.json").read_text())
             if qp is not None:
                 runs["bare"].append(bare_solve(qp))
             runs["exact"].append(run_cli(["identify", str(d), "-o", str(root / f"e{n}.csv"), "--method", "exact",
@@ -135,7 +136,7 @@ def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000, repeats=3):
         del qp
         ident, exact = (min(runs[k], key=lambda r: r["wall_s"]) for k in ("ident", "exact"))
         bare = min(runs["bare"], key=lambda r: r["wall_s"]) if runs["bare"] else None
-        rep = json.loads((root / f"r{n}.json").read_text())
+        rep = ident["report"]                 # the fastest run's own report
         walls = {k: ", ".join(f"{r['wall_s']:.2f}" for r in v) for k, v in runs.items()}
         spread = f"identify runs {walls['ident']} s" + (f"; bare {walls['bare']} s" if runs["bare"] else "")
         tm = rep["timings_s"]
