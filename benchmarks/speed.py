@@ -8,6 +8,7 @@ For each size (600, 6000, 60 000 frames: 6, 60, 600 s at 100 Hz) it measures
   20 ms), its report's breakdown (read, kinematics, forces,
   windows) and the QP solver's own time;
 - the paper's exact method (``--method exact --smoother poly4``) the same way;
+- the largest size once more on a local Dask cluster (``--workers 2``);
 - one bare Clarabel solve of the whole-trial QP of the same size: the QP of
   a whole-trial ``identify`` (captured at ``ForceQP.solve``), written
   plainly (P, q, A, b, no step form) and solved once by a fresh Clarabel
@@ -109,7 +110,7 @@ def bare_solve(c) -> dict:
     return {"wall_s": time.perf_counter() - t0, "status": str(sol.status), "iterations": int(sol.iterations)}
 
 
-def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000, repeats=3):
+def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000, repeats=3, dask_workers=2):
     root = Path(root or tempfile.mkdtemp(prefix="seatforce-speed-"))
     env = dict(os.environ)
     print("\n== speed: seatforce identify with bands, subprocess start to exit, against one bare Clarabel solve "
@@ -156,6 +157,16 @@ def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000, repeats=3):
         print(f"{'':7s} " + (f"bare solve: {bare['status']}, {bare['iterations']} iterations; " if bare else
                              "bare solve not run (whole-trial QP above --bare-max-frames); ") + spread, flush=True)
         rows.append({"frames": n, "identify": ident, "bare": bare, "exact": exact, "report": rep})
+    if dask_workers and sizes:
+        n = max(sizes)
+        d = make_trial(n, root)
+        r = run_cli(["identify", str(d), "-o", str(root / f"f{n}d.csv"), "--workers", str(dask_workers),
+                     "--window-frames", "5000", "--report", str(root / f"r{n}d.json")], env=env)
+        rep = json.loads((root / f"r{n}d.json").read_text())
+        print(f"{n:7d} on a local Dask cluster of {dask_workers} workers: {r['wall_s']:.2f} s, "
+              f"{1e6 * r['wall_s'] / n:.0f} us/frame, largest process {r['max_proc_MB']:.0f} MB, tree "
+              f"{r['peak_tree_MB']:.0f} MB; QP solver {rep['solver']['solve_time_s']:.2f} s "
+              f"({rep['solver']['iterations']} it) summed over the workers", flush=True)
     print(f"load average at end: {', '.join(f'{v:.1f}' for v in os.getloadavg())}")
     return rows
 
@@ -167,9 +178,10 @@ def main(argv=None):
     p.add_argument("--bare-max-frames", type=int, default=60000)
     p.add_argument("--repeats", type=int, default=3, help="runs of each size up to 10 000 frames (fastest kept)")
     p.add_argument("--root", help="where to keep the simulated trials (reused)")
+    p.add_argument("--dask-workers", type=int, default=2, help="also the largest size on a local Dask cluster (0: not)")
     a = p.parse_args(argv)
     bench_speed(tuple(int(v) for v in a.sizes.split(",")), root=a.root, bare_max_frames=a.bare_max_frames,
-                repeats=a.repeats)
+                repeats=a.repeats, dask_workers=a.dask_workers)
 
 
 if __name__ == "__main__":

@@ -65,7 +65,7 @@ def test_merged_solver_report_is_the_worst():
 
 def test_when_to_window():
     assert use_windows(None, 20_000) is None
-    assert use_windows(None, 20_001).frames == 5000 and use_windows(None, 20_001).workers == 1
+    assert use_windows(None, 20_001).frames == 5000 and use_windows(None, 20_001).scheduler is None
     assert use_windows(WindowOptions(frames=0), 10**6) is None
     assert use_windows(WindowOptions(frames=200), 200) is None
     assert use_windows(WindowOptions(frames=200), 201).frames == 200

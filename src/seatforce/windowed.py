@@ -16,9 +16,12 @@ decided once, before the windows:
   window only, then fixed for every window (tuning per window would let the
   smoothing change from window to window and show at the seams).
 
-Windows run side by side on a Dask cluster (a local one sized to the machine,
-the one ``batch`` uses, or an existing scheduler), or in this process (one at
-a time) for a few windows or ``workers=1``.  The result is one
+Windows run one after another in this process by default, or side by side
+on a Dask cluster: a local one of ``workers`` processes (the one ``batch``
+uses) or an existing scheduler.  In-process is the default because on the
+2-core machine this was measured on, two windows at once are slower than one
+after another (the sparse factorisations are memory-bound: two 6000-frame QP
+solves at once took 2.3 s each, one alone 0.9 s).  The result is one
 :class:`seatforce.pipeline.Identification` and one IdentifyReport for the
 whole run: counts summed over the cores, the worst solver status, the band
 shares of the whole.
@@ -55,8 +58,9 @@ class WindowOptions:
     DEFAULT_WINDOW_FRAMES above AUTO_WINDOW_FRAMES rows, else one solve);
     0: never window.  margin : rows solved on either side of a core and
     discarded.  scheduler : tcp://host:port of a running Dask scheduler;
-    workers : local Dask worker processes (None: one per core; 1: in this
-    process, as for fewer than 3 windows); progress : a tqdm bar on stderr;
+    workers : local Dask worker processes (None or 1: in this process, one
+    window after another, as for fewer than 3 windows); progress : a tqdm
+    bar on stderr;
     kin_noise : (process density (d,), measurement sd) of the Kalman smoother
     for every window instead of tuning them on the first window (e.g. those
     of a whole-trial solve).
@@ -75,7 +79,7 @@ def use_windows(windows: WindowOptions | None, n_rows: int) -> WindowOptions | N
     or None for one whole-trial solve.  Without options (the API's default)
     a long trial is windowed in this process."""
     if windows is None:
-        windows = WindowOptions(workers=1)
+        windows = WindowOptions()
     frames = windows.frames
     if frames is None:
         return replace(windows, frames=DEFAULT_WINDOW_FRAMES) if n_rows > AUTO_WINDOW_FRAMES else None
@@ -175,7 +179,7 @@ class _OnDask:
 
 @contextlib.contextmanager
 def _executor(opts: WindowOptions, n_windows: int):
-    if opts.scheduler is None and (opts.workers == 1 or n_windows < 3):
+    if opts.scheduler is None and (opts.workers is None or opts.workers <= 1 or n_windows < 3):
         yield _InProcess()
         return
     from .batch.run import dask_client

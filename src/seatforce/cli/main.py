@@ -341,9 +341,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="identify in overlapping windows of N frames (bounded memory; docs/long-recordings.md); "
                         "default: windows of 5000 above 20000 frames; 0: always one solve")
     q.add_argument("--scheduler", help="tcp://host:port of a running Dask scheduler for the windows "
-                                       "(default: a local cluster, or this process for a few windows)")
-    q.add_argument("--workers", type=int, help="local Dask worker processes for the windows (default: one per core; "
-                                               "1: this process)")
+                                       "(default: this process, one window after another)")
+    q.add_argument("--workers", type=int, help="solve the windows on a local Dask cluster of N worker processes "
+                                               "(default: this process, one window after another)")
     q.set_defaults(func=_identify)
 
     f = sub.add_parser("forceplate", help="decode a force-plate CAN log into footrest.csv")
