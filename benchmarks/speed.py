@@ -41,10 +41,11 @@ def make_trial(frames: int, root: Path) -> Path:
 
 
 def run_cli(args, *, env=None) -> dict:
-    """Run ``python -m seatforce ARGS``: wall time start to exit; peak RSS of
-    the largest process and of the whole process tree (Dask workers
-    included), sampled with psutil every 20 ms.  (getrusage's ru_maxrss of a
-    child is no use here: Linux carries the parent's size at fork into it.)"""
+    """Run ``python -m seatforce ARGS``: wall time start to exit; CPU time
+    (user + system of the process and its reaped children, the Dask workers
+    too: wait4); peak RSS of the largest process and of the whole process
+    tree, sampled with psutil every 20 ms.  (wait4's ru_maxrss is no use for
+    memory: Linux carries the parent's size at fork into it.)"""
     import psutil
     with tempfile.TemporaryFile("w+") as err:
         t0 = time.perf_counter()
@@ -52,11 +53,14 @@ def run_cli(args, *, env=None) -> dict:
                                 stderr=err, text=True, env=env)
         ps = psutil.Process(proc.pid)
         peak_tree, peak_proc = 0, {}
-        while proc.poll() is None:
+        while True:
+            pid, status, ru = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                break
             try:
                 tree = [ps] + ps.children(recursive=True)
             except psutil.Error:
-                continue
+                tree = []
             total = 0
             for p in tree:
                 try:
@@ -68,11 +72,12 @@ def run_cli(args, *, env=None) -> dict:
             peak_tree = max(peak_tree, total)
             time.sleep(0.02)
         wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
         err.seek(0)
         text = err.read()
     if proc.returncode != 0:
         raise RuntimeError(f"seatforce {' '.join(args)} failed ({proc.returncode}): {text.strip().splitlines()[-1:]}")
-    return {"wall_s": wall, "max_proc_MB": max(peak_proc.values(), default=0) / 2**20,
+    return {"wall_s": wall, "cpu_s": ru.ru_utime + ru.ru_stime, "max_proc_MB": max(peak_proc.values(), default=0) / 2**20,
             "peak_tree_MB": peak_tree / 2**20, "stderr": text}
 
 
@@ -105,9 +110,10 @@ def bare_solve(c) -> dict:
     cones = ([clarabel.ZeroConeT(m_eq)] if m_eq else []) + [clarabel.NonnegativeConeT(A.shape[0] - m_eq)]
     s = clarabel.DefaultSettings()
     s.verbose = False
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     sol = clarabel.DefaultSolver(P, q, A, b, cones, s).solve()
-    return {"wall_s": time.perf_counter() - t0, "status": str(sol.status), "iterations": int(sol.iterations)}
+    return {"wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0, "status": str(sol.status),
+            "iterations": int(sol.iterations)}
 
 
 def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000, repeats=3, dask_workers=2):
@@ -116,7 +122,7 @@ def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000, repeats=3, das
     print("\n== speed: seatforce identify with bands, subprocess start to exit, against one bare Clarabel solve "
           "of the whole-trial QP (the machine may be loaded by other work: see the load average) ==")
     print(f"load average at start: {', '.join(f'{v:.1f}' for v in os.getloadavg())}")
-    head = (f"{'frames':>7s} {'identify s':>10s} {'bare QP s':>9s} {'ratio':>6s} {'us/frame':>8s} "
+    head = (f"{'frames':>7s} {'identify s':>10s} {'bare QP s':>9s} {'ratio':>6s} {'us/frame':>8s} {'cpu us/fr':>9s} "
             f"{'max proc MB':>11s} {'tree MB':>8s} | {'exact+poly4 s':>13s} {'us/frame':>8s} {'tree MB':>8s} | breakdown")
     print(head)
     rows = []
@@ -151,10 +157,13 @@ def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000, repeats=3, das
         ratio = ident["wall_s"] / bare["wall_s"] if bare else float("nan")
         bare_s = f"{bare['wall_s']:9.2f}" if bare else f"{'n/a':>9s}"
         maxproc = f"{ident['max_proc_MB']:11.0f}"
-        print(f"{n:7d} {ident['wall_s']:10.2f} {bare_s} {ratio:6.2f} {1e6 * ident['wall_s'] / n:8.0f} {maxproc} "
+        print(f"{n:7d} {ident['wall_s']:10.2f} {bare_s} {ratio:6.2f} {1e6 * ident['wall_s'] / n:8.0f} "
+              f"{1e6 * ident['cpu_s'] / n:9.0f} {maxproc} "
               f"{ident['peak_tree_MB']:8.0f} | {exact['wall_s']:13.2f} {1e6 * exact['wall_s'] / n:8.0f} "
               f"{exact['peak_tree_MB']:8.0f} | {parts}", flush=True)
-        print(f"{'':7s} " + (f"bare solve: {bare['status']}, {bare['iterations']} iterations; " if bare else
+        print(f"{'':7s} " + (f"bare solve: {bare['status']}, {bare['iterations']} iterations, CPU {bare['cpu_s']:.2f} s "
+                             f"(identify CPU {ident['cpu_s']:.2f} s, ratio {ident['cpu_s'] / bare['cpu_s']:.2f}); "
+                             if bare else
                              "bare solve not run (whole-trial QP above --bare-max-frames); ") + spread, flush=True)
         rows.append({"frames": n, "identify": ident, "bare": bare, "exact": exact, "report": rep})
     if dask_workers and sizes:
@@ -164,7 +173,7 @@ def bench_speed(sizes=SIZES, *, root=None, bare_max_frames=60000, repeats=3, das
                      "--window-frames", "5000", "--report", str(root / f"r{n}d.json")], env=env)
         rep = json.loads((root / f"r{n}d.json").read_text())
         print(f"{n:7d} on a local Dask cluster of {dask_workers} workers: {r['wall_s']:.2f} s, "
-              f"{1e6 * r['wall_s'] / n:.0f} us/frame, largest process {r['max_proc_MB']:.0f} MB, tree "
+              f"{1e6 * r['wall_s'] / n:.0f} us/frame (CPU {1e6 * r['cpu_s'] / n:.0f}), largest process {r['max_proc_MB']:.0f} MB, tree "
               f"{r['peak_tree_MB']:.0f} MB; QP solver {rep['solver']['solve_time_s']:.2f} s "
               f"({rep['solver']['iterations']} it) summed over the workers", flush=True)
     print(f"load average at end: {', '.join(f'{v:.1f}' for v in os.getloadavg())}")
