@@ -1,5 +1,4 @@
-"""ForceQP's solve path: the first solve's settings against Clarabel's defaults,
-and an AlmostSolved first solve that already meets the fallback's tolerance."""
+"""ForceQP's solve path: the first solve's settings against Clarabel's defaults."""
 import numpy as np
 import pytest
 
@@ -39,16 +38,3 @@ def test_fast_first_solve_equals_clarabel_defaults(qp_numbers):
     J, J_ref = _cost(D, B, g, sol.x), _cost(D, B, g, x_ref)
     assert J <= J_ref + 1e-8 * abs(J_ref)
     assert sol.x[:, [0, 6, 8]].min() >= -1e-6
-
-
-def test_almost_solved_within_the_fallback_tolerance_is_not_solved_twice(qp_numbers):
-    D, B, g, seat_on = qp_numbers
-    qp = ForceQP(seat_on, tol=1e-13)            # beyond what double precision reaches here
-    sol = qp.solve(D, B, g, mu_B_max=0.5, mu_C_max=0.5)
-    rep = sol.report
-    assert rep.first_status is SolverStatus.ALMOST_SOLVED
-    assert rep.status is SolverStatus.SOLVED and rep.tolerance == qp.fallback_tol
-    assert not rep.fallback and qp.fallbacks == 0
-    fresh = ForceQP(seat_on, tol=qp.fallback_tol).solve(D, B, g, mu_B_max=0.5, mu_C_max=0.5)
-    J, J_fresh = _cost(D, B, g, sol.x), _cost(D, B, g, fresh.x)
-    assert J <= J_fresh + 1e-7 * abs(J_fresh)

@@ -120,16 +120,6 @@ def hess_mult(D, B, x):
     return y
 
 
-def _meets(sol, tol: float) -> bool:
-    """Whether a Clarabel solution meets Clarabel's own criteria of "Solved" at
-    tolerance tol (gap absolute or relative, primal and dual residuals)."""
-    p, d = float(sol.obj_val), float(sol.obj_val_dual)
-    if not (np.isfinite(p) and np.isfinite(d)):
-        return False
-    gap = abs(p - d)
-    return (gap <= tol or gap <= tol * max(1.0, min(abs(p), abs(d)))) and sol.r_prim <= tol and sol.r_dual <= tol
-
-
 class ForceQP:
     """The QP's structure for n frames and a seat-contact pattern; solve with numbers.
 
@@ -230,10 +220,7 @@ class ForceQP:
         self.solves += 1
         first = SolverStatus.from_clarabel(sol.status)
         status, tol_used, fallback = first, self.tol, False
-        if first is SolverStatus.ALMOST_SOLVED and _meets(sol, self.fallback_tol):
-            # short of 1e-9 but within the fallback's tolerance already: no second solve
-            status, tol_used = SolverStatus.SOLVED, self.fallback_tol
-        elif first is not SolverStatus.SOLVED:
+        if first is not SolverStatus.SOLVED:
             # the problem is always feasible (zero forces are) and bounded (H is positive
             # definite): any other status, an infeasibility "certificate" too, is numerical.
             # A fresh solver (its own scaling: an updated one keeps the first data's) at a looser
