@@ -1,7 +1,7 @@
 """seatforce benchmarks: accuracy and speed of every method side by side, on
 simulated trials with known truth.
 
-    python benchmarks/run.py [--only identify|smoother|case2|raw|live|sts|friction]
+    python benchmarks/run.py [--only identify|smoother|case2|raw|live|sts|friction|speed]
 """
 from __future__ import annotations
 
@@ -406,7 +406,7 @@ def bench_sts():
 
 def main(argv=None):
     p = argparse.ArgumentParser()
-    p.add_argument("--only", choices=["identify", "smoother", "case2", "raw", "live", "sts", "friction"],
+    p.add_argument("--only", choices=["identify", "smoother", "case2", "raw", "live", "sts", "friction", "speed"],
                    default=None)
     args = p.parse_args(argv)
     if args.only in (None, "smoother", "identify"):
@@ -427,6 +427,9 @@ def main(argv=None):
         bench_sts()
     if args.only in (None, "friction"):
         bench_friction()
+    if args.only in (None, "speed"):
+        from speed import bench_speed
+        bench_speed()
 
 
 if __name__ == "__main__":

@@ -28,11 +28,20 @@ def _identify(args) -> int:
     from ..io.outputs import write_forces
     from ..io.trial import load_trial
     from ..pipeline import identify
+    from ..windowed import WindowOptions
+    if args.window_frames is not None and args.window_frames < 0:
+        raise TrialError("--window-frames", f"must be 0 (one solve) or a number of frames, not {args.window_frames}")
     trial = load_trial(args.trial)
     for w in trial.config.warnings:
         _say(f"warning: {w}")
-    ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands)
-    write_forces(args.output, ident, bands=not args.no_bands)
+    tty = sys.stderr.isatty()
+    win = WindowOptions(frames=args.window_frames, scheduler=args.scheduler, workers=args.workers, progress=tty)
+    from tqdm import tqdm
+    with tqdm(total=2, desc="identify", unit="step", disable=not tty, leave=False) as bar:
+        ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands, windows=win)
+        bar.update(1)
+        write_forces(args.output, ident, bands=not args.no_bands)
+        bar.update(1)
     for line in report_lines(ident.report):
         _say(line)
     for w in ident.report.warnings:
@@ -449,6 +458,13 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--report", metavar="FILE.json",
                    help="the run's facts as one JSON object (solver status, friction used, noise levels, "
                         "missing samples, timings; docs/report.md)")
+    q.add_argument("--window-frames", type=int, metavar="N",
+                   help="identify in overlapping windows of N frames (bounded memory; docs/long-recordings.md); "
+                        "default: windows of 5000 above 20000 frames; 0: always one solve")
+    q.add_argument("--scheduler", help="tcp://host:port of a running Dask scheduler for the windows "
+                                       "(default: this process, one window after another)")
+    q.add_argument("--workers", type=int, help="solve the windows on a local Dask cluster of N worker processes "
+                                               "(default: this process, one window after another)")
     q.set_defaults(func=_identify)
 
     f = sub.add_parser("forceplate", help="decode a force-plate CAN log into footrest.csv")
