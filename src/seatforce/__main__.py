@@ -1,5 +1,8 @@
 import sys
 
-from .cli.main import main
-
-sys.exit(main())
+try:
+    from .cli.main import entry
+except KeyboardInterrupt:   # Ctrl-C during start-up
+    print("seatforce: interrupted", file=sys.stderr)
+    sys.exit(130)
+entry()

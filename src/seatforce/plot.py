@@ -17,6 +17,14 @@ _PANELS = (
 )
 
 
+def _save(fig, path, dpi: int) -> None:
+    """Save in the format the output name's extension says (also for a staged
+    output path, which has no extension of its own)."""
+    from pathlib import Path
+    suffix = getattr(path, "suffix", None) or Path(path).suffix
+    fig.savefig(path, dpi=dpi, format=suffix.lstrip(".").lower() or "png")
+
+
 def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = None) -> None:
     """Forces and torques against time, with their 95 % bands where given,
     the measured footrest force, and optionally the truth (dashed)."""
@@ -47,7 +55,7 @@ def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = N
     fig.suptitle(title or f"{ident.report.get('trial', '')}: --method {ident.method} "
                  f"--smoother {ident.smoother}{band}", fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path, 110)
     plt.close(fig)
 
 
@@ -71,7 +79,7 @@ def plot_overlay(frame_bgr, uv: dict, path, led_roi=None, *, title: str = "") ->
     ax.set_title(title + (f"; not seen: {', '.join(missing)}" if missing else ""), fontsize=10)
     ax.axis("off")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    _save(fig, path, 100)
     plt.close(fig)
 
 
@@ -101,5 +109,5 @@ def plot_sensitivity(keys, rows, path, *, quantities=("F_aN", "F_aT", "F_BN", "F
                 ax.legend(fontsize=6)
     fig.suptitle("Sensitivity: peak value and its 95 % band", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    _save(fig, path, 100)
     plt.close(fig)

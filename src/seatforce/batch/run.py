@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import itertools
 import os
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -34,11 +33,14 @@ def find_trials(root) -> list[Path]:
 @contextlib.contextmanager
 def dask_client(scheduler: str | None, *, workers: int | None = None):
     from dask.distributed import Client, LocalCluster
+    if workers is not None and workers < 1:
+        raise TrialError(f"--workers {workers}", "must be at least 1")
     if scheduler:
         try:
             client = Client(scheduler, timeout="10s")
-        except OSError as exc:
-            raise TrialError(f"--scheduler {scheduler}", f"cannot reach the Dask scheduler: {exc}") from None
+        except (OSError, ValueError, TypeError) as exc:   # unreachable, or not an address Dask parses
+            msg = " ".join(str(exc).split())[:200]
+            raise TrialError(f"--scheduler {scheduler}", f"cannot reach the Dask scheduler: {msg}") from None
         try:
             yield client
         finally:
@@ -56,15 +58,15 @@ def _name(root: Path, trial: Path) -> str:
 
 
 def _write_summary(path, rows):
+    """summary.csv, staged under a unique unnamed temporary until complete."""
     import csv
-    tmp = Path(path).with_suffix(".tmp")
-    with open(tmp, "w", newline="") as fh:
+    from ..io.atomic import OutputSet
+    with OutputSet() as out, open(out.path(path), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=SUMMARY_COLUMNS, extrasaction="ignore")
         w.writeheader()
         for r in rows:
             w.writerow({k: ("" if isinstance(v, float) and not np.isfinite(v) else
                             (f"{v:.6g}" if isinstance(v, float) else v)) for k, v in r.items()})
-    os.replace(tmp, path)
 
 
 def _previous(summary: Path) -> dict:
@@ -167,11 +169,9 @@ def run_sensitivity(trial_dir, varies, out, *, scheduler=None, method="qp", smoo
     """Identify the trial over the grid of the varied parameters."""
     import copy
     from dask.distributed import as_completed
+    from ..io.config import read_toml
     trial_dir = Path(trial_dir)
-    path = trial_dir / "trial.toml"
-    if not path.is_file():
-        raise TrialError(path, "no such file")
-    raw = tomllib.loads(path.read_text())
+    raw = read_toml(trial_dir / "trial.toml")
     keys = [k for k, _ in varies]
     for k in keys:
         _locate(raw, k)
@@ -183,8 +183,6 @@ def run_sensitivity(trial_dir, varies, out, *, scheduler=None, method="qp", smoo
             t, name = _locate(r, k)
             t[name] = float(f"{v:.12g}")
         jobs.append(({k: float(f"{v:.12g}") for k, v in zip(keys, combo)}, r))
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     with dask_client(scheduler, workers=workers) as client:
         futs = [client.submit(sensitivity_task, str(trial_dir), r, lab, method, smoother, pure=False)
                 for lab, r in jobs]
@@ -197,11 +195,17 @@ def run_sensitivity(trial_dir, varies, out, *, scheduler=None, method="qp", smoo
                 bar.update(1)
         if bar is not None:
             bar.close()
-        rows = [f.result() for f in futs]
+        rows = []
+        for f, (lab, _) in zip(futs, jobs):
+            try:
+                rows.append(f.result())
+            except Exception as exc:   # the worker died: this setting fails alone
+                rows.append({**lab, "status": "failed", "error": f"worker failed: {' '.join(str(exc).split())}"})
     return keys, rows
 
 
-def write_sensitivity(out, keys, rows):
+def write_sensitivity(path, keys, rows):
+    """sensitivity.csv at ``path``: the varied values, peak and band width of each quantity."""
     from .. import QUANTITIES
     cols = {}
     for k in keys:
@@ -209,4 +213,4 @@ def write_sensitivity(out, keys, rows):
     for q in QUANTITIES:
         cols[f"peak_{q}"] = np.array([r.get(f"peak_{q}", np.nan) for r in rows])
         cols[f"band_{q}"] = np.array([r.get(f"band_{q}", np.nan) for r in rows])
-    write_table(Path(out) / "sensitivity.csv", cols)
+    write_table(path, cols)

@@ -26,12 +26,13 @@ def identify_task(trial_dir: str, out_dir: str, method: str, smoother: str, plot
     try:
         trial = load_trial(trial_dir)
         ident = identify(trial, method=method, smoother=smoother)
+        from ..io.atomic import OutputSet
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        write_forces(out / "forces.csv", ident)
-        if plot:
-            from ..plot import plot_forces
-            plot_forces(ident, out / "forces.png")
+        with OutputSet() as staged:   # forces.csv and forces.png appear together
+            write_forces(staged.path(out / "forces.csv"), ident)
+            if plot:
+                from ..plot import plot_forces
+                plot_forces(ident, staged.path(out / "forces.png"))
         rep = ident.report
         row["frames"] = int(ident.time.size)
         row["lost_samples"] = int(rep.get("missing_angle_samples", 0)) + int(rep.get("missing_force_samples", 0))
@@ -66,4 +67,6 @@ def sensitivity_task(trial_dir: str, raw_config: dict, label: dict, method: str,
         row["status"], row["error"] = "ok", ""
     except (TrialError, EstimationError) as exc:
         row["status"], row["error"] = "failed", str(exc)
+    except Exception as exc:   # a bug must not stop the grid: reported with its type
+        row["status"], row["error"] = "failed", f"internal error {type(exc).__name__}: {' '.join(str(exc).split())}"
     return row

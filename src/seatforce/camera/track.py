@@ -37,16 +37,44 @@ def to_pixel(H, xy):
     return to_chair(np.linalg.inv(np.asarray(H, float)), xy)
 
 
+def homography_problem(H, width: int, height: int) -> str | None:
+    """Why the homography cannot map this image (None: it can): not finite, singular or
+    ill-conditioned, or sending a corner of the width x height image to infinity."""
+    H = np.asarray(H, float)
+    if H.shape != (3, 3) or not np.isfinite(H).all():
+        return "not a finite 3 x 3 matrix"
+    s = np.linalg.svd(H, compute_uv=False)
+    if s[-1] <= 1e-12 * s[0]:
+        return f"singular (condition number {s[0] / s[-1] if s[-1] > 0 else np.inf:.3g})"
+    corners = np.array([[0, 0, 1], [width, 0, 1], [0, height, 1], [width, height, 1]], float) @ H.T
+    w = corners[:, 2]
+    if not np.isfinite(corners).all() or np.any(np.abs(w) <= 1e-9 * np.abs(corners[:, :2]).max(1)) \
+            or not (np.all(w > 0) or np.all(w < 0)):
+        return f"maps part of the {width} x {height} image to infinity (the horizon crosses the image)"
+    xy = corners[:, :2] / w[:, None]
+    if not np.isfinite(xy).all() or np.abs(xy).max() > 1e3:
+        return f"maps the {width} x {height} image's corners beyond 1 km (|x| up to {np.abs(xy).max():.3g} m)"
+    return None
+
+
 def homography_from_points(xy, uv):
     """Homography pixel -> chair from four or more point pairs (direct linear
     transform with normalisation, least squares); returns H and the
     reprojection errors in pixels and metres."""
     import cv2
     xy = np.asarray(xy, float); uv = np.asarray(uv, float)
+    def spread(p):   # smallest singular value of the centred points: 0 when collinear
+        c = p - p.mean(0)
+        s = np.linalg.svd(c, compute_uv=False)
+        return s[-1] / max(s[0], 1e-300)
+    if spread(xy) < 1e-6 or spread(uv) < 1e-6:
+        raise ValueError("the points are collinear (or coincide): a homography needs four points not on one line")
     H, _ = cv2.findHomography(uv, xy, 0)
-    if H is None:
+    if H is None or not np.isfinite(H).all() or abs(H[2, 2]) < 1e-300:
         raise ValueError("the points do not determine a homography (collinear?)")
     H = H / H[2, 2]
+    if not np.isfinite(H).all() or np.linalg.cond(H) > 1e15:
+        raise ValueError("the points give a singular homography (collinear or repeated points?)")
     err_m = np.linalg.norm(to_chair(H, uv) - xy, axis=1)
     err_px = np.linalg.norm(to_pixel(H, xy) - uv, axis=1)
     return H, err_px, err_m
@@ -78,6 +106,7 @@ class TrackResult:
     xy: dict
     led_brightness: np.ndarray
     k_led: int | None
+    frames_declared: int | None = None   # the video header's frame count (None: not given)
 
 
 class MarkerTracker:

@@ -1,18 +1,26 @@
 """``seatforce``: the command line (FORMATS.md, "Commands").
 
 A user's mistake gets one line on stderr naming the file, row or key and the
-problem, exit status 2, and no output file.
+problem, exit status 2, and no output file.  Every option is checked where it
+enters (an argparse ``type``), every output path before anything runs
+(:func:`~seatforce.io.atomic.check_outputs`: not an input, a writable place, a
+known figure format), and all the outputs of a run appear together at the end
+or not at all (:class:`~seatforce.io.atomic.OutputSet`), also on Ctrl-C and
+SIGTERM.  Heavy imports happen inside the commands, so that Ctrl-C during
+start-up is one line too.
 """
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from ..io.errors import TrialError
-from ..pipeline import EstimationError
+
+EXTRAS = {"cv2": "camera", "can": "can", "cantools": "can", "msgpack": "can", "dask": "batch",
+          "distributed": "batch", "cvxpy": "check", "filterpy": "check", "ezc3d": "lab", "opensim": "lab"}
+"""Optional imports -> the pyproject extra that installs them."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -24,15 +32,92 @@ def _say(msg: str) -> None:
     print(f"seatforce: {msg}", file=sys.stderr)
 
 
+def _number(text: str) -> float:
+    """A float written plainly (no '1_3', no hex): argparse type helper."""
+    from ..io.csvfiles import parse_number
+    try:
+        v = parse_number(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return v
+
+
+def _ranged(kind, *, lo=None, hi=None, lo_open=False, what=""):
+    """An argparse type: a number of ``kind`` (int or float) within [lo, hi]
+    (``lo_open``: > lo)."""
+    def parse(text: str):
+        v = _number(text)
+        if kind is int:
+            if v != int(v) or any(c in text for c in ".eE"):
+                raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}")
+            v = int(v)
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise argparse.ArgumentTypeError(f"must be {'>' if lo_open else '>='} {lo:g}{what}, got {text!r}")
+        if hi is not None and v > hi:
+            raise argparse.ArgumentTypeError(f"must be at most {hi:g}{what}, got {text!r}")
+        return v
+    parse.__name__ = "integer" if kind is int else "number"
+    return parse
+
+
+def _led_roi(text: str) -> str:
+    """--led-roi: four whole numbers x, y, width, height (brackets and commas optional)."""
+    import re
+    parts = [p for p in re.split(r"[\s,]+", text.strip().strip("[]").strip()) if p]
+    if len(parts) != 4 or not all(re.fullmatch(r"\d+", p) for p in parts):
+        raise argparse.ArgumentTypeError(f"expected four whole pixel numbers x, y, width, height, got {text!r}")
+    x, y, w, h = (int(p) for p in parts)
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"width and height must be > 0, got {text!r}")
+    return f"[{x}, {y}, {w}, {h}]"
+
+
+def _scheduler(text: str) -> str:
+    """--scheduler: a Dask address protocol://host:port."""
+    import re
+    if not re.fullmatch(r"(tcp|tls|ucx|inproc|ws|wss)://[A-Za-z0-9_.\-\[\]:]+(:\d+)?/?", text.strip()):
+        raise argparse.ArgumentTypeError(f"expected a Dask scheduler address like tcp://host:8786, got {text!r}")
+    return text.strip()
+
+
+def _trial_inputs(trial) -> list[Path]:
+    """Every file a seated trial run may read (an output must be none of them)."""
+    from ..io.trial import VIDEO_NAMES
+    d = Path(trial.directory)
+    files = [d / "trial.toml", *(d / v for v in trial.config.files.values() if isinstance(v, str) and v),
+             *(d / nm for nm in VIDEO_NAMES)]
+    for p in (trial.video, trial.forceplate_log):
+        if p:
+            files.append(Path(p))
+    fp = trial.config.forceplate
+    if fp is not None and fp.dbc:
+        files.append(d / fp.dbc)
+    return files
+
+
 def _identify(args) -> int:
+    from ..io.atomic import OutputSet, check_outputs
     from ..io.outputs import write_forces
     from ..io.trial import load_trial
     from ..pipeline import identify
+    outputs = {"-o": args.output, "--diagnostics": args.diagnostics, "--plot": args.plot}
+    check_outputs(outputs, make_dirs=True, plots=("--plot",))
     trial = load_trial(args.trial)
+    check_outputs(outputs, _trial_inputs(trial), make_dirs=True, plots=("--plot",))
     for w in trial.config.warnings:
         _say(f"warning: {w}")
     ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands)
-    write_forces(args.output, ident, bands=not args.no_bands)
+    with OutputSet() as out:   # forces.csv, diagnostics and the figure appear together
+        write_forces(out.path(args.output), ident, bands=not args.no_bands)
+        diagnostics = args.diagnostics if args.diagnostics and "diagnostics" in ident.report else None
+        if diagnostics:
+            from ..io.outputs import write_diagnostics
+            write_diagnostics(out.path(diagnostics), ident)
+        if args.plot:
+            from ..plot import plot_forces
+            plot_forces(ident, out.path(args.plot))
     rep = ident.report
     _say(f"{rep['trial']}: {rep['frames']} frames from {rep['source']}, --method {ident.method} "
          f"--smoother {ident.smoother} ({rep['solve']}); {rep['seat']}")
@@ -62,18 +147,9 @@ def _identify(args) -> int:
     for w in rep.get("warnings", []):
         if w not in trial.config.warnings:
             _say(f"warning: {w}")
-    _say(f"wrote {args.output}")
-    if args.diagnostics:
-        from ..io.outputs import write_diagnostics
-        if "diagnostics" not in rep:
-            _say("warning: --diagnostics needs --method qp; none written")
-        else:
-            write_diagnostics(args.diagnostics, ident)
-            _say(f"wrote {args.diagnostics}")
-    if args.plot:
-        from ..plot import plot_forces
-        plot_forces(ident, args.plot)
-        _say(f"wrote {args.plot}")
+    if args.diagnostics and not diagnostics:
+        _say("warning: --diagnostics needs --method qp; none written")
+    _say("wrote " + ", ".join(str(p) for p in out.committed))
     return 0
 
 
@@ -81,9 +157,14 @@ def _forceplate(args) -> int:
     from ..io.config import load_config
     from ..io.csvfiles import write_table
     from ..io.forceplate import decode_forceplate
+    from ..io.atomic import check_outputs, require_file
+    from ..io.forceplate import dbc_path
     cfg = load_config(args.config)
     if cfg.forceplate is None:
         raise TrialError(cfg.path, "missing section [forceplate] (rate_hz, gain_N_per_count, offset_counts)")
+    require_file(args.log)
+    check_outputs({"-o": args.output}, [args.log, args.config, dbc_path(cfg.forceplate, Path(args.config).parent)],
+                  make_dirs=True)
     s = decode_forceplate(args.log, cfg.forceplate, trial_dir=Path(args.config).parent)
     write_table(args.output, {"time": s.t, "F_aN": s.F_aN})
     _say(f"{args.log}: {s.frames} FootrestForce frames, {s.t.size} sample slots at {cfg.forceplate.rate_hz:g} Hz; "
@@ -97,34 +178,44 @@ def _forceplate(args) -> int:
 def _track(args) -> int:
     from ..io.config import load_config
     from ..io.csvfiles import write_table
+    import numpy as np
+    from ..io.atomic import OutputSet, check_outputs, require_file
     from ..io.video import markers_columns, track_video
     cfg = load_config(args.config)
+    require_file(args.video)
+    check_outputs({"-o": args.output, "--overlay": args.overlay}, [args.video, args.config], make_dirs=True,
+                  plots=("--overlay",))
     res, fps, frame = track_video(args.video, cfg, progress=sys.stderr.isatty(),
                                   overlay_frame=args.overlay_frame if args.overlay else None)
-    cols = markers_columns(res, fps)
-    write_table(args.output, cols)
     n = res.led_brightness.size
+    if args.overlay and frame is None:
+        raise TrialError(f"--overlay-frame {args.overlay_frame}",
+                         f"{args.video} has {n} frames (0 to {n - 1}); nothing written")
+    cols = markers_columns(res, fps)
+    with OutputSet() as out:
+        write_table(out.path(args.output), cols)
+        if args.overlay:
+            from ..plot import plot_overlay
+            k = args.overlay_frame
+            plot_overlay(frame, {m: v[k] for m, v in res.uv.items()}, out.path(args.overlay), cfg.camera.led_roi,
+                         title=f"frame {k} (t = {(k - res.k_led) / fps:.3f} s)")
     found = ", ".join(f"{m} {int(np.isfinite(v[:, 0]).sum())}" for m, v in res.uv.items())
     _say(f"{args.video}: {n} frames at {fps:g} fps, sync LED first lit in frame {res.k_led} "
          f"(time zero); markers found in frames: {found} of {n}")
-    _say(f"wrote {args.output}")
-    if args.overlay:
-        from ..plot import plot_overlay
-        if frame is None:
-            raise TrialError(args.video, f"no frame {args.overlay_frame} to draw the overlay on")
-        k = args.overlay_frame
-        plot_overlay(frame, {m: v[k] for m, v in res.uv.items()}, args.overlay, cfg.camera.led_roi,
-                     title=f"frame {k} (t = {(k - res.k_led) / fps:.3f} s)")
-        _say(f"wrote {args.overlay}")
+    if res.frames_declared is not None and res.frames_declared > n:
+        _say(f"warning: {args.video}: the header declares {res.frames_declared} frames, only {n} could be read "
+             f"({res.frames_declared - n} missing at the end: a truncated or corrupt file)")
+    _say("wrote " + ", ".join(str(p) for p in out.committed))
     return 0
 
 
 def _calibrate(args) -> int:
+    import numpy as np
     from ..camera.track import homography_from_points
     from ..io.csvfiles import read_table
     need = ("x_m", "y_m", "u_px", "v_px")
     tab = read_table(args.points, allowed=lambda h: h in need + ("name",), required=need,
-                     what="x_m, y_m, u_px, v_px", timed=False)
+                     what="x_m, y_m, u_px, v_px (and optionally name)", timed=False, text=("name",))
     xy = np.stack([tab.columns["x_m"], tab.columns["y_m"]], 1)
     uv = np.stack([tab.columns["u_px"], tab.columns["v_px"]], 1)
     ok = np.isfinite(xy).all(1) & np.isfinite(uv).all(1)
@@ -153,8 +244,22 @@ def _open_bus(interface, channel):
 
 def _live(args) -> int:
     from ..io.config import load_config
+    import numpy as np
+    from ..io.atomic import check_outputs, require_file
     from ..live.session import LiveSession
     cfg = load_config(args.config)
+    camera_file = None if str(args.camera).isdigit() or "://" in str(args.camera) else args.camera
+    if camera_file is not None:
+        require_file(camera_file)
+    check_outputs({"-o": args.output, "--plot": args.plot}, [args.config, camera_file], make_dirs=True,
+                  plots=("--plot",))
+    if args.record:
+        rec = Path(args.record)
+        if rec.exists() and not rec.is_dir():
+            raise TrialError(f"--record {args.record}", "exists and is not a directory")
+        for p in (args.config, camera_file, args.output, args.plot):
+            if p and rec.exists() and Path(p).resolve().parent == rec.resolve():
+                raise TrialError(f"--record {args.record}", f"holds {p}, which the recording would overwrite")
     bus = _open_bus(args.can_interface, args.can_channel)
     monitor = None
     try:
@@ -197,10 +302,12 @@ def _say_plain(msg: str) -> None:
 
 def _replay(args) -> int:
     from ..io.trial import load_trial
+    from ..io.forceplate import read_messages
     from ..live.replay import replay_log
     trial = load_trial(args.trial)
     if trial.forceplate_log is None:
         raise TrialError(args.trial, "no forceplate.log to replay")
+    read_messages(trial.forceplate_log)   # a garbage line or a binary file: one line before the bus opens
     bus = _open_bus(args.can_interface, args.can_channel)
     try:
         n = replay_log(trial.forceplate_log, bus, speed=args.speed, delay_s=args.delay)
@@ -211,7 +318,13 @@ def _replay(args) -> int:
 
 
 def _batch(args) -> int:
-    from ..batch.run import run_batch
+    from ..batch.run import find_trials, run_batch
+    from ..io.atomic import check_outputs
+    root, out = Path(args.directory), Path(args.output)
+    find_trials(root)
+    if out.exists() and not out.is_dir():
+        raise TrialError(f"-o {args.output}", "exists and is not a directory")
+    check_outputs({"-o": out / "summary.csv"}, [p for p in (root / "trial.toml",)], make_dirs=True)
     rows, skipped = run_batch(args.directory, args.output, scheduler=args.scheduler, method=args.method,
                               smoother=args.smoother, redo=args.redo, progress=True, workers=args.workers)
     failed = [r for r in rows if r.get("status") != "ok"]
@@ -225,22 +338,43 @@ def _batch(args) -> int:
 
 def _sensitivity(args) -> int:
     from ..batch.run import parse_vary, run_sensitivity, write_sensitivity
+    from ..io.atomic import OutputSet, check_outputs
+    from ..io.config import load_config
     from ..plot import plot_sensitivity
     varies = [parse_vary(v) for v in args.vary]
+    d, out_dir = Path(args.trial), Path(args.output)
+    load_config(d / "trial.toml")   # a malformed or binary trial.toml: one line before any work
+    if out_dir.exists() and not out_dir.is_dir():
+        raise TrialError(f"-o {args.output}", "exists and is not a directory")
+    csv_path, png_path = out_dir / "sensitivity.csv", out_dir / "sensitivity.png"
+    inputs = [p for p in d.iterdir() if p.is_file()] if d.is_dir() else []
+    check_outputs({"-o": csv_path, "sensitivity.png": png_path}, inputs, make_dirs=True)
     keys, rows = run_sensitivity(args.trial, varies, args.output, scheduler=args.scheduler, method=args.method,
                                  smoother=args.smoother, workers=args.workers)
-    write_sensitivity(args.output, keys, rows)
-    plot_sensitivity(keys, rows, Path(args.output) / "sensitivity.png")
     bad = [r for r in rows if r.get("status") != "ok"]
-    _say(f"{len(rows)} settings ({len(bad)} failed); wrote {Path(args.output) / 'sensitivity.csv'} and sensitivity.png")
+    if len(bad) == len(rows):
+        reasons = sorted({str(r.get("error", "unknown")) for r in bad})
+        raise TrialError(args.trial, f"every one of the {len(rows)} settings failed; nothing written: "
+                         + "; ".join(reasons[:3]) + (f" (and {len(reasons) - 3} other reasons)" if len(reasons) > 3
+                                                     else ""))
+    with OutputSet() as out:
+        write_sensitivity(out.path(csv_path), keys, rows)
+        plot_sensitivity(keys, rows, out.path(png_path))
+    _say(f"{len(rows)} settings ({len(bad)} failed); wrote {csv_path} and sensitivity.png")
     for r in bad:
         _say(f"failed: {', '.join(f'{k}={r[k]:g}' for k in keys)}: {r.get('error', '')}")
     return 0
 
 
 def _sts(args) -> int:
+    from ..io.atomic import check_outputs
     from ..io.sts import load_sts_trial
     trial = load_sts_trial(args.trial)
+    outputs = {"-o": args.output}
+    if args.sts_command != "torques":
+        o = Path(args.output)
+        outputs["trajectory"] = o.with_name(o.stem + "_trajectory.csv")
+    check_outputs(outputs, [trial.path, trial.angles.path], make_dirs=True)
     for w in trial.warnings:
         _say(f"warning: {w}")
     if args.sts_command == "torques":
@@ -263,7 +397,7 @@ def _sts(args) -> int:
         from tqdm import tqdm
         from ..control.qlearning import QLearningOptions
         from ..control.run import run_learn
-        total = args.episodes or QLearningOptions().episodes
+        total = args.episodes if args.episodes is not None else QLearningOptions().episodes
         with tqdm(total=total, desc="Q-learning", unit="episode", disable=not sys.stderr.isatty()) as bar:
             motion, meas = run_learn(trial, args.output, episodes=args.episodes, seed=args.seed,
                                      progress=bar.update)
@@ -281,12 +415,28 @@ def _sts(args) -> int:
 
 
 def _simulate(args) -> int:
+    from ..io.atomic import OutputSet, check_outputs
     from ..sim.simulate import SimOptions, simulate, write_trial
+    d = Path(args.output)
+    if str(args.output).strip() == "":
+        raise TrialError("simulate", "empty folder name")
+    if d.exists():
+        if not d.is_dir():
+            raise TrialError(d, "exists and is not a directory")
+        names = {p.name for p in d.iterdir()}
+        if names and not {"trial.toml", "truth.csv"} <= names:
+            raise TrialError(d, "exists and is not empty (and not an earlier simulate output, which is replaced "
+                             "whole): choose a new folder")
+    check_outputs({"output": d / "trial.toml"}, make_dirs=True)
     opts = SimOptions(kind=args.kind, duration=args.duration, fps=args.fps, seed=args.seed,
                       gaps=args.gaps, outliers=args.outliers, one_angle=args.one_angle,
                       markers=args.markers)
-    sim = simulate(opts)
-    write_trial(sim, args.output)
+    try:
+        sim = simulate(opts)
+    except ValueError as exc:
+        raise TrialError("simulate", str(exc)) from None
+    with OutputSet() as out:   # the whole folder appears at once, replacing an earlier one whole
+        write_trial(sim, out.directory(d))
     _say(f"wrote trial {args.output} ({args.kind}, {sim.truth['time'].size} frames)")
     return 0
 
@@ -319,12 +469,13 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--config", required=True, help="trial.toml with [camera] and [markers]")
     k.add_argument("-o", "--output", required=True, help="markers.csv to write")
     k.add_argument("--overlay", metavar="FILE.png", help="draw the tracked markers on a frame")
-    k.add_argument("--overlay-frame", type=int, default=0, help="which frame to draw (default 0)")
+    k.add_argument("--overlay-frame", type=_ranged(int, lo=0), default=0, help="which frame to draw (default 0)")
     k.set_defaults(func=_track)
 
     c = sub.add_parser("calibrate-camera", help="homography from points with known chair and pixel positions")
     c.add_argument("points", help="CSV with columns x_m,y_m,u_px,v_px (and optionally name)")
-    c.add_argument("--led-roi", default="[8, 8, 24, 24]", help="led_roi to write beside it")
+    c.add_argument("--led-roi", type=_led_roi, default="[8, 8, 24, 24]",
+                   help="led_roi x, y, width, height (whole pixels) to write beside it (default 8,8,24,24)")
     c.set_defaults(func=_calibrate)
 
     lv = sub.add_parser("live", help="identify live from a camera and a CAN bus")
@@ -334,86 +485,155 @@ def build_parser() -> argparse.ArgumentParser:
     lv.add_argument("--can-channel", required=True, help="channel (can0, a multicast group, ...)")
     lv.add_argument("-o", "--output", required=True, help="live.csv, one row per frame as estimated")
     lv.add_argument("--record", metavar="DIR", help="save the session as a trial directory as it goes")
-    lv.add_argument("--lag", type=int, default=6, help="frames of fixed lag of the smoother (default 6)")
-    lv.add_argument("--no-bands", action="store_true")
+    lv.add_argument("--lag", type=_ranged(int, lo=0, hi=600), default=6,
+                    help="frames of fixed lag of the smoother, 0 to 600 (default 6)")
+    lv.add_argument("--no-bands", action="store_true", help="leave out the _lo/_hi band columns")
     lv.add_argument("--plot", metavar="FILE.png", help="the operator's figure, redrawn every 2 s (scrolling)")
     lv.set_defaults(func=_live)
 
     rp = sub.add_parser("replay", help="play a trial's forceplate.log onto a CAN bus at its own pace")
-    rp.add_argument("trial")
-    rp.add_argument("--can-interface", required=True)
-    rp.add_argument("--can-channel", required=True)
-    rp.add_argument("--speed", type=float, default=1.0)
-    rp.add_argument("--delay", type=float, default=0.0, help="seconds to wait before the first frame")
+    rp.add_argument("trial", help="trial directory holding forceplate.log")
+    rp.add_argument("--can-interface", required=True, help="python-can interface (socketcan, udp_multicast, ...)")
+    rp.add_argument("--can-channel", required=True, help="channel (can0, a multicast group, ...)")
+    rp.add_argument("--speed", type=_ranged(float, lo=0, lo_open=True, hi=1000), default=1.0,
+                    help="playback speed, > 0 (default 1: the log's own pace; 2: twice as fast)")
+    rp.add_argument("--delay", type=_ranged(float, lo=0, hi=3600), default=0.0,
+                    help="seconds to wait before the first frame, >= 0 (default 0)")
     rp.set_defaults(func=_replay)
 
     b = sub.add_parser("batch", help="identify every trial under a folder on Dask")
-    b.add_argument("directory")
+    b.add_argument("directory", help="folder searched for trial directories (any depth)")
     b.add_argument("-o", "--output", required=True, help="OUT: OUT/<trial>/forces.csv and OUT/summary.csv")
-    b.add_argument("--scheduler", help="tcp://host:port of a running Dask scheduler (default: a local cluster)")
-    b.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
-    b.add_argument("--method", choices=("qp", "exact"), default="qp")
-    b.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman")
+    b.add_argument("--scheduler", type=_scheduler,
+                   help="tcp://host:port of a running Dask scheduler (default: a local cluster)")
+    b.add_argument("--workers", type=_ranged(int, lo=1, hi=1024),
+                   help="local worker processes, >= 1 (default: one per core)")
+    b.add_argument("--method", choices=("qp", "exact"), default="qp", help="as for identify")
+    b.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman", help="as for identify")
     b.add_argument("--redo", action="store_true", help="rerun trials already done")
     b.set_defaults(func=_batch)
 
     se = sub.add_parser("sensitivity", help="identify a trial over a grid of trial.toml parameters on Dask")
-    se.add_argument("trial")
+    se.add_argument("trial", help="trial directory")
     se.add_argument("--vary", action="append", required=True, metavar="KEY=START:STOP:COUNT",
                     help="e.g. mu_C=0.2:0.4:5 or chair.footrest_deg=15:45:4 (repeatable: a grid)")
-    se.add_argument("-o", "--output", required=True)
-    se.add_argument("--scheduler")
-    se.add_argument("--workers", type=int)
-    se.add_argument("--method", choices=("qp", "exact"), default="qp")
-    se.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman")
+    se.add_argument("-o", "--output", required=True, help="OUT: OUT/sensitivity.csv and OUT/sensitivity.png")
+    se.add_argument("--scheduler", type=_scheduler, help="as for batch")
+    se.add_argument("--workers", type=_ranged(int, lo=1, hi=1024), help="as for batch")
+    se.add_argument("--method", choices=("qp", "exact"), default="qp", help="as for identify")
+    se.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman", help="as for identify")
     se.set_defaults(func=_sensitivity)
 
     st = sub.add_parser("sts", help="sit-to-stand (seed 001)")
     stsub = st.add_subparsers(dest="sts_command", required=True, parser_class=_Parser)
-    for name, hlp in (("torques", "joint torques of the measured motion, with 95 % bands"),
+    for name, hlp in (("torques", "joint torques of the measured motion, with 95 %% bands"),
                       ("learn", "the paper's Q-learning controller"),
                       ("optimal", "minimum-cost motion by trajectory optimisation")):
         sp = stsub.add_parser(name, help=hlp)
-        sp.add_argument("trial")
-        sp.add_argument("-o", "--output", required=True)
+        sp.add_argument("trial", help="sit-to-stand trial directory (format seatforce-sts/1)")
+        sp.add_argument("-o", "--output", required=True,
+                        help="torques.csv" if name == "torques" else "result.json (and result_trajectory.csv beside it)")
         if name == "learn":
-            sp.add_argument("--episodes", type=int, default=None)
-            sp.add_argument("--seed", type=int, default=0)
+            sp.add_argument("--episodes", type=_ranged(int, lo=1, hi=10_000_000), default=None,
+                            help="training episodes, >= 1 (default: the controller's own)")
+            sp.add_argument("--seed", type=_ranged(int, lo=0, hi=2**63 - 1), default=0,
+                            help="random seed, >= 0 (default 0)")
         sp.set_defaults(func=_sts)
 
     s = sub.add_parser("simulate", help="write a synthetic trial with known truth")
     s.add_argument("output", help="trial directory to create")
-    s.add_argument("--kind", default="thrust", choices=("push", "thrust", "rocking", "liftoff", "long"))
-    s.add_argument("--duration", type=float, default=None)
-    s.add_argument("--fps", type=float, default=60.0)
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--gaps", type=int, default=0, help="number of gaps of several frames")
-    s.add_argument("--outliers", type=int, default=0, help="number of tracking glitches")
+    s.add_argument("--kind", default="thrust", choices=("push", "thrust", "rocking", "liftoff", "long"),
+                   help="the motion (default thrust)")
+    s.add_argument("--duration", type=_ranged(float, lo=0, lo_open=True, hi=3600), default=None,
+                   help="seconds, > 0 (default: the kind's own, 1.2 to 60 s)")
+    s.add_argument("--fps", type=_ranged(float, lo=1, hi=1000), default=60.0, help="frame rate, 1 to 1000 (default 60)")
+    s.add_argument("--seed", type=_ranged(int, lo=0, hi=2**63 - 1), default=0, help="random seed, >= 0 (default 0)")
+    s.add_argument("--gaps", type=_ranged(int, lo=0), default=0,
+                   help="number of gaps of several frames, >= 0 (at most one per 16 frames)")
+    s.add_argument("--outliers", type=_ranged(int, lo=0), default=0,
+                   help="number of tracking glitches, >= 0 (at most one per 4 frames)")
     s.add_argument("--one-angle", action="store_true", help="write only theta2")
     s.add_argument("--markers", action="store_true", help="write markers.csv instead of angles.csv")
     s.set_defaults(func=_simulate)
     return p
 
 
+def _missing_extra(exc: ModuleNotFoundError) -> str:
+    top = (exc.name or "").split(".")[0]
+    extra = EXTRAS.get(top)
+    if extra:
+        return f'this needs the optional package {top!r}: pip install "seatforce[{extra}]"'
+    return f"this needs the package {top!r}, which is not installed (pip install \"seatforce[all]\")"
+
+
+def _os_error(exc: OSError) -> str:
+    what = exc.strerror or " ".join(str(exc).split())
+    name = exc.filename if exc.filename is not None else ""
+    return f"{name}: {what}" if name != "" else what
+
+
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run one command; returns the exit status (0 ok, 2 a user's mistake, 1 an
+    internal error, 130 Ctrl-C, 143 SIGTERM), always with at most one error line."""
+    import os
+    import signal
+    from ..io.atomic import Terminated, terminate_as_interrupt
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")        # OpenCV and ffmpeg do not talk beside our line
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    import logging
+    logging.getLogger("can").setLevel(logging.ERROR)
+    previous = signal.getsignal(signal.SIGTERM)
+    terminate_as_interrupt()
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
         return args.func(args)
     except TrialError as exc:
-        print(f"seatforce: error: {exc}", file=sys.stderr)
+        print(f"seatforce: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
-    except EstimationError as exc:
-        print(f"seatforce: error: {exc}", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
         print("seatforce: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("seatforce: terminated", file=sys.stderr)
+        return 143
+    except ModuleNotFoundError as exc:
+        print(f"seatforce: error: {_missing_extra(exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"seatforce: error: {_os_error(exc)}", file=sys.stderr)
+        return 2
+    except RecursionError:
+        print("seatforce: error: input nested too deeply", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("seatforce: error: out of memory (an input far larger than a trial?)", file=sys.stderr)
+        return 2
+    except Exception as exc:   # noqa: BLE001  an internal error: one line, never a traceback
+        pipeline = sys.modules.get("seatforce.pipeline")
+        text = " ".join(str(exc).split())
+        if pipeline is not None and isinstance(exc, pipeline.EstimationError):
+            print(f"seatforce: error: {text}", file=sys.stderr)
+            return 1
+        if os.environ.get("SEATFORCE_DEBUG"):
+            raise
+        print(f"seatforce: internal error: {type(exc).__name__}: {text} (SEATFORCE_DEBUG=1 shows where)",
+              file=sys.stderr)
+        return 1
+    finally:
+        try:
+            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+        except ValueError:
+            pass
 
 
 def entry() -> None:  # pragma: no cover
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except KeyboardInterrupt:   # between the handlers (start-up, shutdown)
+        print("seatforce: interrupted", file=sys.stderr)
+        sys.exit(130)
 
 
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()

@@ -81,18 +81,56 @@ class TrialConfig:
     warnings: tuple[str, ...] = field(default=())
 
 
-def load_config(path) -> TrialConfig:
-    """Read and validate a trial.toml; raises TrialError."""
+MAX_TOML_BYTES = 10_000_000
+"""A trial.toml is a page of settings; anything far larger is not one."""
+
+
+def read_toml(path) -> dict:
+    """Parse a TOML file; TrialError (one line) for anything that is not one:
+    missing, a directory or device, binary, not UTF-8, malformed, nested too deeply."""
+    from .atomic import require_file
     path = Path(path)
-    if not path.is_file():
-        raise TrialError(path, "no such file")
+    require_file(path)
+    if path.stat().st_size > MAX_TOML_BYTES:
+        raise TrialError(path, f"{path.stat().st_size} bytes: too large for a settings file")
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise TrialError(path, "not a UTF-8 text file") from None
+    if "\0" in text:
+        raise TrialError(path, "not a text file (it holds NUL bytes)")
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise TrialError(path, f"not valid TOML: {exc}") from None
-    return parse_config(raw, str(path))
+    except RecursionError:
+        raise TrialError(path, "not valid TOML for a trial: arrays or tables nested too deeply") from None
+
+
+def load_config(path) -> TrialConfig:
+    """Read and validate a trial.toml; raises TrialError."""
+    raw = read_toml(path)
+    try:
+        return parse_config(raw, str(path))
+    except RecursionError:
+        raise TrialError(path, "values nested too deeply") from None
+
+
+PLAUSIBLE = {
+    # (lowest, highest, unit) a real trial can hold; far outside is a typo or a unit slip
+    "body_mass_kg": (1.0, 500.0, "kg"),
+    "height_m": (0.3, 3.0, "m"),
+    "segment_mass_kg": (0.01, 300.0, "kg"),
+    "length_m": (0.0, 5.0, "m"),
+    "inertia_kgm2": (0.0, 100.0, "kg m^2"),
+    "mu": (0.0, 5.0, ""),
+    "angle_sd_deg": (0.0, 45.0, "deg"),
+    "marker_sd_m": (0.0, 0.5, "m"),
+    "force_sd_N": (0.0, 5000.0, "N"),
+    "rate_hz": (1.0, 1e6, "Hz"),
+    "gain_N_per_count": (-1e4, 1e4, "N/count"),
+    "offset_counts": (-1e12, 1e12, "counts"),
+}
 
 
 class _Reader:
@@ -114,7 +152,9 @@ class _Reader:
         return t
 
     def number(self, t: dict, section: str, key: str, *, required=True, positive=False,
-               nonneg=False, lo=None, hi=None, default=None):
+               nonneg=False, lo=None, hi=None, default=None, plausible=None):
+        """A finite number; ``plausible`` = (lo, hi, unit) bounds what a real trial can
+        hold (inclusive): a value outside is refused with the range, not used."""
         label = f"[{section}] {key}"
         if key not in t:
             if required:
@@ -132,6 +172,10 @@ class _Reader:
             self.fail(label, f"must be >= 0, got {v:g}")
         if lo is not None and v <= lo or hi is not None and v >= hi:
             self.fail(label, f"must be between {lo:g} and {hi:g} (exclusive), got {v:g}")
+        if plausible is not None:
+            plo, phi, unit = plausible
+            if not plo <= v <= phi:
+                self.fail(label, f"{v:g} {unit} is implausible: expected {plo:g} to {phi:g} {unit}")
         return v
 
     def unknown(self, t: dict, section: str, known):
@@ -145,10 +189,10 @@ def _segment(r: _Reader, t, name: str) -> Segment:
     if not isinstance(t, dict):
         r.fail(f"[segments] {name}", "must be a table {mass_kg, length_m, com_m, inertia_kgm2}")
     r.unknown(t, label, _SEGMENT_KEYS)
-    m = r.number(t, label, "mass_kg", positive=True)
-    L = r.number(t, label, "length_m", positive=True)
-    c = r.number(t, label, "com_m", positive=True)
-    inertia = r.number(t, label, "inertia_kgm2", positive=True)
+    m = r.number(t, label, "mass_kg", positive=True, plausible=PLAUSIBLE["segment_mass_kg"])
+    L = r.number(t, label, "length_m", positive=True, plausible=PLAUSIBLE["length_m"])
+    c = r.number(t, label, "com_m", positive=True, plausible=PLAUSIBLE["length_m"])
+    inertia = r.number(t, label, "inertia_kgm2", positive=True, plausible=PLAUSIBLE["inertia_kgm2"])
     if c >= L:
         r.fail(f"[{label}] com_m", f"the centre of mass ({c:g} m) must lie within the segment (length {L:g} m)")
     return Segment(m, L, c, inertia)
@@ -185,8 +229,8 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
     base = None
     if subject is not None:
         r.unknown(subject, "subject", _SECTIONS["subject"])
-        mass = r.number(subject, "subject", "mass_kg", positive=True)
-        height = r.number(subject, "subject", "height_m", positive=True)
+        mass = r.number(subject, "subject", "mass_kg", positive=True, plausible=PLAUSIBLE["body_mass_kg"])
+        height = r.number(subject, "subject", "height_m", positive=True, plausible=PLAUSIBLE["height_m"])
         if "sex" not in subject:
             raise TrialError(where, "missing key sex in [subject]")
         sex = subject["sex"]
@@ -211,16 +255,17 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
     # chair
     ch = r.table(raw, "chair", required=True)
     r.unknown(ch, "chair", _SECTIONS["chair"])
-    D1 = r.number(ch, "chair", "D1_m", nonneg=True)
-    D2 = r.number(ch, "chair", "D2_m", nonneg=True)
-    La = r.number(ch, "chair", "L_alpha_m", positive=True)
-    Lb = r.number(ch, "chair", "L_beta_m", positive=True)
-    Lg = r.number(ch, "chair", "L_gamma_m", positive=True)
+    L5 = PLAUSIBLE["length_m"]
+    D1 = r.number(ch, "chair", "D1_m", nonneg=True, plausible=L5)
+    D2 = r.number(ch, "chair", "D2_m", nonneg=True, plausible=L5)
+    La = r.number(ch, "chair", "L_alpha_m", positive=True, plausible=L5)
+    Lb = r.number(ch, "chair", "L_beta_m", positive=True, plausible=L5)
+    Lg = r.number(ch, "chair", "L_gamma_m", positive=True, plausible=L5)
     back = r.number(ch, "chair", "seat_back_deg", lo=0, hi=180)
     foot = r.number(ch, "chair", "footrest_deg", lo=-90, hi=90)
-    mu_B = r.number(ch, "chair", "mu_B", nonneg=True)
-    mu_C = r.number(ch, "chair", "mu_C", nonneg=True)
-    mu_sd = r.number(ch, "chair", "mu_sd", required=False, nonneg=True, default=0.0)
+    mu_B = r.number(ch, "chair", "mu_B", nonneg=True, plausible=PLAUSIBLE["mu"])
+    mu_C = r.number(ch, "chair", "mu_C", nonneg=True, plausible=PLAUSIBLE["mu"])
+    mu_sd = r.number(ch, "chair", "mu_sd", required=False, nonneg=True, default=0.0, plausible=PLAUSIBLE["mu"])
     if D2 >= La:
         r.fail("[chair] D2_m", f"must be smaller than L_alpha_m ({La:g} m): the ankle would sit above the seat edge")
     chair = Chair(D1, D2, La, Lb, Lg, math.radians(back), math.radians(foot), mu_B, mu_C, mu_sd)
@@ -235,10 +280,13 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
 
     noise_t = r.table(raw, "noise", required=False) or {}
     r.unknown(noise_t, "noise", _SECTIONS["noise"])
-    asd = r.number(noise_t, "noise", "angle_sd_deg", required=False, positive=True)
+    asd = r.number(noise_t, "noise", "angle_sd_deg", required=False, positive=True,
+                   plausible=PLAUSIBLE["angle_sd_deg"])
     noise = Noise(None if asd is None else math.radians(asd),
-                  r.number(noise_t, "noise", "marker_sd_m", required=False, positive=True),
-                  r.number(noise_t, "noise", "force_sd_N", required=False, positive=True))
+                  r.number(noise_t, "noise", "marker_sd_m", required=False, positive=True,
+                           plausible=PLAUSIBLE["marker_sd_m"]),
+                  r.number(noise_t, "noise", "force_sd_N", required=False, positive=True,
+                           plausible=PLAUSIBLE["force_sd_N"]))
 
     fp = None
     fp_t = r.table(raw, "forceplate", required=False)
@@ -247,9 +295,9 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
         dbc = fp_t.get("dbc")
         if dbc is not None and not isinstance(dbc, str):
             r.fail("[forceplate] dbc", "must be a file name")
-        fp = ForcePlate(r.number(fp_t, "forceplate", "rate_hz", positive=True),
-                        r.number(fp_t, "forceplate", "gain_N_per_count", lo=None),
-                        r.number(fp_t, "forceplate", "offset_counts"), dbc)
+        fp = ForcePlate(r.number(fp_t, "forceplate", "rate_hz", positive=True, plausible=PLAUSIBLE["rate_hz"]),
+                        r.number(fp_t, "forceplate", "gain_N_per_count", plausible=PLAUSIBLE["gain_N_per_count"]),
+                        r.number(fp_t, "forceplate", "offset_counts", plausible=PLAUSIBLE["offset_counts"]), dbc)
         if fp.gain_N_per_count == 0:
             r.fail("[forceplate] gain_N_per_count", "must not be zero")
 

@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
-import os
-import tempfile
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable
@@ -34,18 +33,32 @@ class Table:
         return name in self.columns
 
 
+_FLOAT = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_SPECIAL = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
+
+
+def parse_number(text: str) -> float:
+    """A decimal number as FORMATS.md writes them ('.' point, optional exponent),
+    also nan/inf; ValueError for anything else, including Python's extras
+    ('1_3' is not 13, no hex, no '١٢')."""
+    s = text.strip()
+    if _FLOAT.fullmatch(s) or s.lower() in _SPECIAL:
+        return float(s)
+    raise ValueError(text)
+
+
 def _number(text: str):
     s = text.strip()
     if s == "" or s.lower() == "nan":
         return math.nan
-    v = float(s)   # ValueError for text
+    v = parse_number(s)   # ValueError for text
     if math.isinf(v):
         raise ValueError(s)
     return v
 
 
 def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] = (),
-               what: str = "", timed: bool = True) -> Table:
+               what: str = "", timed: bool = True, text: Iterable[str] = ()) -> Table:
     """Read and validate one CSV file.
 
     Parameters
@@ -54,16 +67,29 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
     required : columns that must be present besides ``time``.
     what : a description of the allowed columns for the error message.
     timed : the file is a time series with a strictly increasing ``time`` column.
+    text : columns of free text (labels), checked for presence only and left out of ``columns``.
     """
+    from .atomic import require_file
     path = Path(path)
     where = str(path)
-    if not path.is_file():
-        raise TrialError(where, "no such file")
+    require_file(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        content = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise TrialError(where, "not a UTF-8 text file") from None
-    rows = list(csv.reader(text.splitlines()))
+    if "\0" in content:
+        raise TrialError(where, "not a text file (it holds NUL bytes)")
+    rows = []
+    reader = csv.reader(content.splitlines())
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as exc:   # e.g. a field over csv.field_size_limit() characters
+            raise TrialError(f"{where}: row {reader.line_num}", f"unreadable CSV: {exc}") from None
+        rows.append(row)
+    text = set(text)
     while rows and not any(f.strip() for f in rows[-1]):
         rows.pop()
     if not rows:
@@ -92,12 +118,15 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
                 raise TrialError(f"{where}: row {line}", "empty row")
             raise TrialError(f"{where}: row {line}", f"has {len(row)} fields, the header has {len(header)}")
         for c, field in enumerate(row):
+            if header[c] in text:
+                out[r, c] = math.nan
+                continue
             try:
                 out[r, c] = _number(field)
             except ValueError:
                 raise TrialError(f"{where}: row {line}, column {header[c]}",
                                  f"not a number: {field.strip()!r}") from None
-    cols = {h: out[:, i].copy() for i, h in enumerate(header)}
+    cols = {h: out[:, i].copy() for i, h in enumerate(header) if h not in text}
     if not timed:
         return Table(where, cols)
     t = cols["time"]
@@ -118,11 +147,12 @@ def _fmt(v: float) -> str:
 
 
 def write_table(path, columns: dict[str, np.ndarray]) -> None:
-    """Write a CSV atomically (a temporary file renamed into place): a failure
-    never leaves a partial output.  NaN becomes an empty field."""
-    path = Path(path)
+    """Write a CSV atomically: to a staged file that takes its name only when
+    complete (:class:`~seatforce.io.atomic.OutputSet`), so a failure or a kill
+    never leaves a partial output.  NaN becomes an empty field.  ``path`` may be
+    a path an enclosing OutputSet handed out (then that set commits it)."""
+    from .atomic import OutputSet, StagedPath
     names = list(columns)
-    n = len(next(iter(columns.values())))
     # format column by column (vectorised); NaN and inf become empty fields
     text_cols = []
     for k in names:
@@ -130,21 +160,71 @@ def write_table(path, columns: dict[str, np.ndarray]) -> None:
         c = np.char.mod("%.10g", a).astype(object)
         c[~np.isfinite(a)] = ""
         text_cols.append(c)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
+
+    def write(target):
+        with open(target, "w", newline="") as fh:
             fh.write(",".join(names) + "\n")
             rows = zip(*text_cols) if text_cols else iter(())
             fh.writelines(",".join(r) + "\n" for r in rows)
-            del n
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes it private; an output is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+
+    if isinstance(path, StagedPath):
+        write(path)
+        return
+    with OutputSet() as out:
+        write(out.path(path))
+
+
+def _first_beyond(table: Table, cols, limit: float):
+    """(row number, column, value) of the first |value| > limit, or None."""
+    best = None
+    for c in cols:
+        if not table.has(c):
+            continue
+        a = np.abs(table.columns[c])
+        idx = np.flatnonzero(np.nan_to_num(a, nan=0.0) > limit)
+        if idx.size and (best is None or idx[0] < best[0]):
+            best = (int(idx[0]), c, float(table.columns[c][idx[0]]))
+    if best is None:
+        return None
+    return best[0] + 2, best[1], best[2]
+
+
+def _largest(table: Table, cols) -> float:
+    vals = [np.nanmax(np.abs(table.columns[c])) for c in cols
+            if table.has(c) and np.isfinite(table.columns[c]).any()]
+    return max(vals) if vals else math.nan
+
+
+def check_radians(table: Table, cols) -> None:
+    """Angles must be radians (|value| <= 2 pi + a margin) and not all missing."""
+    present = [c for c in cols if table.has(c)]
+    if present and not any(np.isfinite(table.columns[c]).any() for c in present):
+        raise TrialError(table.path, f"no angle values: every field of {', '.join(present)} is empty")
+    hit = _first_beyond(table, present, 2 * math.pi + 0.5)
+    if hit:
+        row, c, v = hit
+        big = _largest(table, present)
+        what = (f"angles look like degrees (max |{c}| {big:.4g}), expected radians" if big <= 400
+                else f"implausible angle {v:.4g}: expected radians, within +-2 pi")
+        raise TrialError(f"{table.path}: row {row}, column {c}", what)
+
+
+def check_metres(table: Table, cols, *, limit: float = 5.0) -> None:
+    """Marker positions must be metres in the chair frame (|value| <= limit)."""
+    present = [c for c in cols if table.has(c)]
+    hit = _first_beyond(table, present, limit)
+    if hit:
+        row, c, v = hit
+        big = _largest(table, present)
+        what = (f"markers look like millimetres (max |{c}| {big:.4g}), expected metres" if big <= 1000 * limit
+                else f"implausible position {v:.4g} m: expected metres within +-{limit:g} m of the chair origin")
+        raise TrialError(f"{table.path}: row {row}, column {c}", what)
+
+
+def check_newtons(table: Table, cols, *, limit: float = 20000.0) -> None:
+    """Forces must be plausible for a person on a chair (|value| <= limit N)."""
+    hit = _first_beyond(table, [c for c in cols if table.has(c)], limit)
+    if hit:
+        row, c, v = hit
+        raise TrialError(f"{table.path}: row {row}, column {c}",
+                         f"implausible force {v:.4g} N: a person on a chair gives |{c}| well below {limit:g} N")

@@ -46,51 +46,93 @@ def default_dbc() -> Path:
     return Path(str(resources.files("seatforce") / "data" / "forceplate.dbc"))
 
 
-def load_dbc(fp: ForcePlate | None, trial_dir=None):
-    import cantools
-    path = default_dbc()
+SIGNALS = ("Counter", "RawStrain", "Status")
+
+
+def dbc_path(fp: ForcePlate | None, trial_dir=None) -> Path:
+    """The DBC a trial's [forceplate] names (relative to the trial), else the shipped one."""
     if fp is not None and fp.dbc:
         path = Path(fp.dbc)
         if not path.is_absolute() and trial_dir is not None:
             path = Path(trial_dir) / path
-    if not path.is_file():
-        raise TrialError(f"[forceplate] dbc", f"no such file {path}")
+        return path
+    return default_dbc()
+
+
+def load_dbc(fp: ForcePlate | None, trial_dir=None):
+    import cantools
+    from .atomic import input_kind
+    path = dbc_path(fp, trial_dir)
+    why = input_kind(path)
+    if why is not None:
+        raise TrialError(f"[forceplate] dbc", f"{path}: {why}")
     try:
         db = cantools.database.load_file(str(path))
-        return db.get_message_by_name(MESSAGE)
+        msg = db.get_message_by_name(MESSAGE)
     except KeyError:
         raise TrialError(path, f"no message {MESSAGE}") from None
     except Exception as exc:   # cantools raises several parser errors
-        raise TrialError(path, f"not a readable DBC file: {exc}") from None
+        raise TrialError(path, f"not a readable DBC file: {' '.join(str(exc).split())[:200]}") from None
+    names = {sig.name for sig in msg.signals}
+    missing = [n for n in SIGNALS if n not in names]
+    if missing:
+        raise TrialError(path, f"message {MESSAGE} has no signal {', '.join(missing)} "
+                         f"(it needs {', '.join(SIGNALS)})")
+    return msg
 
 
-def _read_frames(path: Path):
-    """(arbitration_id, data bytes) of every frame, in log order."""
+EFF_FLAG = 0x80000000
+"""SocketCAN's extended-frame flag: an extended id is kept apart from the
+standard id with the same digits (0x00000120 is not FootrestForce's 0x120)."""
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())[:160]
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def read_messages(path) -> list:
+    """Every data frame of a CAN log (python-can Messages, in log order);
+    TrialError for a file python-can cannot read, naming the file (and the row
+    for a candump -L log)."""
     import can
+    from .atomic import require_file
+    path = Path(path)
+    require_file(path)
     if path.suffix.lower() == ".log":
         # check the candump -L lines first: python-can's reader gives no line numbers
-        with path.open("r", encoding="utf-8", errors="replace") as fh:
-            for i, line in enumerate(fh, 1):
+        with path.open("rb") as fh:
+            for i, raw in enumerate(fh, 1):
+                line = raw.decode("utf-8", errors="replace")
                 if line.strip() and not _CANDUMP.match(line):
                     raise TrialError(f"{path}: row {i}", f"not a candump -L frame: {line.strip()[:60]!r}")
     try:
         reader = can.LogReader(str(path))
-    except ValueError as exc:
-        raise TrialError(path, f"not a CAN log python-can reads: {exc}") from None
-    frames = []
+    except ImportError as exc:
+        raise TrialError(path, f"python-can needs another package to read {path.suffix} logs: {_one_line(exc)}"
+                         " (pip install asammdf for .mf4)") from None
+    except Exception as exc:   # ValueError for an unknown suffix, parser errors for a corrupt header
+        raise TrialError(path, f"not a CAN log python-can reads: {_one_line(exc)}") from None
+    msgs = []
     try:
         for msg in reader:
             if msg.is_error_frame or msg.is_remote_frame:
                 continue
-            frames.append((msg.arbitration_id, bytes(msg.data)))
+            msgs.append(msg)
     except Exception as exc:   # the readers raise assorted errors on corrupt files
-        raise TrialError(path, f"cannot read the CAN log: {exc}") from None
+        raise TrialError(path, f"cannot read the CAN log after {len(msgs)} frames: {_one_line(exc)}") from None
     finally:
         try:
             reader.stop()
         except Exception:
             pass
-    return frames
+    return msgs
+
+
+def _read_frames(path: Path):
+    """(arbitration_id, data bytes) of every frame, in log order; an extended id
+    carries :data:`EFF_FLAG`."""
+    return [(m.arbitration_id | (EFF_FLAG if m.is_extended_id else 0), bytes(m.data)) for m in read_messages(path)]
 
 
 def decode_forceplate(path, fp: ForcePlate, *, trial_dir=None) -> ForcePlateSamples:

@@ -2,15 +2,14 @@
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..model.sts import StsBody
-from .config import _Reader, _segment
-from .csvfiles import Table, read_table
+from .config import PLAUSIBLE, _Reader, _segment, read_toml
+from .csvfiles import Table, check_radians, read_table
 from .errors import TrialError
 
 FORMAT = "seatforce-sts/1"
@@ -34,12 +33,7 @@ def load_sts_trial(directory) -> StsTrial:
     if not d.is_dir():
         raise TrialError(d, "no such trial directory")
     path = d / "trial.toml"
-    if not path.is_file():
-        raise TrialError(path, "no such file")
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise TrialError(path, f"not valid TOML: {exc}") from None
+    raw = read_toml(path)
     where = str(path)
     r = _Reader(where)
     known = {"format", "name", "segments", "support", "sts", "noise", "data", "subject"}
@@ -58,7 +52,8 @@ def load_sts_trial(directory) -> StsTrial:
     support = None
     sup = r.table(raw, "support", required=False)
     if sup is not None:
-        support = (r.number(sup, "support", "x_m"), r.number(sup, "support", "y_m"))
+        support = (r.number(sup, "support", "x_m", plausible=(-5.0, 5.0, "m")),
+                   r.number(sup, "support", "y_m", plausible=(-5.0, 5.0, "m")))
     sts = r.table(raw, "sts", required=True)
     rv = sts.get("r")
     if rv is None:
@@ -68,11 +63,15 @@ def load_sts_trial(directory) -> StsTrial:
                    for x in rv)):
         r.fail("[sts] r", f"must be three numbers >= 0, got {rv!r}")
     noise = r.table(raw, "noise", required=False) or {}
-    asd = r.number(noise, "noise", "angle_sd_deg", required=False, positive=True)
+    asd = r.number(noise, "noise", "angle_sd_deg", required=False, positive=True,
+                   plausible=PLAUSIBLE["angle_sd_deg"])
     data = r.table(raw, "data", required=False) or {}
     aname = data.get("angles", "angles.csv")
+    if not isinstance(aname, str) or not aname:
+        r.fail("[data] angles", f"must be a file name, got {aname!r}")
     cols = ("phi1", "phi2", "phi3")
     angles = read_table(d / aname, allowed=lambda h: h in cols, required=cols, what="phi1, phi2, phi3")
+    check_radians(angles, cols)
     if len(angles) < 8:
         raise TrialError(d / aname, f"only {len(angles)} rows; a sit-to-stand needs more")
     return StsTrial(str(d), where, str(raw.get("name", d.name)), body, support, tuple(float(x) for x in rv),

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .config import TrialConfig, load_config
-from .csvfiles import Table, read_table
+from .csvfiles import Table, check_metres, check_newtons, check_radians, read_table
 from .errors import TrialError
 
 ANGLE_COLUMNS = ("theta1", "theta2", "theta3")
@@ -40,6 +40,7 @@ def read_angles(path) -> Table:
     t = read_table(path, allowed=lambda h: h in ANGLE_COLUMNS, what="theta1, theta2, theta3")
     if not any(t.has(c) for c in ANGLE_COLUMNS):
         raise TrialError(f"{path}: row 1", "no angle column (theta1, theta2 or theta3)")
+    check_radians(t, ANGLE_COLUMNS)
     return t
 
 
@@ -59,11 +60,14 @@ def read_markers(path) -> Table:
     for nm in BODY_MARKERS:
         if not (t.has(f"{nm}_x") and t.has(f"{nm}_y")):
             raise TrialError(f"{path}: row 1", f"missing columns {nm}_x,{nm}_y")
+    check_metres(t, [h for h in t.columns if h.endswith(("_x", "_y"))])
     return t
 
 
 def read_footrest(path) -> Table:
-    return read_table(path, allowed=lambda h: h == "F_aN", required=("F_aN",), what="F_aN")
+    t = read_table(path, allowed=lambda h: h == "F_aN", required=("F_aN",), what="F_aN")
+    check_newtons(t, ("F_aN",))
+    return t
 
 
 def load_trial(directory) -> Trial:

@@ -8,11 +8,15 @@ import numpy as np
 from .errors import TrialError
 
 
+MAX_FPS = 10000.0
+"""Above this a header's frame rate is taken as corrupt (high-speed cameras reach a few kHz)."""
+
+
 def open_video(path):
     import cv2
+    from .atomic import require_file
     path = Path(path)
-    if not path.is_file():
-        raise TrialError(path, "no such file")
+    require_file(path)
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise TrialError(path, "OpenCV cannot open this video")
@@ -20,6 +24,10 @@ def open_video(path):
     if not fps or not np.isfinite(fps) or fps <= 0:
         cap.release()
         raise TrialError(path, "the video has no frame rate")
+    if fps > MAX_FPS or fps < 1.0:
+        cap.release()
+        raise TrialError(path, f"the header's frame rate {fps:g} fps is implausible (expected 1 to {MAX_FPS:g}): "
+                         "a corrupt header?")
     return cap, float(fps)
 
 
@@ -34,13 +42,26 @@ def track_video(path, cfg, *, progress: bool = False, overlay_frame: int | None 
     for need in ("knee", "hip", "shoulder"):
         if need not in names:
             raise TrialError(cfg.path, f"missing key {need} in [markers]")
+    from ..camera.track import homography_problem
     cap, fps = open_video(path)
+    width, height = int(cap.get(3)), int(cap.get(4))   # CAP_PROP_FRAME_WIDTH, _HEIGHT
+    if width > 0 and height > 0:
+        x, y, w, h = cfg.camera.led_roi
+        if x + w > width or y + h > height:
+            cap.release()
+            raise TrialError(f"{cfg.path}: [camera] led_roi", f"{list(cfg.camera.led_roi)} reaches outside the "
+                             f"{width} x {height} image of {path}")
+        why = homography_problem(cfg.camera.homography, width, height)
+        if why:
+            cap.release()
+            raise TrialError(f"{cfg.path}: [camera] homography", why)
     body, chair = cfg.body, cfg.chair
     geometry = (chair.A, {("ankle", "knee"): body.L[0], ("knee", "hip"): body.L[1],
                           ("hip", "shoulder"): body.L[2]})
     tracker = MarkerTracker(cfg.markers, cfg.camera.homography, cfg.camera.led_roi, geometry=geometry)
     uv = {n: [] for n in names}; xy = {n: [] for n in names}; led = []
-    total = int(cap.get(7)) or None   # CAP_PROP_FRAME_COUNT
+    declared = cap.get(7)   # CAP_PROP_FRAME_COUNT
+    total = int(declared) if np.isfinite(declared) and 0 < declared < 1e9 else None
     bar = None
     if progress:
         from tqdm import tqdm
@@ -70,7 +91,7 @@ def track_video(path, cfg, *, progress: bool = False, overlay_frame: int | None 
     if k_led is None:
         raise TrialError(path, f"the sync LED never lights inside led_roi {list(cfg.camera.led_roi)}")
     res = TrackResult({n: np.asarray(v) for n, v in uv.items()}, {n: np.asarray(v) for n, v in xy.items()},
-                      led, k_led)
+                      led, k_led, total)
     return res, fps, keep
 
 

@@ -1,8 +1,8 @@
 """``seatforce replay``: play a recorded CAN log onto a bus at its own pace."""
 from __future__ import annotations
 
+import math
 import time
-from pathlib import Path
 
 from ..io.errors import TrialError
 
@@ -11,13 +11,12 @@ def replay_log(path, bus, *, speed: float = 1.0, delay_s: float = 0.0, stop=None
     """Send every frame of a python-can readable log on ``bus``, keeping the
     log's own time differences (divided by ``speed``).  Returns frames sent."""
     import can
-    path = Path(path)
-    if not path.is_file():
-        raise TrialError(path, "no such file")
-    try:
-        reader = can.LogReader(str(path))
-    except ValueError as exc:
-        raise TrialError(path, f"not a CAN log python-can reads: {exc}") from None
+    from ..io.forceplate import read_messages
+    if not (math.isfinite(speed) and speed > 0):
+        raise TrialError("--speed", f"must be a finite number > 0, got {speed}")
+    if not (math.isfinite(delay_s) and delay_s >= 0):
+        raise TrialError("--delay", f"must be a finite number >= 0, got {delay_s}")
+    reader = read_messages(path)   # the whole log checked before the first frame goes out
     sent = 0
     t_start = time.perf_counter() + delay_s
     t0 = None
@@ -36,9 +35,4 @@ def replay_log(path, bus, *, speed: float = 1.0, delay_s: float = 0.0, stop=None
             sent += 1
     except can.CanError as exc:
         raise TrialError(f"bus", f"sending failed: {exc}") from None
-    finally:
-        try:
-            reader.stop()
-        except Exception:
-            pass
     return sent

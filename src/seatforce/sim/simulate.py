@@ -149,6 +149,11 @@ def simulate(opts: SimOptions = SimOptions()) -> SimTrial:
     chair_true = replace(opts.chair, mu_B=opts.chair.mu_B + opts.mu_offset[0],
                          mu_C=opts.chair.mu_C + opts.mu_offset[1])
     n = int(math.floor(T * opts.fps + 1e-9))
+    if n < 20:
+        raise ValueError(f"{T:g} s at {opts.fps:g} fps gives {n} frames; a trial needs at least 20")
+    if opts.outliers > n // 4 or opts.gaps > n // 16 or opts.outliers < 0 or opts.gaps < 0:
+        raise ValueError(f"--outliers {opts.outliers} / --gaps {opts.gaps} for {n} frames: at most {n // 4} "
+                         f"glitches and {n // 16} gaps")
     t = np.arange(n) / opts.fps
     st, x = _truth_at(t, opts, prof, full, chair_true, T)
     nf = int(round(T * opts.force_rate))

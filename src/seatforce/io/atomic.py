@@ -1,0 +1,330 @@
+"""All the outputs of a run appear together or not at all.
+
+:class:`OutputSet` hands out a staging path for each final output.  On Linux
+the staged file is an unnamed ``O_TMPFILE`` inode in the output's directory,
+reached through ``/proc/self/fd/N``: a process killed at any moment (even by
+SIGKILL) leaves nothing behind, because the file has no name until the run
+succeeds and :meth:`OutputSet.commit` links every output into place.  Where
+``O_TMPFILE`` is not available the staged file is a uniquely named hidden
+temporary beside the output, removed on any failure, Ctrl-C or SIGTERM
+(:func:`terminate_as_interrupt` turns SIGTERM into the same clean-up path).
+
+:func:`check_outputs` refuses, before anything runs, an output path that is
+empty, has an unsupported extension, is a directory or some other non-file,
+lies in a missing or unwritable directory, equals another output, or is the
+same file as one of the inputs.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import sys
+import tempfile
+from pathlib import Path
+from typing import Iterable
+
+from .errors import TrialError
+
+HOOK_ENV = "SEATFORCE_TEST_HOOK"
+"""Tests only: the name of a point (``staged``) at which the writing process
+stops and waits for a signal, after printing ``seatforce-hook: <point>``."""
+
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised like KeyboardInterrupt so that every clean-up path runs."""
+
+
+def terminate_as_interrupt() -> None:
+    """Install a SIGTERM handler that raises :class:`Terminated`."""
+    def handler(signum, frame):
+        raise Terminated()
+    try:
+        signal.signal(signal.SIGTERM, handler)
+    except ValueError:   # not the main thread (a test calling main() from a thread)
+        pass
+
+
+def hook(point: str) -> None:
+    """Stop at a named point when the test hook asks for it (see HOOK_ENV)."""
+    if os.environ.get(HOOK_ENV) == point:
+        print(f"seatforce-hook: {point}", file=sys.stderr, flush=True)
+        signal.pause()
+
+
+def _umask() -> int:
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
+class StagedPath(os.PathLike):
+    """A path a writer opens by name (``open``, ``savefig``, ``write_table``)
+    to fill one output; ``final`` is where it will appear."""
+
+    def __init__(self, fspath: str, final: Path):
+        self._fspath = fspath
+        self.final = final
+        self.suffix = final.suffix
+
+    def __fspath__(self) -> str:
+        return self._fspath
+
+    def __str__(self) -> str:
+        return self._fspath
+
+    def __repr__(self) -> str:
+        return f"StagedPath({self.final})"
+
+
+def _describe(p: Path) -> str | None:
+    """Why an existing path cannot be replaced by an output file (None: it can)."""
+    import stat
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        return None
+    if stat.S_ISDIR(st.st_mode):
+        return "is a directory, expected a file name"
+    if not stat.S_ISREG(st.st_mode):
+        return "exists and is not a regular file (a device, FIFO or socket)"
+    return None
+
+
+def input_kind(path) -> str | None:
+    """None if ``path`` is a readable regular file, else why not (one phrase)."""
+    import stat
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return "no such file"
+    except NotADirectoryError:
+        return "no such file (a part of the path is not a directory)"
+    except PermissionError:
+        return "cannot read: permission denied"
+    except OSError as exc:
+        return f"cannot read: {exc.strerror or exc}"
+    if stat.S_ISDIR(st.st_mode):
+        return "is a directory, expected a file"
+    if stat.S_ISFIFO(st.st_mode):
+        return "is a FIFO, expected a regular file"
+    if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode):
+        return "is a device, expected a regular file"
+    if not stat.S_ISREG(st.st_mode):
+        return "is not a regular file"
+    if not os.access(path, os.R_OK):
+        return "cannot read: permission denied"
+    return None
+
+
+def require_file(path) -> None:
+    """Raise TrialError unless ``path`` is a readable regular file."""
+    why = input_kind(path)
+    if why is not None:
+        raise TrialError(path, why)
+
+
+def _same(a: Path, b: Path) -> bool:
+    try:
+        if a.resolve() == b.resolve():
+            return True
+    except (OSError, RuntimeError):
+        pass
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _probe_dir(d: Path, label: str) -> None:
+    """The directory exists and a file can be created in it."""
+    if not d.exists():
+        raise TrialError(label, f"no such directory {d}")
+    if not d.is_dir():
+        raise TrialError(label, f"{d} is not a directory")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".seatforce-probe-", dir=d)
+    except OSError as exc:
+        raise TrialError(label, f"cannot write in {d}: {exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def check_outputs(outputs: dict[str, object], inputs: Iterable = (), *, make_dirs: bool = False,
+                  plots: Iterable[str] = ()) -> None:
+    """Refuse bad output paths before anything runs.
+
+    Parameters
+    ----------
+    outputs : option label (``-o``, ``--plot`` ...) -> path; None entries are skipped.
+    inputs : every file the run reads; an output equal to one of them is refused.
+    make_dirs : the output's directory may be missing (it is created at the end);
+        its nearest existing ancestor must then be writable.
+    plots : labels of outputs that are figures (extension .png, .pdf or .svg).
+    """
+    plots = set(plots)
+    ins = [Path(p) for p in inputs if p is not None and str(p) != ""]
+    seen: list[tuple[str, Path]] = []
+    for label, raw in outputs.items():
+        if raw is None:
+            continue
+        if str(raw).strip() == "":
+            raise TrialError(label, "empty file name")
+        p = Path(raw)
+        where = f"{label} {raw}"
+        if label in plots and p.suffix.lower() not in PLOT_SUFFIXES:
+            raise TrialError(where, f"unsupported figure format {p.suffix or '(none)'!r}: use "
+                             + ", ".join(PLOT_SUFFIXES))
+        why = _describe(p)
+        if why:
+            raise TrialError(where, why)
+        for q in ins:
+            if _same(p, q):
+                raise TrialError(where, f"is an input of this run ({q}); choose another output name")
+        for lab2, q in seen:
+            if _same(p, q):
+                raise TrialError(where, f"is also given as {lab2}")
+        seen.append((label, p))
+        d = p.parent
+        if make_dirs:
+            while not d.exists() and d != d.parent:
+                d = d.parent
+        _probe_dir(d, where)
+
+
+class OutputSet:
+    """Stage outputs, then make them all appear together.
+
+    Use as a context manager: ``with OutputSet() as out: write(out.path(final))``.
+    Leaving the block normally commits (every staged file takes its final name);
+    any exception, Ctrl-C or SIGTERM (:class:`Terminated`) discards them all.
+    """
+
+    def __init__(self):
+        self._files: list[tuple[int | None, str, Path]] = []   # (fd, staged path, final)
+        self._dirs: list[tuple[Path, Path]] = []               # (staged dir, final dir)
+        self._made: list[Path] = []                            # directories created for outputs
+        self.committed: list[Path] = []
+
+    def __enter__(self) -> "OutputSet":
+        return self
+
+    def __exit__(self, et, ev, tb) -> bool:
+        if et is None:
+            self.commit()
+        else:
+            self.discard()
+        return False
+
+    def _mkdirs(self, d: Path) -> None:
+        missing = []
+        while not d.exists():
+            missing.append(d)
+            d = d.parent
+        for m in reversed(missing):
+            try:
+                m.mkdir()
+            except FileExistsError:
+                continue
+            self._made.append(m)
+
+    def path(self, final) -> StagedPath:
+        """A staging path for the output ``final`` (its directory is created if missing)."""
+        final = Path(final)
+        self._mkdirs(final.parent)
+        mode = 0o666 & ~_umask()
+        try:
+            fd = os.open(final.parent, os.O_TMPFILE | os.O_RDWR, mode)
+            staged = f"/proc/self/fd/{fd}"
+            if not os.path.exists(staged):
+                os.close(fd)
+                raise OSError("no /proc")
+        except (OSError, AttributeError):
+            fd = None
+            h, staged = tempfile.mkstemp(prefix=f".{final.name}.tmp-", suffix=final.suffix, dir=final.parent)
+            os.close(h)
+            os.chmod(staged, mode)
+        self._files.append((fd, staged, final))
+        return StagedPath(staged, final)
+
+    def directory(self, final) -> Path:
+        """A staging directory for a whole output folder ``final`` (a trial):
+        on commit it replaces ``final`` whole."""
+        final = Path(final)
+        self._mkdirs(final.parent)
+        staged = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+        os.chmod(staged, 0o777 & ~_umask())
+        self._dirs.append((staged, final))
+        return staged
+
+    def commit(self) -> None:
+        """Give every staged output its final name (links first, then renames)."""
+        named: list[tuple[str, Path]] = []
+        try:
+            hook("staged")
+            for fd, staged, final in self._files:
+                if fd is None:
+                    named.append((staged, final))
+                    continue
+                os.fsync(fd)
+                tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}-{fd}")
+                # linkat(AT_SYMLINK_FOLLOW) gives the unnamed inode a name; CPython
+                # calls linkat (not link) only when a dir_fd is passed
+                dfd = os.open(final.parent, os.O_RDONLY | os.O_DIRECTORY)
+                try:
+                    os.link(staged, tmp.name, dst_dir_fd=dfd, follow_symlinks=True)
+                finally:
+                    os.close(dfd)
+                named.append((str(tmp), final))
+        except BaseException:
+            for tmp, _ in named:
+                _unlink(tmp)
+            self.discard()
+            raise
+        old_dirs = []
+        for tmp, final in named:
+            os.replace(tmp, final)
+            self.committed.append(final)
+        for staged, final in self._dirs:
+            if final.exists():
+                old = Path(tempfile.mkdtemp(prefix=f".{final.name}.old-", dir=final.parent))
+                os.rename(final, old / "d")
+                old_dirs.append(old)
+            os.rename(staged, final)
+            self.committed.append(final)
+        for old in old_dirs:
+            shutil.rmtree(old, ignore_errors=True)
+        self._close()
+        self._files, self._dirs, self._made = [], [], []
+
+    def _close(self) -> None:
+        for fd, _, _ in self._files:
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+
+    def discard(self) -> None:
+        """Remove every staged output (and directories made for them)."""
+        for fd, staged, _ in self._files:
+            if fd is None:
+                _unlink(staged)
+        self._close()
+        for staged, _ in self._dirs:
+            shutil.rmtree(staged, ignore_errors=True)
+        for d in reversed(self._made):
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+        self._files, self._dirs, self._made = [], [], []
+
+
+def _unlink(p) -> None:
+    try:
+        os.unlink(p)
+    except OSError:
+        pass
