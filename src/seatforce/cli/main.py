@@ -22,6 +22,9 @@ EXTRAS = {"cv2": "camera", "can": "can", "cantools": "can", "msgpack": "can", "d
           "distributed": "batch", "cvxpy": "check", "filterpy": "check", "ezc3d": "lab", "opensim": "lab"}
 """Optional imports -> the pyproject extra that installs them."""
 
+SIMULATE_FILES = {"trial.toml", "angles.csv", "markers.csv", "footrest.csv", "truth.csv"}
+"""What ``seatforce simulate`` writes: a folder holding only these is an earlier output, replaced whole."""
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, as for a bad file
@@ -326,7 +329,8 @@ def _batch(args) -> int:
         raise TrialError(f"-o {args.output}", "exists and is not a directory")
     check_outputs({"-o": out / "summary.csv"}, [p for p in (root / "trial.toml",)], make_dirs=True)
     rows, skipped = run_batch(args.directory, args.output, scheduler=args.scheduler, method=args.method,
-                              smoother=args.smoother, redo=args.redo, progress=True, workers=args.workers)
+                              smoother=args.smoother, redo=args.redo, progress=sys.stderr.isatty(),
+                              workers=args.workers)
     failed = [r for r in rows if r.get("status") != "ok"]
     _say(f"{len(rows)} trials: {len(rows) - len(failed)} ok, {len(failed)} failed"
          + (f", {skipped} already done (skipped; --redo to rerun)" if skipped else "")
@@ -350,7 +354,7 @@ def _sensitivity(args) -> int:
     inputs = [p for p in d.iterdir() if p.is_file()] if d.is_dir() else []
     check_outputs({"-o": csv_path, "sensitivity.png": png_path}, inputs, make_dirs=True)
     keys, rows = run_sensitivity(args.trial, varies, args.output, scheduler=args.scheduler, method=args.method,
-                                 smoother=args.smoother, workers=args.workers)
+                                 smoother=args.smoother, workers=args.workers, progress=sys.stderr.isatty())
     bad = [r for r in rows if r.get("status") != "ok"]
     if len(bad) == len(rows):
         reasons = sorted({str(r.get("error", "unknown")) for r in bad})
@@ -424,7 +428,7 @@ def _simulate(args) -> int:
         if not d.is_dir():
             raise TrialError(d, "exists and is not a directory")
         names = {p.name for p in d.iterdir()}
-        if names and not {"trial.toml", "truth.csv"} <= names:
+        if names and not ({"trial.toml", "truth.csv"} <= names <= SIMULATE_FILES):
             raise TrialError(d, "exists and is not empty (and not an earlier simulate output, which is replaced "
                              "whole): choose a new folder")
     check_outputs({"output": d / "trial.toml"}, make_dirs=True)
@@ -577,7 +581,7 @@ def main(argv=None) -> int:
     internal error, 130 Ctrl-C, 143 SIGTERM), always with at most one error line."""
     import os
     import signal
-    from ..io.atomic import Terminated, terminate_as_interrupt
+    from ..io.atomic import Terminated, hook, terminate_as_interrupt
     os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")        # OpenCV and ffmpeg do not talk beside our line
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     import logging
@@ -585,6 +589,7 @@ def main(argv=None) -> int:
     previous = signal.getsignal(signal.SIGTERM)
     terminate_as_interrupt()
     try:
+        hook("startup")
         parser = build_parser()
         args = parser.parse_args(argv)
         return args.func(args)

@@ -86,6 +86,10 @@ def _describe(p: Path) -> str | None:
         st = os.stat(p)
     except FileNotFoundError:
         return None
+    except NotADirectoryError:
+        return "not a directory: a part of the path is a file"
+    except OSError as exc:
+        return f"cannot use this path: {exc.strerror or exc}"
     if stat.S_ISDIR(st.st_mode):
         return "is a directory, expected a file name"
     if not stat.S_ISREG(st.st_mode):

@@ -91,6 +91,16 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+def _drop_leaked_files() -> None:
+    """python-can's readers leave their file open when the constructor fails on a
+    corrupt header; collect it now, quietly, rather than warn at some later point."""
+    import gc
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ResourceWarning)
+        gc.collect()
+
+
 def read_messages(path) -> list:
     """Every data frame of a CAN log (python-can Messages, in log order);
     TrialError for a file python-can cannot read, naming the file (and the row
@@ -99,6 +109,8 @@ def read_messages(path) -> list:
     from .atomic import require_file
     path = Path(path)
     require_file(path)
+    if path.stat().st_size == 0:
+        raise TrialError(path, "empty file (no CAN frames)")
     if path.suffix.lower() == ".log":
         # check the candump -L lines first: python-can's reader gives no line numbers
         with path.open("rb") as fh:
@@ -109,9 +121,11 @@ def read_messages(path) -> list:
     try:
         reader = can.LogReader(str(path))
     except ImportError as exc:
+        _drop_leaked_files()
         raise TrialError(path, f"python-can needs another package to read {path.suffix} logs: {_one_line(exc)}"
                          " (pip install asammdf for .mf4)") from None
     except Exception as exc:   # ValueError for an unknown suffix, parser errors for a corrupt header
+        _drop_leaked_files()
         raise TrialError(path, f"not a CAN log python-can reads: {_one_line(exc)}") from None
     msgs = []
     try:
