@@ -260,6 +260,7 @@ CASES = {
     "simulate /proc": (lambda c: ["simulate", "/proc/sim"], ("/proc",)),
     "simulate ''": (lambda c: ["simulate", ""], ("empty",)),
     "batch -o a file": (lambda c: ["batch", c.tmp, "-o", c.t / "trial.toml"], ("not a directory",)),
+    "live -o nodir/live.csv": (lambda c: _live(c, c.tmp / "nodir" / "l.csv"), ("no such directory",)),
     "live --plot f.xyz": (lambda c: _live(c, c.tmp / "l.csv", "--plot", c.tmp / "l.xyz"), (".xyz",)),
     # inputs that exist but are not files
     "angles.csv is a directory": (lambda c: ((c.t / "angles.csv").unlink(), (c.t / "angles.csv").mkdir(),
@@ -563,3 +564,130 @@ def test_outputs_appear_together_after_success(ctx):
     um = os.umask(0)
     os.umask(um)
     assert mode == 0o666 & ~um
+
+
+# --- Hypothesis properties: any input gives a result or one TrialError, never another exception ----------
+
+from hypothesis import HealthCheck, assume, given, settings, strategies as st  # noqa: E402
+
+from seatforce.io.config import TrialConfig, load_config, parse_config  # noqa: E402
+from seatforce.io.csvfiles import read_table, write_table  # noqa: E402
+from seatforce.io.errors import TrialError  # noqa: E402
+
+_TOML_VALUES = st.recursive(
+    st.none().map(lambda _: "x") | st.booleans() | st.integers(-10**30, 10**30)
+    | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4),
+    max_leaves=12)
+_KEYS = st.sampled_from(["format", "name", "subject", "segments", "chair", "seat_contact", "noise", "forceplate",
+                         "camera", "data", "markers", "mass_kg", "height_m", "sex", "shank", "thigh", "torso",
+                         "mu_B", "D1_m", "mode", "homography", "led_roi", "hsv_lo", "hsv_hi", "knee", "dbc",
+                         "angles", "rate_hz", "length_m", "com_m", "inertia_kgm2"])
+
+
+def _sim_toml():
+    from seatforce.sim.simulate import trial_toml
+    return trial_toml(simulate(SimOptions(kind="push", duration=0.5, seed=0)))
+
+
+_BASE = None
+
+
+def _base_raw():
+    global _BASE
+    if _BASE is None:
+        import tomllib
+        _BASE = tomllib.loads(_sim_toml() + '\n[forceplate]\nrate_hz = 1000.0\ngain_N_per_count = 0.05\n'
+                              'offset_counts = 1200\n\n[camera]\nhomography = [[0.003, 0.0, -0.85], '
+                              '[0.0, -0.003, 0.8], [0.0, 0.0, 1.0]]\nled_roi = [8, 8, 24, 24]\n\n[markers]\n'
+                              'knee = { hsv_lo = [50, 120, 100], hsv_hi = [70, 255, 255] }\n')
+    return _BASE
+
+
+def _set_path(d, path, value):
+    import copy
+    d = copy.deepcopy(d)
+    t = d
+    for k in path[:-1]:
+        if not isinstance(t.get(k), dict):
+            t[k] = {}
+        t = t[k]
+    t[path[-1]] = value
+    return d
+
+
+@settings(max_examples=300, deadline=None)
+@given(path=st.lists(_KEYS, min_size=1, max_size=3), value=_TOML_VALUES)
+def test_parse_config_gives_a_config_or_one_trial_error(path, value):
+    raw = _set_path(_base_raw(), path, value)
+    try:
+        cfg = parse_config(raw, "t/trial.toml")
+    except TrialError as exc:
+        assert "\n" not in str(exc) and str(exc).startswith("t/trial.toml")
+    else:
+        assert isinstance(cfg, TrialConfig)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(text=st.one_of(st.text(max_size=400), st.binary(max_size=400).map(lambda b: b.decode("latin-1"))),
+       cut=st.integers(0, 2000), keep_head=st.booleans())
+def test_any_trial_toml_text_gives_a_config_or_one_trial_error(tmp_path_factory, text, cut, keep_head):
+    base = _sim_toml()
+    body = (base[:cut] + text + base[cut:]) if keep_head else text
+    p = tmp_path_factory.mktemp("toml") / "trial.toml"
+    p.write_bytes(body.encode("utf-8", errors="surrogatepass"))
+    try:
+        load_config(p)
+    except TrialError as exc:
+        assert "\n" not in str(exc)
+
+
+_FINITE = st.floats(allow_nan=False, allow_infinity=False, width=64)
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.lists(st.tuples(_FINITE | st.just(float("nan")), _FINITE | st.just(float("nan"))), min_size=1,
+                     max_size=30),
+       t0=st.floats(-1e6, 1e6), dt=st.floats(1e-3, 10.0))
+def test_write_then_read_table_gives_the_same_numbers(tmp_path_factory, data, t0, dt):
+    a = np.array(data, float).reshape(-1, 2)
+    t = t0 + dt * np.arange(a.shape[0])
+    assume(np.all(np.diff(np.array([float(f"{v:.10g}") for v in t])) > 0))
+    p = tmp_path_factory.mktemp("csv") / "x.csv"
+    write_table(p, {"time": t, "a": a[:, 0], "b": a[:, 1]})
+    tab = read_table(p, allowed=lambda h: h in ("a", "b"))
+    for name, want in (("time", t), ("a", a[:, 0]), ("b", a[:, 1])):
+        got = tab.columns[name]
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+        ok = np.isfinite(want)
+        np.testing.assert_allclose(got[ok], want[ok], rtol=6e-10, atol=0)
+    assert [q.name for q in p.parent.iterdir()] == ["x.csv"]   # no temporary left
+
+
+_CAN_LINE = st.builds(lambda ts, aid, data: f"({ts:.6f}) can0 {aid}#{data}",
+                      st.floats(0, 2e9), st.sampled_from(["120", "121", "00000120", "7FF", "1FFFFFFF", "ZZ", ""]),
+                      st.binary(max_size=9).map(bytes.hex))
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(content=st.one_of(st.binary(max_size=600),
+                         st.lists(st.one_of(_CAN_LINE, st.text(max_size=40)), max_size=20)
+                         .map(lambda ls: "\n".join(ls).encode("utf-8", errors="surrogatepass"))),
+       suffix=st.sampled_from([".log", ".asc", ".blf", ".csv", ".trc", ".mf4", ".bin"]))
+def test_any_can_log_gives_frames_or_one_trial_error(tmp_path_factory, content, suffix):
+    from seatforce.io.config import ForcePlate
+    from seatforce.io.forceplate import decode_forceplate, read_messages
+    p = tmp_path_factory.mktemp("can") / f"forceplate{suffix}"
+    p.write_bytes(content)
+    try:
+        msgs = read_messages(p)
+    except TrialError as exc:
+        assert "\n" not in str(exc) and str(p) in str(exc)
+    else:
+        assert isinstance(msgs, list)
+    try:
+        s = decode_forceplate(p, ForcePlate(1000.0, 0.05, 1200.0))
+    except TrialError as exc:
+        assert "\n" not in str(exc)
+    else:
+        assert s.t.size == s.F_aN.size and s.lost + s.invalid <= s.t.size

@@ -254,8 +254,8 @@ def _live(args) -> int:
     camera_file = None if str(args.camera).isdigit() or "://" in str(args.camera) else args.camera
     if camera_file is not None:
         require_file(camera_file)
-    check_outputs({"-o": args.output, "--plot": args.plot}, [args.config, camera_file], make_dirs=True,
-                  plots=("--plot",))
+    # live writes each row as it is estimated (no staging): its directory must exist already
+    check_outputs({"-o": args.output, "--plot": args.plot}, [args.config, camera_file], plots=("--plot",))
     if args.record:
         rec = Path(args.record)
         if rec.exists() and not rec.is_dir():

@@ -158,6 +158,9 @@ def write_table(path, columns: dict[str, np.ndarray]) -> None:
     for k in names:
         a = np.asarray(columns[k], float)
         c = np.char.mod("%.10g", a).astype(object)
+        edge = np.abs(a) > 1.7976931e308   # 10 digits would round past the largest float, to inf
+        if edge.any():
+            c[edge] = np.char.mod("%.17g", a[edge])
         c[~np.isfinite(a)] = ""
         text_cols.append(c)
 

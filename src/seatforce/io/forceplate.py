@@ -10,7 +10,9 @@ missing values, counted, never filled.
 """
 from __future__ import annotations
 
+import gc
 import re
+import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -91,16 +93,6 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def _drop_leaked_files() -> None:
-    """python-can's readers leave their file open when the constructor fails on a
-    corrupt header; collect it now, quietly, rather than warn at some later point."""
-    import gc
-    import warnings
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ResourceWarning)
-        gc.collect()
-
-
 def read_messages(path) -> list:
     """Every data frame of a CAN log (python-can Messages, in log order);
     TrialError for a file python-can cannot read, naming the file (and the row
@@ -118,15 +110,22 @@ def read_messages(path) -> list:
                 line = raw.decode("utf-8", errors="replace")
                 if line.strip() and not _CANDUMP.match(line):
                     raise TrialError(f"{path}: row {i}", f"not a candump -L frame: {line.strip()[:60]!r}")
-    try:
-        reader = can.LogReader(str(path))
-    except ImportError as exc:
-        _drop_leaked_files()
-        raise TrialError(path, f"python-can needs another package to read {path.suffix} logs: {_one_line(exc)}"
-                         " (pip install asammdf for .mf4)") from None
-    except Exception as exc:   # ValueError for an unknown suffix, parser errors for a corrupt header
-        _drop_leaked_files()
-        raise TrialError(path, f"not a CAN log python-can reads: {_one_line(exc)}") from None
+    failure = None
+    with warnings.catch_warnings():
+        # python-can's readers leave their file open when the constructor fails on a corrupt
+        # header: it is closed, quietly, when the failed reader is freed here
+        warnings.simplefilter("ignore", ResourceWarning)
+        try:
+            reader = can.LogReader(str(path))
+        except ImportError as exc:
+            failure = TrialError(path, f"python-can needs another package to read {path.suffix} logs: "
+                                 f"{_one_line(exc)} (pip install asammdf for .mf4)")
+        except Exception as exc:   # ValueError for an unknown suffix, parser errors for a corrupt header
+            failure = TrialError(path, f"not a CAN log python-can reads: {_one_line(exc)}")
+        if failure is not None:
+            gc.collect()
+    if failure is not None:
+        raise failure
     msgs = []
     try:
         for msg in reader:
