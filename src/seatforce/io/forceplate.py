@@ -10,7 +10,6 @@ missing values, counted, never filled.
 """
 from __future__ import annotations
 
-import gc
 import re
 import warnings
 from dataclasses import dataclass
@@ -122,8 +121,6 @@ def read_messages(path) -> list:
                                  f"{_one_line(exc)} (pip install asammdf for .mf4)")
         except Exception as exc:   # ValueError for an unknown suffix, parser errors for a corrupt header
             failure = TrialError(path, f"not a CAN log python-can reads: {_one_line(exc)}")
-        if failure is not None:
-            gc.collect()
     if failure is not None:
         raise failure
     msgs = []
