@@ -1,13 +1,13 @@
-"""Figures a person can look at.  Uses matplotlib's Agg backend (headless)."""
+"""Figures a person can look at.  Figures are made with matplotlib's object
+API (``Figure``, drawn by Agg), never through pyplot: importing this module
+leaves the user's matplotlib backend alone."""
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from . import QUANTITIES  # noqa: E402
+from . import QUANTITIES
 
 _PANELS = (
     ("Footrest", ("F_aN", "F_aT"), "N"),
@@ -28,7 +28,8 @@ def _save(fig, path, dpi: int) -> None:
 def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = None) -> None:
     """Forces and torques against time, with their 95 % bands where given,
     the measured footrest force, and optionally the truth (dashed)."""
-    fig, axes = plt.subplots(len(_PANELS) + 1, 1, figsize=(9, 13), sharex=True)
+    fig = Figure(figsize=(9, 13))
+    axes = fig.subplots(len(_PANELS) + 1, 1, sharex=True)
     t = ident.time
     idx = {q: i for i, q in enumerate(QUANTITIES)}
     for ax, (name, qs, unit) in zip(axes, _PANELS):
@@ -56,18 +57,18 @@ def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = N
                  f"--smoother {ident.smoother}{band}", fontsize=11)
     fig.tight_layout()
     _save(fig, path, 110)
-    plt.close(fig)
 
 
 def plot_overlay(frame_bgr, uv: dict, path, led_roi=None, *, title: str = "") -> None:
     """A video frame with the tracked markers drawn on it (missing: listed as not seen)."""
-    fig, ax = plt.subplots(figsize=(8, 6))
+    fig = Figure(figsize=(8, 6))
+    ax = fig.subplots()
     ax.imshow(frame_bgr[..., ::-1])
     missing = []
     for k, (name, p) in enumerate(uv.items()):
         if np.isfinite(p).all():
             ax.plot(p[0], p[1], "+", ms=18, mew=1.5, color="white")
-            ax.add_patch(plt.Circle((p[0], p[1]), 12, fill=False, color="white", lw=1.2))
+            ax.add_patch(Circle((p[0], p[1]), 12, fill=False, color="white", lw=1.2))
             ax.annotate(f"{name} ({p[0]:.1f}, {p[1]:.1f})", (p[0], p[1]), xytext=(14, -14),
                         textcoords="offset points", color="white", fontsize=9,
                         bbox=dict(facecolor="black", alpha=0.5, lw=0))
@@ -75,18 +76,17 @@ def plot_overlay(frame_bgr, uv: dict, path, led_roi=None, *, title: str = "") ->
             missing.append(name)
     if led_roi is not None:
         x, y, w, h = led_roi
-        ax.add_patch(plt.Rectangle((x, y), w, h, fill=False, color="yellow", lw=1))
+        ax.add_patch(Rectangle((x, y), w, h, fill=False, color="yellow", lw=1))
     ax.set_title(title + (f"; not seen: {', '.join(missing)}" if missing else ""), fontsize=10)
     ax.axis("off")
     fig.tight_layout()
     _save(fig, path, 100)
-    plt.close(fig)
 
 
 def plot_sensitivity(keys, rows, path, *, quantities=("F_aN", "F_aT", "F_BN", "F_CN", "tau_k", "tau_h")) -> None:
     """How each output's peak (with its 95 % band) moves with each varied parameter."""
-    fig, axes = plt.subplots(len(quantities), len(keys), figsize=(4.2 * len(keys), 2.2 * len(quantities)),
-                             squeeze=False, sharex="col")
+    fig = Figure(figsize=(4.2 * len(keys), 2.2 * len(quantities)))
+    axes = fig.subplots(len(quantities), len(keys), squeeze=False, sharex="col")
     ok = [r for r in rows if r.get("status") == "ok"]
     for j, key in enumerate(keys):
         for i, q in enumerate(quantities):
@@ -110,4 +110,3 @@ def plot_sensitivity(keys, rows, path, *, quantities=("F_aN", "F_aT", "F_BN", "F
     fig.suptitle("Sensitivity: peak value and its 95 % band", fontsize=10)
     fig.tight_layout()
     _save(fig, path, 100)
-    plt.close(fig)

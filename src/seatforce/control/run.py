@@ -24,9 +24,9 @@ def measured_motion(trial):
 
 
 def write_result(path, motion: Motion, meas: Motion, target, extra: dict) -> None:
-    """result.json and its trajectory CSV (FORMATS.md)."""
+    """result.json and its trajectory CSV (FORMATS.md), staged and named together."""
+    from ..io.atomic import OutputSet
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     traj = path.with_name(path.stem + "_trajectory.csv")
     cols = {"time": motion.t}
     for k in range(3):
@@ -35,15 +35,16 @@ def write_result(path, motion: Motion, meas: Motion, target, extra: dict) -> Non
         cols[f"T{k + 1}"] = motion.T[:, k]
     if motion.f is not None:
         cols["support_N"] = motion.f
-    write_table(traj, cols)
     out = {"trajectory": traj.name, "cost_J": motion.J, "mean_abs_torque_Nm": motion.mean_abs_T,
            "final_angles_rad": [float(v) for v in motion.final], "target_angles_rad": [float(v) for v in target],
            "final_error_deg": [float(v) for v in np.degrees(motion.final - np.asarray(target))],
            "measured": {"cost_J": meas.J, "mean_abs_torque_Nm": meas.mean_abs_T},
            "cost_model": "J = 1/2 sum (phi_i(t_f) - phi_i^des)^2 + 1/2 int sum r_i T_i^2 dt, corrected a4", **extra}
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(out, indent=2) + "\n")
-    tmp.replace(path)
+    text = json.dumps(out, indent=2) + "\n"
+    with OutputSet() as staged:
+        write_table(staged.path(traj), cols)
+        with open(staged.path(path), "w") as fh:
+            fh.write(text)
 
 
 def run_learn(trial, out, *, episodes=None, seed=0, progress=None):
