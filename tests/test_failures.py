@@ -454,6 +454,19 @@ def test_simulate_replaces_its_own_earlier_output_whole(tmp_path):
     _assert_refused(["simulate", d], [tmp_path], "not empty")
 
 
+def test_replay_needs_only_trial_toml_and_the_log(ctx, tmp_path):
+    pytest.importorskip("can")
+    d = tmp_path / "plate_only"
+    d.mkdir()
+    for nm in ("trial.toml", "forceplate.log"):
+        shutil.copy(ctx.raw / nm, d / nm)
+    head = (d / "forceplate.log").read_text().splitlines()[:50]
+    (d / "forceplate.log").write_text("\n".join(head) + "\n")
+    rc, err, _ = _run(["replay", d, "--can-interface", "virtual", "--can-channel", "replay-only", "--speed", "100"])
+    assert rc == 0, err
+    assert "replayed 50 frames" in err
+
+
 def test_truncated_video_reports_the_missing_frames(ctx):
     v = ctx.raw / "video.avi"
     data = v.read_bytes()

@@ -305,18 +305,22 @@ def _say_plain(msg: str) -> None:
 
 def _replay(args) -> int:
     from ..io.trial import load_trial
+    from ..io.config import load_config
     from ..io.forceplate import read_messages
     from ..live.replay import replay_log
-    trial = load_trial(args.trial)
-    if trial.forceplate_log is None:
-        raise TrialError(args.trial, "no forceplate.log to replay")
-    read_messages(trial.forceplate_log)   # a garbage line or a binary file: one line before the bus opens
+    d = Path(args.trial)
+    if not d.is_dir():
+        raise TrialError(d, "no such trial directory")
+    log = d / load_config(d / "trial.toml").files["forceplate"]   # the log alone is enough: no kinematics needed
+    if not log.exists():
+        raise TrialError(args.trial, f"no {log.name} to replay")
+    read_messages(log)   # a garbage line or a binary file: one line before the bus opens
     bus = _open_bus(args.can_interface, args.can_channel)
     try:
-        n = replay_log(trial.forceplate_log, bus, speed=args.speed, delay_s=args.delay)
+        n = replay_log(log, bus, speed=args.speed, delay_s=args.delay)
     finally:
         bus.shutdown()
-    _say(f"replayed {n} frames of {trial.forceplate_log}")
+    _say(f"replayed {n} frames of {log}")
     return 0
 
 

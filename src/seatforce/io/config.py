@@ -313,6 +313,10 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
                 or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
                        for row in Hm for x in row)):
             r.fail("[camera] homography", "must be a 3 x 3 array of numbers")
+        import numpy as np
+        sv = np.linalg.svd(np.array(Hm, float), compute_uv=False) if np.isfinite(np.array(Hm, float)).all() else None
+        if sv is None or not np.isfinite(sv).all() or sv[-1] <= 1e-12 * sv[0]:
+            r.fail("[camera] homography", "is singular (or overflows): it cannot map pixels to the chair")
         roi = cam_t.get("led_roi")
         if roi is None:
             raise TrialError(where, "missing key led_roi in [camera]")
