@@ -102,26 +102,24 @@ class Ctx:
         self.good_markers = good_markers
         self.t = tmp / "trial"
         shutil.copytree(good, self.t)
-        self._raw_src, self._sts_src = raw_src, sts_src
-        self._raw = self._sts = None
+        self._src = {"raw": raw_src, "sts": sts_src}
+
+    def _copy(self, name):
+        """A writable copy of a (read-only) shared sample, made on first use."""
+        d = self.tmp / name
+        if not d.exists():
+            shutil.copytree(self._src[name], d)
+            for p in d.iterdir():
+                p.chmod(0o644)
+        return d
 
     @property
     def raw(self):
-        if self._raw is None:
-            self._raw = self.tmp / "raw"
-            shutil.copytree(self._raw_src, self._raw)
-            for p in self._raw.iterdir():
-                p.chmod(0o644)
-        return self._raw
+        return self._copy("raw")
 
     @property
     def sts(self):
-        if self._sts is None:
-            self._sts = self.tmp / "sts"
-            shutil.copytree(self._sts_src, self._sts)
-            for p in self._sts.iterdir():
-                p.chmod(0o644)
-        return self._sts
+        return self._copy("sts")
 
     def markers_trial(self):
         d = self.tmp / "mtrial"

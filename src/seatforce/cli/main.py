@@ -580,6 +580,25 @@ def _os_error(exc: OSError) -> str:
     return f"{name}: {what}" if name != "" else what
 
 
+def _failure(exc: Exception) -> tuple[int, str]:
+    """The exit status and the one line for an exception that ended a command."""
+    text = " ".join(str(exc).split())
+    pipeline = sys.modules.get("seatforce.pipeline")
+    if isinstance(exc, TrialError):
+        return 2, f"error: {text}"
+    if isinstance(exc, ModuleNotFoundError):
+        return 2, f"error: {_missing_extra(exc)}"
+    if isinstance(exc, OSError):
+        return 2, f"error: {_os_error(exc)}"
+    if isinstance(exc, RecursionError):
+        return 2, "error: input nested too deeply"
+    if isinstance(exc, MemoryError):
+        return 2, "error: out of memory (an input far larger than a trial?)"
+    if pipeline is not None and isinstance(exc, pipeline.EstimationError):
+        return 1, f"error: {text}"
+    return 1, f"internal error: {type(exc).__name__}: {text} (SEATFORCE_DEBUG=1 shows where)"
+
+
 def main(argv=None) -> int:
     """Run one command; returns the exit status (0 ok, 2 a user's mistake, 1 an
     internal error, 130 Ctrl-C, 143 SIGTERM), always with at most one error line."""
@@ -597,43 +616,21 @@ def main(argv=None) -> int:
         parser = build_parser()
         args = parser.parse_args(argv)
         return args.func(args)
-    except TrialError as exc:
-        print(f"seatforce: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("seatforce: interrupted", file=sys.stderr)
-        return 130
-    except Terminated:
-        print("seatforce: terminated", file=sys.stderr)
-        return 143
-    except ModuleNotFoundError as exc:
-        print(f"seatforce: error: {_missing_extra(exc)}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"seatforce: error: {_os_error(exc)}", file=sys.stderr)
-        return 2
-    except RecursionError:
-        print("seatforce: error: input nested too deeply", file=sys.stderr)
-        return 2
-    except MemoryError:
-        print("seatforce: error: out of memory (an input far larger than a trial?)", file=sys.stderr)
-        return 2
-    except Exception as exc:   # noqa: BLE001  an internal error: one line, never a traceback
-        pipeline = sys.modules.get("seatforce.pipeline")
-        text = " ".join(str(exc).split())
-        if pipeline is not None and isinstance(exc, pipeline.EstimationError):
-            print(f"seatforce: error: {text}", file=sys.stderr)
-            return 1
-        if os.environ.get("SEATFORCE_DEBUG"):
+    except Exception as exc:      # noqa: BLE001  never a traceback: one line and a status
+        status, line = _failure(exc)
+        if status == 1 and os.environ.get("SEATFORCE_DEBUG"):
             raise
-        print(f"seatforce: internal error: {type(exc).__name__}: {text} (SEATFORCE_DEBUG=1 shows where)",
-              file=sys.stderr)
-        return 1
+    except KeyboardInterrupt:
+        status, line = 130, "interrupted"
+    except Terminated:
+        status, line = 143, "terminated"
     finally:
         try:
             signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
         except ValueError:
             pass
+    print(f"seatforce: {line}", file=sys.stderr)
+    return status
 
 
 def entry() -> None:  # pragma: no cover

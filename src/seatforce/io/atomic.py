@@ -79,48 +79,49 @@ class StagedPath(os.PathLike):
         return f"StagedPath({self.final})"
 
 
-def _describe(p: Path) -> str | None:
-    """Why an existing path cannot be replaced by an output file (None: it can)."""
+def _kind(path) -> str:
+    """What is at ``path``: "missing", "file", "directory", "FIFO", "device", "other",
+    or "error: <why>" when the path itself cannot be followed."""
     import stat
     try:
-        st = os.stat(p)
+        mode = os.stat(path).st_mode
     except FileNotFoundError:
-        return None
+        return "missing"
     except NotADirectoryError:
-        return "not a directory: a part of the path is a file"
+        return "error: a part of the path is a file, not a directory"
     except OSError as exc:
-        return f"cannot use this path: {exc.strerror or exc}"
-    if stat.S_ISDIR(st.st_mode):
+        return f"error: {exc.strerror or exc}"
+    for test, name in ((stat.S_ISREG, "file"), (stat.S_ISDIR, "directory"), (stat.S_ISFIFO, "FIFO"),
+                       (stat.S_ISCHR, "device"), (stat.S_ISBLK, "device")):
+        if test(mode):
+            return name
+    return "other"
+
+
+def _describe(p: Path) -> str | None:
+    """Why an existing path cannot be replaced by an output file (None: it can)."""
+    k = _kind(p)
+    if k in ("missing", "file"):
+        return None
+    if k.startswith("error: "):
+        return f"cannot use this path: {k[7:]}"
+    if k == "directory":
         return "is a directory, expected a file name"
-    if not stat.S_ISREG(st.st_mode):
-        return "exists and is not a regular file (a device, FIFO or socket)"
-    return None
+    return "exists and is not a regular file (a device, FIFO or socket)"
 
 
 def input_kind(path) -> str | None:
     """None if ``path`` is a readable regular file, else why not (one phrase)."""
-    import stat
-    try:
-        st = os.stat(path)
-    except FileNotFoundError:
+    k = _kind(path)
+    if k == "file":
+        return None if os.access(path, os.R_OK) else "cannot read: permission denied"
+    if k == "missing":
         return "no such file"
-    except NotADirectoryError:
-        return "no such file (a part of the path is not a directory)"
-    except PermissionError:
-        return "cannot read: permission denied"
-    except OSError as exc:
-        return f"cannot read: {exc.strerror or exc}"
-    if stat.S_ISDIR(st.st_mode):
-        return "is a directory, expected a file"
-    if stat.S_ISFIFO(st.st_mode):
-        return "is a FIFO, expected a regular file"
-    if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode):
-        return "is a device, expected a regular file"
-    if not stat.S_ISREG(st.st_mode):
+    if k.startswith("error: "):
+        return f"no such file ({k[7:]})"
+    if k == "other":
         return "is not a regular file"
-    if not os.access(path, os.R_OK):
-        return "cannot read: permission denied"
-    return None
+    return f"is a {k}, expected a {'' if k == 'directory' else 'regular '}file"
 
 
 def require_file(path) -> None:
