@@ -47,7 +47,9 @@ def dask_client(scheduler: str | None, *, workers: int | None = None):
             client.close()
         return
     n = workers or os.cpu_count() or 1
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+    # dashboard_address=None still binds the scheduler's HTTP routes to 8787 (and warns when another
+    # cluster holds it): ":0" takes any free port
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                       silence_logs=40) as cluster, Client(cluster) as client:
         yield client
 

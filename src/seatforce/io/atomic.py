@@ -265,32 +265,36 @@ class OutputSet:
         return staged
 
     def commit(self) -> None:
-        """Give every staged output its final name (links first, then renames)."""
-        named: list[tuple[str, Path]] = []
+        """Give every staged output its final name.  A new output is linked
+        straight to its name (atomic, nothing else ever appears); one that
+        replaces an existing file is first linked to a unique hidden name, then
+        renamed over it."""
+        named: list[tuple[str | None, Path, int | None]] = []   # (temporary name or None, final, fd)
         try:
             hook("staged")
             for fd, staged, final in self._files:
                 if fd is None:
-                    named.append((staged, final))
+                    named.append((staged, final, None))
                     continue
                 os.fsync(fd)
-                tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}-{fd}")
-                # linkat(AT_SYMLINK_FOLLOW) gives the unnamed inode a name; CPython
-                # calls linkat (not link) only when a dir_fd is passed
-                dfd = os.open(final.parent, os.O_RDONLY | os.O_DIRECTORY)
-                try:
-                    os.link(staged, tmp.name, dst_dir_fd=dfd, follow_symlinks=True)
-                finally:
-                    os.close(dfd)
-                named.append((str(tmp), final))
+                if final.exists():
+                    tmp = final.with_name(f".{final.name}.tmp-{os.getpid()}-{fd}")
+                    _link(staged, tmp)
+                    named.append((str(tmp), final, fd))
+                else:
+                    named.append((None, final, fd))
         except BaseException:
-            for tmp, _ in named:
-                _unlink(tmp)
+            for tmp, _, _ in named:
+                if tmp is not None:
+                    _unlink(tmp)
             self.discard()
             raise
         old_dirs = []
-        for tmp, final in named:
-            os.replace(tmp, final)
+        for tmp, final, fd in named:
+            if tmp is None:
+                _link(f"/proc/self/fd/{fd}", final)
+            else:
+                os.replace(tmp, final)
             self.committed.append(final)
         for staged, final in self._dirs:
             if final.exists():
@@ -326,6 +330,17 @@ class OutputSet:
             except OSError:
                 pass
         self._files, self._dirs, self._made = [], [], []
+
+
+def _link(staged: str, name: Path) -> None:
+    """Give the unnamed inode behind /proc/self/fd/N the name ``name``:
+    linkat(AT_SYMLINK_FOLLOW), which CPython calls (rather than link) only when
+    a dir_fd is passed."""
+    dfd = os.open(name.parent, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.link(staged, name.name, dst_dir_fd=dfd, follow_symlinks=True)
+    finally:
+        os.close(dfd)
 
 
 def _unlink(p) -> None:
