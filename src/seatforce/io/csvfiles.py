@@ -37,6 +37,10 @@ _FLOAT = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 _SPECIAL = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
 
 
+MAX_TIME_S = 1e7
+"""Times beyond about four months from time zero are not a trial's (a unit slip, a corrupt field)."""
+
+
 def parse_number(text: str) -> float:
     """A decimal number as FORMATS.md writes them ('.' point, optional exponent),
     also nan/inf; ValueError for anything else, including Python's extras
@@ -133,6 +137,10 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
     bad = np.flatnonzero(np.isnan(t))
     if bad.size:
         raise TrialError(f"{where}: row {bad[0] + 2}, column time", "missing time")
+    bad = np.flatnonzero(np.abs(t) > MAX_TIME_S)
+    if bad.size:
+        raise TrialError(f"{where}: row {bad[0] + 2}, column time",
+                         f"implausible time {t[bad[0]]:g} s: a trial's clock stays within +-{MAX_TIME_S:g} s")
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0)
     if bad.size:
