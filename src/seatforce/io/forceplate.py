@@ -106,7 +106,12 @@ def read_messages(path) -> list:
         # check the candump -L lines first: python-can's reader gives no line numbers
         with path.open("rb") as fh:
             for i, raw in enumerate(fh, 1):
-                line = raw.decode("utf-8", errors="replace")
+                try:
+                    line = raw.decode("utf-8")
+                except UnicodeDecodeError:
+                    line = None
+                if line is None or "\0" in line:
+                    raise TrialError(f"{path}: row {i}", "binary data, not a candump -L text log")
                 if line.strip() and not _CANDUMP.match(line):
                     raise TrialError(f"{path}: row {i}", f"not a candump -L frame: {line.strip()[:60]!r}")
     failure = None
