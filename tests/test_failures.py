@@ -218,8 +218,14 @@ def _dbc_without(c, signal_name):
     _edit(c.raw / "trial.toml", "offset_counts = 1200", 'offset_counts = 1200\ndbc = "plate.dbc"')
 
 
-def _prep(c, **kw):
-    return c
+def _patch_avi_rate(path, rate):
+    """Corrupt the video stream's dwRate (its scale is 1): OpenCV then reports ``rate`` fps."""
+    import struct
+    data = bytearray(path.read_bytes())
+    j = data.find(b"strh")
+    assert data[j + 8:j + 12] == b"vids"
+    data[j + 32:j + 36] = struct.pack("<I", rate)
+    path.write_bytes(bytes(data))
 
 
 # name -> (setup(ctx) -> argv, needles, roots(ctx) -> extra folders to watch)
@@ -356,6 +362,9 @@ CASES = {
                                           _track(c, c.tmp / "m.csv"))[1], ("homography", "infinity")),
     "huge homography": (lambda c: (_edit(c.raw / "trial.toml", "[[0.003, 0.0, -0.85]", "[[3e300, 0.0, -0.85]"),
                                    _track(c, c.tmp / "m.csv"))[1], ("homography",)),
+    "AVI header with a changed frame rate": (lambda c: (_patch_avi_rate(c.raw / "video.avi", 25),
+                                                        _track(c, c.tmp / "m.csv"))[1],
+                                             ("two frame rates", "30", "25")),
     # CAN logs and DBCs
     "replay garbage line": (lambda c: (_garbage_line(c), _replay(c))[1], ("forceplate.log", "row 7")),
     "replay binary log": (lambda c: ((c.raw / "forceplate.log").write_bytes(os.urandom(2000)), _replay(c))[1],

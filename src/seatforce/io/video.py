@@ -12,6 +12,27 @@ MAX_FPS = 10000.0
 """Above this a header's frame rate is taken as corrupt (high-speed cameras reach a few kHz)."""
 
 
+def avi_header_rates(path) -> tuple[float, float] | None:
+    """The two frame rates an AVI header states: the main header's
+    (1e6 / dwMicroSecPerFrame) and the video stream's (dwRate / dwScale).
+    None for other containers or when either is missing."""
+    import struct
+    with open(path, "rb") as fh:
+        head = fh.read(65536)
+    if head[:4] != b"RIFF" or head[8:12] != b"AVI ":
+        return None
+    i, j = head.find(b"avih"), head.find(b"strh")
+    while j >= 0 and head[j + 8:j + 12] != b"vids":   # the first video stream's header
+        j = head.find(b"strh", j + 4)
+    if i < 0 or j < 0 or len(head) < max(i + 12, j + 36):
+        return None
+    (us,) = struct.unpack("<I", head[i + 8:i + 12])
+    scale, rate = struct.unpack("<2I", head[j + 28:j + 36])
+    if us == 0 or scale == 0:
+        return None
+    return 1e6 / us, rate / scale
+
+
 def open_video(path):
     import cv2
     from .atomic import require_file
@@ -28,6 +49,11 @@ def open_video(path):
         cap.release()
         raise TrialError(path, f"the header's frame rate {fps:g} fps is implausible (expected 1 to {MAX_FPS:g}): "
                          "a corrupt header?")
+    rates = avi_header_rates(path)
+    if rates is not None and abs(rates[0] - rates[1]) > 0.01 * max(rates):
+        cap.release()
+        raise TrialError(path, f"the AVI header states two frame rates, {rates[0]:.6g} fps (main header) and "
+                         f"{rates[1]:.6g} fps (video stream): a corrupt header; the times would be wrong")
     return cap, float(fps)
 
 
