@@ -54,7 +54,7 @@ def test_g2_uses_the_measured_force_and_matches_truth_on_a_paper_like_push(tmp_p
 def test_g1_estimates_the_footrest_force_with_the_seat_contact_off(tmp_path):
     d = sample("sample_liftoff")
     ident = identify(load_trial(d), method="exact", smoother="poly4")
-    assert ident.report["solve"] == "G1"
+    assert ident.report.solve == "G1"
     assert np.all(ident.x[:, 6] == 0) and np.all(ident.x[:, 7] == 0)
     assert not np.allclose(ident.x[:, 0], ident.F_aN_measured)
     tr = read_truth(d / "truth.csv")
@@ -75,7 +75,7 @@ def test_markers_give_the_angles(tmp_path):
     sim = simulate(SimOptions(kind="push", seed=3, markers=True, marker_sd_m=0.0005))
     write_trial(sim, tmp_path / "t")
     ident = identify(load_trial(tmp_path / "t"), method="exact", smoother="poly4")
-    assert ident.report["source"] == "markers"
+    assert ident.report.kinematics.source == "markers"
     for k in range(3):
         assert np.sqrt(np.mean((ident.state.theta[:, k] - sim.truth[f"theta{k + 1}"]) ** 2)) < np.radians(0.5)
 
@@ -89,11 +89,11 @@ def test_missing_force_samples_are_counted_not_filled(tmp_path, capsys):
     (tmp_path / "t" / "footrest.csv").write_text("\n".join(lines) + "\n")
     assert _run(tmp_path / "t", tmp_path / "f.csv") == 0
     err = capsys.readouterr().err
-    assert "40 of 1200 force" in err
+    assert "F_aN: 40 of 1200 samples missing" in err
     ident = identify(load_trial(tmp_path / "t"), method="exact", smoother="poly4")
-    assert ident.report["missing_force_samples"] == 40
-    assert ident.report["frames_without_force"] >= 1
-    assert np.isnan(ident.x).any(axis=1).sum() == ident.report["frames_without_force"]
+    assert ident.report.force("F_aN").missing == 40
+    assert ident.report.force("F_aN").frames_without >= 1
+    assert np.isnan(ident.x).any(axis=1).sum() == ident.report.force("F_aN").frames_without
 
 
 def test_force_at_the_frames():
@@ -110,3 +110,29 @@ def test_force_at_the_frames():
     window = (tf >= 0.3775 - 1e-12) & (tf < 0.6325 - 1e-12)
     assert n[1] == np.isfinite(f_gap[window]).sum()            # missing samples left out, never filled
     assert m[1] == pytest.approx(np.nanmean(f_gap[window]))
+
+
+@pytest.mark.parametrize("how", ["all empty", "all invalid", "no overlap"])
+def test_no_force_to_estimate_from_is_refused_not_invented(tmp_path, capsys, how):
+    """Every footrest sample missing, or a recording that does not overlap the
+    frames: the constrained estimate refuses (exit 2, one line, no output);
+    the paper's method gives empty rows."""
+    sim = simulate(SimOptions(kind="push", seed=6))
+    write_trial(sim, tmp_path / "t")
+    path = tmp_path / "t" / "footrest.csv"
+    lines = path.read_text().splitlines()
+    if how == "all empty":
+        lines = [lines[0]] + [ln.split(",")[0] + "," for ln in lines[1:]]
+    elif how == "all invalid":
+        lines = [lines[0]] + [ln.split(",")[0] + ",nan" for ln in lines[1:]]
+    else:   # the force recording ends before the first frame... of a later session
+        lines = [lines[0]] + [f"{-10 + 0.001 * i:.3f},{ln.split(',')[1]}" for i, ln in enumerate(lines[1:])]
+    path.write_text("\n".join(lines) + "\n")
+    out = tmp_path / "f.csv"
+    assert main(["identify", str(tmp_path / "t"), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and ("nothing to estimate the forces from" in err[0] or "only 0 kinematic" in err[0]), err
+    assert not out.exists()
+    if how != "no overlap":
+        ident = identify(load_trial(tmp_path / "t"), method="exact", smoother="poly4")
+        assert np.isnan(ident.x).all()

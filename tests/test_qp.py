@@ -18,7 +18,7 @@ from seatforce.sim import DEFAULT_BODY as BODY, DEFAULT_CHAIR as CHAIR, SimOptio
 IDX = {q: i for i, q in enumerate(QUANTITIES)}
 
 
-def _problem(n=40, seat_off_from=None, seed=0):
+def _problem(n=40, seat_off_from=None, seed=0, measured=("F_aN",)):
     sim = simulate(SimOptions(kind="thrust", seed=seed, duration=2.0))
     m = AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2))
     est = smooth_chain(sim.t_frames, sim.angles, m, meas_sd=math.radians(0.5))
@@ -28,22 +28,29 @@ def _problem(n=40, seat_off_from=None, seed=0):
         seat_on[seat_off_from:] = False
     t = sim.t_frames[sl]
     y = sim.truth["F_aN"][sl] + 1.0
+    y_var = np.full(n, 2.0)
+    if measured != ("F_aN",):   # every measured quantity a term with its own variance
+        y = np.full((n, 12), np.nan); y_var = np.full((n, 12), np.inf)
+        for k, q in enumerate(measured):
+            y[:, IDX[q]] = sim.truth[q][sl] + 1.0 - k
+            y_var[:, IDX[q]] = 2.0 + 3.0 * k
     T, _, _, _ = _terms(est.q[sl], est.dq[sl], est.ddq[sl], est.cov[sl],
-                  np.stack([sim.truth[q][sl] for q in QUANTITIES], 1), y, np.full(n, 2.0), BODY, CHAIR,
+                  np.stack([sim.truth[q][sl] for q in QUANTITIES], 1), y, y_var, BODY, CHAIR,
                   seat_on, True, np.diff(t), EstimationOptions())
     return T, seat_on
 
 
-@pytest.mark.parametrize("off_from", [None, 25])
-def test_clarabel_equals_cvxpy_and_satisfies_kkt(off_from):
+@pytest.mark.parametrize("off_from, measured", [(None, ("F_aN",)), (25, ("F_aN",)),
+                                               (None, ("F_aN", "F_aT", "F_CN")), (25, ("F_aT", "F_BN", "F_CN"))])
+def test_clarabel_equals_cvxpy_and_satisfies_kkt(off_from, measured):
     cp = pytest.importorskip("cvxpy")
-    T, seat_on = _problem(seat_off_from=off_from)
+    T, seat_on = _problem(seat_off_from=off_from, measured=measured)
     D, B, g = hessian_blocks(T)
     qp = ForceQP(seat_on)
     muB, muC = CHAIR.mu_B + 0.2, CHAIR.mu_C + 0.2
     n = seat_on.size
     # start from the unconstrained minimiser (as the pipeline starts from the exact solve)
-    from seatforce.estimation.blocktri import blocktri_solve
+    from seatforce.linalg import solve as blocktri_solve
     Dp = D.copy(); Dp[~seat_on, 6, 6] += 1e12; Dp[~seat_on, 7, 7] += 1e12
     x0 = blocktri_solve(Dp, B, -g)
     sol = qp.solve(D, B, g, mu_B_max=muB, mu_C_max=muC, x0=x0)
@@ -55,7 +62,8 @@ def test_clarabel_equals_cvxpy_and_satisfies_kkt(off_from):
         e = T.M[k] @ X[k] - T.rhs[k]
         L = np.linalg.cholesky(T.W[k])
         cost += 0.5 * cp.sum_squares(L.T @ e)
-        cost += 0.5 * (X[k, 0] - T.y[k]) ** 2 / T.y_var[k]
+        for j in np.flatnonzero(np.isfinite(T.y[k]) & np.isfinite(T.y_var[k])):
+            cost += 0.5 * (X[k, j] - T.y[k, j]) ** 2 / T.y_var[k, j]
         if seat_on[k]:
             cost += 0.5 * (X[k, 7] - T.c_B[k] * X[k, 6]) ** 2 / T.v_B[k]
         cost += 0.5 * (X[k, 9] - T.c_C[k] * X[k, 8]) ** 2 / T.v_C[k]
@@ -96,7 +104,7 @@ def test_updated_solver_equals_a_fresh_one():
     T2, _ = _problem(seed=2)
     qp = ForceQP(seat_on)
     kw = dict(mu_B_max=0.5, mu_C_max=0.5)
-    from seatforce.estimation.blocktri import blocktri_solve
+    from seatforce.linalg import solve as blocktri_solve
     D2, B2, g2 = hessian_blocks(T2)
     x0 = blocktri_solve(D2, B2, -g2)
     qp.solve(*hessian_blocks(T1), **kw, x0=x0)
@@ -105,7 +113,7 @@ def test_updated_solver_equals_a_fresh_one():
     assert qp.solves == 2 and updated.ok and fresh.ok
     # an update keeps the first data's equilibration, so iterates differ within tolerance
     np.testing.assert_allclose(updated.x, fresh.x, atol=1e-2)
-    assert updated.objective == pytest.approx(fresh.objective, rel=1e-8, abs=1e-6)
+    assert updated.report.objective == pytest.approx(fresh.report.objective, rel=1e-8, abs=1e-6)
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +148,7 @@ def test_bands_cover_the_truth_and_widen_while_sticking(near_liftoff):
             inside.append((tr >= ident.lo[:, k] - 1e-9) & (tr <= ident.hi[:, k] + 1e-9))
     cover = np.mean(inside)
     assert 0.9 < cover < 0.999, cover
-    slip = ident.report["diagnostics"]["slip_C"]
+    slip = ident.estimate.contacts.slip_C
     width = (ident.hi - ident.lo)[:, IDX["F_CT"]] / np.maximum(ident.x[:, IDX["F_CN"]], 1.0)
     assert np.median(width[slip == "stick"]) > 1.3 * np.median(width[slip != "stick"])
 

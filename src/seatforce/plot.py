@@ -1,13 +1,25 @@
-"""Figures a person can look at.  Figures are made with matplotlib's object
-API (``Figure``, drawn by Agg), never through pyplot: importing this module
-leaves the user's matplotlib backend alone."""
+"""Figures a person can look at.
+
+Drawn on matplotlib ``Figure`` objects with the Agg canvas directly: importing
+this module never touches pyplot or switches the user's backend.
+"""
 from __future__ import annotations
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
 from . import QUANTITIES
+
+
+def _subplots(nrows: int, ncols: int = 1, **kw):
+    """A headless figure and its axes (like pyplot.subplots, without pyplot)."""
+    figsize = kw.pop("figsize", None)
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, **kw)
+    return fig, axes
 
 _PANELS = (
     ("Footrest", ("F_aN", "F_aT"), "N"),
@@ -28,8 +40,7 @@ def _save(fig, path, dpi: int) -> None:
 def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = None) -> None:
     """Forces and torques against time, with their 95 % bands where given,
     the measured footrest force, and optionally the truth (dashed)."""
-    fig = Figure(figsize=(9, 13))
-    axes = fig.subplots(len(_PANELS) + 1, 1, sharex=True)
+    fig, axes = _subplots(len(_PANELS) + 1, 1, figsize=(9, 13), sharex=True)
     t = ident.time
     idx = {q: i for i, q in enumerate(QUANTITIES)}
     for ax, (name, qs, unit) in zip(axes, _PANELS):
@@ -53,7 +64,7 @@ def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = N
     ax.set_title("Smoothed segment angles", fontsize=10, loc="left")
     ax.legend(fontsize=8, ncol=3, loc="upper right")
     band = " with 95 % bands" if ident.lo is not None else ""
-    fig.suptitle(title or f"{ident.report.get('trial', '')}: --method {ident.method} "
+    fig.suptitle(title or f"{ident.report.trial}: --method {ident.method} "
                  f"--smoother {ident.smoother}{band}", fontsize=11)
     fig.tight_layout()
     _save(fig, path, 110)
@@ -61,8 +72,7 @@ def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = N
 
 def plot_overlay(frame_bgr, uv: dict, path, led_roi=None, *, title: str = "") -> None:
     """A video frame with the tracked markers drawn on it (missing: listed as not seen)."""
-    fig = Figure(figsize=(8, 6))
-    ax = fig.subplots()
+    fig, ax = _subplots(1, 1, figsize=(8, 6))
     ax.imshow(frame_bgr[..., ::-1])
     missing = []
     for k, (name, p) in enumerate(uv.items()):
@@ -85,8 +95,8 @@ def plot_overlay(frame_bgr, uv: dict, path, led_roi=None, *, title: str = "") ->
 
 def plot_sensitivity(keys, rows, path, *, quantities=("F_aN", "F_aT", "F_BN", "F_CN", "tau_k", "tau_h")) -> None:
     """How each output's peak (with its 95 % band) moves with each varied parameter."""
-    fig = Figure(figsize=(4.2 * len(keys), 2.2 * len(quantities)))
-    axes = fig.subplots(len(quantities), len(keys), squeeze=False, sharex="col")
+    fig, axes = _subplots(len(quantities), len(keys), figsize=(4.2 * len(keys), 2.2 * len(quantities)),
+                             squeeze=False, sharex="col")
     ok = [r for r in rows if r.get("status") == "ok"]
     for j, key in enumerate(keys):
         for i, q in enumerate(quantities):

@@ -22,7 +22,7 @@ EXTRAS = {"cv2": "camera", "can": "can", "cantools": "can", "msgpack": "can", "d
           "distributed": "batch", "cvxpy": "check", "filterpy": "check", "ezc3d": "lab", "opensim": "lab"}
 """Optional imports -> the pyproject extra that installs them."""
 
-SIMULATE_FILES = {"trial.toml", "angles.csv", "markers.csv", "footrest.csv", "truth.csv"}
+SIMULATE_FILES = {"trial.toml", "angles.csv", "markers.csv", "footrest.csv", "seatback.csv", "seat.csv", "truth.csv"}
 """What ``seatforce simulate`` writes: a folder holding only these is an earlier output, replaced whole."""
 
 
@@ -105,55 +105,75 @@ def _identify(args) -> int:
     from ..io.outputs import write_forces
     from ..io.trial import load_trial
     from ..pipeline import identify
-    outputs = {"-o": args.output, "--diagnostics": args.diagnostics, "--plot": args.plot}
+    outputs = {"-o": args.output, "--diagnostics": args.diagnostics, "--plot": args.plot, "--report": args.report}
     check_outputs(outputs, make_dirs=True, plots=("--plot",))
     trial = load_trial(args.trial)
     check_outputs(outputs, _trial_inputs(trial), make_dirs=True, plots=("--plot",))
     for w in trial.config.warnings:
         _say(f"warning: {w}")
     ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands)
-    with OutputSet() as out:   # forces.csv, diagnostics and the figure appear together
+    with OutputSet() as out:   # forces.csv, diagnostics, the figure and the report appear together
         write_forces(out.path(args.output), ident, bands=not args.no_bands)
-        diagnostics = args.diagnostics if args.diagnostics and "diagnostics" in ident.report else None
+        diagnostics = args.diagnostics if args.diagnostics and ident.estimate.contacts is not None else None
         if diagnostics:
             from ..io.outputs import write_diagnostics
             write_diagnostics(out.path(diagnostics), ident)
         if args.plot:
             from ..plot import plot_forces
             plot_forces(ident, out.path(args.plot))
-    rep = ident.report
-    _say(f"{rep['trial']}: {rep['frames']} frames from {rep['source']}, --method {ident.method} "
-         f"--smoother {ident.smoother} ({rep['solve']}); {rep['seat']}")
-    _say(f"missing samples: {rep['missing_angle_samples']} kinematic, {rep['missing_force_samples']} "
-         f"of {rep['force_samples']} force" + (f"; {rep['frames_without_force']} frames without a force sample"
-                                               if rep.get("frames_without_force") else ""))
-    kin = rep.get("kinematics", {})
-    if kin.get("smoother") == "kalman":
-        _say(f"kalman smoother: measured {','.join(kin['measured'])}; noise sd {kin['meas_sd']:.3g} "
-             f"{kin['meas_sd_unit']} ({kin['meas_sd_from']}); process density "
-             + ", ".join(f"{v:.3g}" for v in kin["q_c"]) + " (maximum likelihood); "
-             f"{kin['rejected_glitches']} samples rejected as tracking glitches")
-    qp = rep.get("qp")
-    if qp:
-        sB, sC = qp["slip_B"], qp["slip_C"]
-        _say(f"contacts: seat edge B slides {sB['slide+'] + sB['slide-']}, sticks {sB['stick']}, off {sB['off']} "
-             f"frames; seat back C slides {sC['slide+'] + sC['slide-']}, sticks {sC['stick']}")
-        act = ", ".join(f"{k} {v}" for k, v in qp["active"].items() if v)
-        _say(f"active bounds (frames): {act or 'none'}")
-        if qp["band_share"]:
-            share = ", ".join(f"{k} {100 * v:.0f}%" for k, v in sorted(qp["band_share"].items(), key=lambda kv: -kv[1]))
-            _say(f"band variance from: {share}")
-    if rep.get("unsolved_frames"):
-        _say(f"warning: {rep['unsolved_frames']} frames could not be solved (empty rows)")
-    if "F_aN_rmse_vs_measured" in rep:
-        _say(f"G1 validation: estimated F_aN vs measured, RMSE {rep['F_aN_rmse_vs_measured']:.1f} N")
-    for w in rep.get("warnings", []):
+        if args.report:
+            from ..io.outputs import write_report
+            write_report(out.path(args.report), ident.report)
+    for line in report_lines(ident.report):
+        _say(line)
+    for w in ident.report.warnings:
         if w not in trial.config.warnings:
             _say(f"warning: {w}")
     if args.diagnostics and not diagnostics:
         _say("warning: --diagnostics needs --method qp; none written")
     _say("wrote " + ", ".join(str(p) for p in out.committed))
     return 0
+
+
+def report_lines(rep) -> list[str]:
+    """What ``identify`` prints on stderr, from its IdentifyReport."""
+    kin = rep.kinematics
+    out = [f"{rep.trial}: {rep.frames} frames from {kin.source}, --method {rep.method} --smoother {rep.smoother} "
+           f"({rep.solve}); {rep.seat}"]
+    forces = "; ".join(f"{f.quantity}: {f.missing} of {f.samples} samples missing"
+                       + (f", {f.frames_without} frames without a sample" if f.frames_without else "")
+                       for f in rep.forces) or "no force recorded"
+    out.append(f"missing samples: {kin.missing} kinematic"
+               + (f" ({kin.video_frames_missing} video frames unreadable)" if kin.video_frames_missing else "")
+               + f"; {forces}")
+    if kin.smoother == "kalman":
+        noise = ", ".join(f"{c.channel} {c.sd:.3g} {c.unit} ({c.source})" for c in kin.channels)
+        out.append(f"kalman smoother: noise sd {noise}; process density "
+                   + ", ".join(f"{v:.3g}" for v in kin.process_density)
+                   + f"; {kin.bridged} missing samples bridged, {kin.rejected} rejected as tracking glitches")
+    for f in rep.forces:
+        if f.sd is not None:
+            out.append(f"{f.quantity} noise sd {f.sd:.3g} N ({f.sd_source})")
+    if rep.contacts:
+        sB, sC = rep.contacts["B"], rep.contacts["C"]
+        out.append(f"contacts: seat edge B slides {sB['slide+'] + sB['slide-']}, sticks {sB['stick']}, off {sB['off']} "
+                   f"frames; seat back C slides {sC['slide+'] + sC['slide-']}, sticks {sC['stick']}")
+        act = ", ".join(f"{k} {v}" for k, v in rep.contacts["active"].items() if v)
+        out.append(f"active bounds (frames): {act or 'none'}")
+    fr = rep.friction
+    if rep.method == "qp":
+        each = (f"mu_B {fr.source_B}, mu_C {fr.source_C}; " if fr.source_B != fr.source_C else "")
+        corr = f", correlation {fr.corr_BC:+.2f}" if fr.corr_BC else ""
+        out.append(f"friction: mu_B {fr.mu_B:.3g} +- {fr.sd_B:.2g}, mu_C {fr.mu_C:.3g} +- {fr.sd_C:.2g}{corr} "
+                   f"({fr.source}: {each}{fr.note})")
+    if rep.band_share:
+        share = ", ".join(f"{k} {100 * v:.0f}%" for k, v in sorted(rep.band_share.items(), key=lambda kv: -kv[1]))
+        out.append(f"band variance from: {share}")
+    if rep.unsolved_frames:
+        out.append(f"warning: {rep.unsolved_frames} frames could not be solved (empty rows)")
+    if rep.F_aN_rmse_vs_measured is not None:
+        out.append(f"G1 validation: estimated F_aN vs measured, RMSE {rep.F_aN_rmse_vs_measured:.1f} N")
+    return out
 
 
 def _forceplate(args) -> int:
@@ -425,6 +445,7 @@ def _sts(args) -> int:
 def _simulate(args) -> int:
     from ..io.atomic import OutputSet, check_outputs
     from ..sim.simulate import SimOptions, simulate, write_trial
+    from ..sim.simulate import MEASURABLE
     d = Path(args.output)
     if str(args.output).strip() == "":
         raise TrialError("simulate", "empty folder name")
@@ -436,16 +457,48 @@ def _simulate(args) -> int:
             raise TrialError(d, "exists and is not empty (and not an earlier simulate output, which is replaced "
                              "whole): choose a new folder")
     check_outputs({"output": d / "trial.toml"}, make_dirs=True)
+    measure = tuple(q.strip() for q in (args.measure or "").split(",") if q.strip())
+    bad = [q for q in measure if q not in MEASURABLE]
+    if bad:
+        raise TrialError(f"--measure {args.measure}", f"cannot measure {', '.join(bad)}: "
+                         f"any of {', '.join(MEASURABLE)} (F_aN is always measured)")
     opts = SimOptions(kind=args.kind, duration=args.duration, fps=args.fps, seed=args.seed,
                       gaps=args.gaps, outliers=args.outliers, one_angle=args.one_angle,
-                      markers=args.markers)
+                      markers=args.markers, measure=tuple(dict.fromkeys(measure)),
+                      mu_from_prior=args.mu_from_prior)
     try:
         sim = simulate(opts)
     except ValueError as exc:
         raise TrialError("simulate", str(exc)) from None
     with OutputSet() as out:   # the whole folder appears at once, replacing an earlier one whole
         write_trial(sim, out.directory(d))
-    _say(f"wrote trial {args.output} ({args.kind}, {sim.truth['time'].size} frames)")
+    _say(f"wrote trial {args.output} ({args.kind}, {sim.truth['time'].size} frames"
+         + (f"; measured also {', '.join(opts.measure)}" if opts.measure else "")
+         + (f"; true mu_B {sim.mu_true[0]:.3f}, mu_C {sim.mu_true[1]:.3f}" if opts.mu_from_prior is not None else "")
+         + ")")
+    return 0
+
+
+def _smooth(args) -> int:
+    import os
+    from ..io.smoothed import parse_sd, read_channels, write_smoothed
+    from ..kinematics.channels import smooth_channels
+    out = Path(args.output)
+    if out.exists() and os.path.samefile(out, args.input) or out.resolve() == Path(args.input).resolve():
+        raise TrialError(f"-o {args.output}", "is the input file: choose another output")
+    if out.is_dir():
+        raise TrialError(f"-o {args.output}", "is a directory")
+    t, names, y = read_channels(args.input)
+    sd = parse_sd(args.sd, names)
+    try:
+        res = smooth_channels(t, y, names, noise_sd=sd)
+    except ValueError as exc:
+        raise TrialError(args.input, f"cannot smooth: {exc}") from None
+    write_smoothed(out, res)
+    for k, c in enumerate(names):
+        _say(f"{c}: noise sd {res.noise_sd[k]:.4g} ({res.noise_source[k]}); {int(res.missing[k])} missing and "
+             f"{int(res.rejected[k])} rejected as glitches, {int(res.missing[k] + res.rejected[k])} samples bridged")
+    _say(f"wrote {args.output}: {t.size} rows, {len(names)} channels")
     return 0
 
 
@@ -464,6 +517,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--plot", metavar="FILE.png", help="also draw the forces with their bands")
     q.add_argument("--diagnostics", metavar="FILE.csv",
                    help="per frame: seat contact, whether each contact slides or sticks, which bounds are active")
+    q.add_argument("--report", metavar="FILE.json",
+                   help="the run's facts as one JSON object (solver status, friction used, noise levels, "
+                        "missing samples, timings; docs/report.md)")
     q.set_defaults(func=_identify)
 
     f = sub.add_parser("forceplate", help="decode a force-plate CAN log into footrest.csv")
@@ -548,6 +604,13 @@ def build_parser() -> argparse.ArgumentParser:
                             help="random seed, >= 0 (default 0)")
         sp.set_defaults(func=_sts)
 
+    sm = sub.add_parser("smooth", help="smooth the channels of a CSV (value, rates, accelerations, 95 %% bands)")
+    sm.add_argument("input", help="CSV with a time column and numeric channels")
+    sm.add_argument("-o", "--output", required=True, help="CSV to write")
+    sm.add_argument("--sd", action="append", metavar="COLUMN=VALUE", default=[],
+                    help="fix a channel's noise sd (its unit); others are estimated")
+    sm.set_defaults(func=_smooth)
+
     s = sub.add_parser("simulate", help="write a synthetic trial with known truth")
     s.add_argument("output", help="trial directory to create")
     s.add_argument("--kind", default="thrust", choices=("push", "thrust", "rocking", "liftoff", "long"),
@@ -562,6 +625,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="number of tracking glitches, >= 0 (at most one per 4 frames)")
     s.add_argument("--one-angle", action="store_true", help="write only theta2")
     s.add_argument("--markers", action="store_true", help="write markers.csv instead of angles.csv")
+    s.add_argument("--measure", metavar="Q[,Q]", help="extra sensors: F_aT (footrest.csv), F_CN (seatback.csv), "
+                                                       "F_BN (seat.csv), e.g. F_aT,F_CN")
+    s.add_argument("--mu-from-prior", type=int, metavar="SEED", default=None,
+                   help="draw the true mu_B, mu_C from trial.toml's prior (0.3 +- 0.1) with this seed")
     s.set_defaults(func=_simulate)
     return p
 

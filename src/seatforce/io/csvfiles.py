@@ -159,7 +159,6 @@ def write_table(path, columns: dict[str, np.ndarray]) -> None:
     complete (:class:`~seatforce.io.atomic.OutputSet`), so a failure or a kill
     never leaves a partial output.  NaN becomes an empty field.  ``path`` may be
     a path an enclosing OutputSet handed out (then that set commits it)."""
-    from .atomic import OutputSet, StagedPath
     names = list(columns)
     # format column by column (vectorised); NaN and inf become empty fields
     text_cols = []
@@ -171,18 +170,23 @@ def write_table(path, columns: dict[str, np.ndarray]) -> None:
             c[edge] = np.char.mod("%.17g", a[edge])
         c[~np.isfinite(a)] = ""
         text_cols.append(c)
+    rows = zip(*text_cols) if text_cols else iter(())
+    write_atomic(path, [",".join(names) + "\n", *(",".join(r) + "\n" for r in rows)])
 
-    def write(target):
-        with open(target, "w", newline="") as fh:
-            fh.write(",".join(names) + "\n")
-            rows = zip(*text_cols) if text_cols else iter(())
-            fh.writelines(",".join(r) + "\n" for r in rows)
 
+def write_atomic(path, chunks) -> None:
+    """Write text (an iterable of strings) to ``path`` as one staged output
+    (:class:`~seatforce.io.atomic.OutputSet`): it takes its name only when
+    complete, so a failure, an interrupt or a kill never leaves a partial file.
+    ``path`` may be a path an enclosing OutputSet handed out (that set then
+    names it, together with the run's other outputs)."""
+    from .atomic import OutputSet, StagedPath
     if isinstance(path, StagedPath):
-        write(path)
+        with open(path, "w", newline="") as fh:
+            fh.writelines(chunks)
         return
-    with OutputSet() as out:
-        write(out.path(path))
+    with OutputSet() as out, open(out.path(path), "w", newline="") as fh:
+        fh.writelines(chunks)
 
 
 def _first_beyond(table: Table, cols, limit: float):
