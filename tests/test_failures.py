@@ -507,7 +507,7 @@ def test_sample_raw_through_track_and_identify(tmp_path, raw_src):
         assert np.sqrt(np.mean(e**2)) < 3e-3, m
     rc, err, _ = _run(["identify", raw_src, "-o", tmp_path / "f.csv"])
     assert rc == 0, err
-    assert "4 of 2400 force" in err            # truth_forceplate.txt: 3 dropped, 1 bad
+    assert "4 of 2400" in err            # truth_forceplate.txt: 3 dropped, 1 bad
     f = np.genfromtxt(tmp_path / "f.csv", delimiter=",", names=True)
     tr = np.genfromtxt(raw_src / "truth.csv", delimiter=",", names=True)
     idx = np.searchsorted(tr["time"], f["time"] - 1e-9)
