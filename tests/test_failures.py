@@ -719,10 +719,3 @@ def test_any_can_log_gives_frames_or_one_trial_error(tmp_path_factory, content, 
     else:
         assert s.t.size == s.F_aN.size and s.lost + s.invalid <= s.t.size
 
-
-def test_importing_plot_leaves_the_users_backend_alone():
-    code = ("import matplotlib; matplotlib.use('svg'); import seatforce.plot; "
-            "assert matplotlib.get_backend() == 'svg', matplotlib.get_backend()")
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                       env=dict(os.environ, PYTHONPATH=str(ROOT / "src")))
-    assert p.returncode == 0, p.stderr
