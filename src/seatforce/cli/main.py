@@ -265,12 +265,20 @@ def _open_bus(interface, channel):
         raise TrialError(f"--can-interface {interface} --can-channel {channel}", f"cannot open the bus: {exc}") from None
 
 
+def _serve_address(text: str):
+    host, sep, port = str(text).rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise TrialError("--serve", f"expected HOST:PORT (e.g. 127.0.0.1:8765), got {text!r}")
+    return host, int(port)
+
+
 def _live(args) -> int:
-    from ..io.config import load_config
-    import numpy as np
     from ..io.atomic import check_outputs, require_file
-    from ..live.session import LiveSession
+    from ..io.config import load_config
+    from ..live.core import LiveOptions
+    from ..live.session import LiveSession, summary_lines
     cfg = load_config(args.config)
+    serve = _serve_address(args.serve) if args.serve else None
     camera_file = None if str(args.camera).isdigit() or "://" in str(args.camera) else args.camera
     if camera_file is not None:
         require_file(camera_file)
@@ -286,13 +294,14 @@ def _live(args) -> int:
     bus = _open_bus(args.can_interface, args.can_channel)
     monitor = None
     try:
-        sess = LiveSession(cfg, args.config, args.camera, bus, args.output, record_dir=args.record, lag=args.lag,
-                           bands=not args.no_bands, say=_say_plain, channel_name=str(args.can_channel)[:15])
+        sess = LiveSession(cfg, args.config, args.camera, bus, args.output, record_dir=args.record,
+                           opts=LiveOptions(lag=args.lag, bands=not args.no_bands), say=_say_plain,
+                           channel_name=str(args.can_channel)[:15], serve=serve)
         if args.plot:   # the operator's figure, drawn by a separate process
             import subprocess
             monitor = subprocess.Popen([sys.executable, "-m", "seatforce.live.monitor", str(args.output),
                                         str(args.plot)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        st = sess.run()
+        sess.run()
     finally:
         bus.shutdown()
         if monitor is not None:
@@ -301,19 +310,8 @@ def _live(args) -> int:
     if args.plot:
         from ..live.monitor import draw
         draw(args.output, args.plot, window_s=1e9)
-    lat = np.asarray(st.latencies)
-    f = sess.force
-    _say(f"{st.frames} frames, {st.rows} rows written to {args.output}"
-         + (f"; latency p50 {1000 * np.percentile(lat, 50):.1f} ms, p99 {1000 * np.percentile(lat, 99):.1f} ms"
-            if lat.size else "")
-         + (f"; estimation skipped for {st.skipped} frames" if st.skipped else ""))
-    _say(f"force plate: {f.frames} frames, lost {f.lost}, invalid {f.invalid}"
-         + (f", malformed {f.malformed}" if f.malformed else "")
-         + (f"; {st.force_timeouts} rows estimated without waiting longer for the force" if st.force_timeouts else ""))
-    if st.camera_error:
-        _say(f"warning: the camera stopped: {st.camera_error}")
-    if st.bus_error:
-        _say(f"warning: the bus failed: {st.bus_error}")
+    for line in summary_lines(sess):
+        _say(line)
     if args.record:
         _say(f"recorded the session in {args.record} (trial.toml, video.avi, forceplate.log)")
     return 0
@@ -406,21 +404,7 @@ def _sts(args) -> int:
     for w in trial.warnings:
         _say(f"warning: {w}")
     if args.sts_command == "torques":
-        from ..control.run import measured_motion
-        from ..io.csvfiles import write_table
-        tq, meas, _, _, _ = measured_motion(trial)
-        cols = {"time": trial.angles.time}
-        for k in range(3):
-            cols[f"T{k + 1}"] = tq.T[:, k]
-        for k in range(3):
-            cols[f"T{k + 1}_lo"] = tq.lo[:, k]; cols[f"T{k + 1}_hi"] = tq.hi[:, k]
-        if tq.f is not None:
-            cols["support_N"] = tq.f
-        write_table(args.output, cols)
-        rep = tq.report
-        _say(f"{trial.name}: {tq.t.size} frames; noise sd {rep['meas_sd_deg']:.3g} deg ({rep['meas_sd_from']}); "
-             f"{rep['missing']} missing, {rep['rejected_glitches']} glitches rejected; measured J {meas.J:.4g}, "
-             f"mean |T| {meas.mean_abs_T:.1f} N m")
+        _sts_torques(args, trial)
     elif args.sts_command == "learn":
         from tqdm import tqdm
         from ..control.qlearning import QLearningOptions
@@ -439,6 +423,88 @@ def _sts(args) -> int:
         _say(f"optimal: J {motion.J:.4g} (measured {meas.J:.4g}), mean |T| {motion.mean_abs_T:.1f} N m "
              f"(measured {meas.mean_abs_T:.1f})")
     _say(f"wrote {args.output}")
+    return 0
+
+
+def _export_opensim(args) -> int:
+    from ..io.opensim import export_seated, read_forces
+    from ..io.trial import load_trial
+    trial = load_trial(args.trial)
+    for w in trial.config.warnings:
+        _say(f"warning: {w}")
+    if args.forces:
+        cols = read_forces(args.forces)
+        src = args.forces
+    else:
+        from ..io.outputs import forces_columns
+        from ..pipeline import identify
+        ident = identify(trial, bands=False)
+        cols = forces_columns(ident, bands=False)
+        src = f"seatforce identify ({ident.report.solve})"
+    files = export_seated(args.output, trial.config, cols)
+    _say(f"{trial.name}: {len(cols['time'])} frames, loads from {src}")
+    _say("OpenSim coordinates: ankle_angle = theta1, knee_angle = theta2 - theta1, hip_angle = theta3 - theta2; "
+         "knee_angle_moment = tau_k, hip_angle_moment = tau_h (ground = the chair frame)")
+    _say(f"wrote {', '.join(p.name for k, p in files.items() if k != 'output')} in {args.output}; "
+         f"run {files['setup'].name} with OpenSim's InverseDynamicsTool to get {files['output'].name}")
+    return 0
+
+
+def _sts_torques(args, trial) -> None:
+    from ..control.run import measured_motion
+    from ..control.standing import standing_phase
+    from ..io.csvfiles import write_table
+    from ..io.sts import torques_columns
+    tq, _, _, _, _ = measured_motion(trial)
+    an = standing_phase(trial, tq, whole_trial=args.whole_trial)
+    write_table(args.output, torques_columns(trial, tq, an))
+    rep = tq.report
+    if an.seat_off is not None:
+        _say(f"seat-off at {an.seat_off:.3f} s (from the {an.seat_off_from}"
+             + (f": vertical load below 5 % of body weight, {an.report['weight_N']:.0f} N)"
+                if an.seat_off_from == "seat plate" else ": the hip's rise)"))
+    else:
+        _say("seat-off not found (" + ("the seat plate never unloads" if an.seat_off_from == "seat plate"
+                                       else "the hip never rises 1 cm") + "): the whole trial is analysed")
+    phase = "the whole trial" if args.whole_trial or an.seat_off is None else "the standing phase"
+    _say(f"{trial.name}: {tq.t.size} frames, {int(an.phase.sum())} in {phase}; noise sd {rep['meas_sd_deg']:.3g} deg "
+         f"({rep['meas_sd_from']}); {rep['missing']} missing, {rep['rejected_glitches']} glitches rejected; "
+         f"measured J {an.measured.J:.4g}, mean |T| {an.measured.mean_abs_T:.1f} N m over {phase}")
+    for name in ("feet", "seat"):
+        if f"{name}_samples" in an.report:
+            _say(f"{name} plate: {an.report[f'{name}_missing']} of {an.report[f'{name}_samples']} samples missing"
+                 " (left out, not filled)")
+    if an.residual is not None:
+        r = an.residual
+        if r.get("GRF_x") is None:
+            _say("feet plate: no sample inside the analysed phase to compare with")
+        else:
+            _say(f"feet plate, implied - measured over {r['frames']} frames: RMS GRF_x {r['GRF_x']:.1f} N, "
+                 f"GRF_y {r['GRF_y']:.1f} N" + (f", COP_x {1000 * r['COP_x']:.1f} mm" if r.get("COP_x") is not None
+                                               else ""))
+
+
+def _sts_export(args) -> int:
+    from ..control.run import measured_motion
+    from ..control.standing import standing_phase
+    from ..io.opensim import export_sts
+    from ..io.sts import load_sts_trial
+    import numpy as np
+    trial = load_sts_trial(args.trial)
+    for w in trial.warnings:
+        _say(f"warning: {w}")
+    tq, _, _, _, _ = measured_motion(trial)
+    an = standing_phase(trial, tq, whole_trial=args.whole_trial)
+    t = trial.angles.time
+    rows = np.flatnonzero(an.phase)
+    files = export_sts(args.output, trial.name, trial.body, t, tq.phi, support=trial.support, f=tq.f,
+                       time_range=(float(t[rows[0]]), float(t[rows[-1]])))
+    _say(f"{trial.name}: {t.size} frames; inverse dynamics over {t[rows[0]]:.3f}..{t[rows[-1]]:.3f} s"
+         + (f" (from seat-off, {an.seat_off_from})" if an.seat_off is not None and not args.whole_trial else ""))
+    _say("OpenSim coordinates: ankle_angle = phi1, knee_angle = phi2 - phi1, hip_angle = phi3 - phi2; "
+         "ankle/knee/hip_angle_moment = T1/T2/T3 (ground: x forward, y up, origin at the ankle)")
+    _say(f"wrote {', '.join(p.name for k, p in files.items() if k != 'output')} in {args.output}; "
+         f"run {files['setup'].name} with OpenSim's InverseDynamicsTool to get {files['output'].name}")
     return 0
 
 
@@ -502,6 +568,26 @@ def _smooth(args) -> int:
     return 0
 
 
+def _simulate_lab(args) -> int:
+    from pathlib import Path as _P
+    truth = _P(args.truth) if args.truth else None
+    if args.sts:
+        from ..sim.lab import StsLabOptions, write_sts_lab_trial
+        write_sts_lab_trial(args.output, StsLabOptions(seed=args.seed, fps=args.fps or 100.0),
+                            seat_plate=not args.no_seat_plate, truth_file=truth, platforms=args.platforms)
+        _say(f"wrote sit-to-stand lab trial {args.output} (trial.toml with [subject] only, trial.c3d)")
+        return 0
+    from ..sim.lab import c3d_held, write_lab_trial
+    from ..sim.simulate import SimOptions, simulate
+    fps = args.fps or (100.0 if args.format == "c3d" else 60.0)
+    sim = simulate(SimOptions(kind=args.kind, fps=fps, seed=args.seed, markers=True))
+    if args.format == "c3d":
+        sim = c3d_held(sim)
+    write_lab_trial(sim, args.output, fmt=args.format, truth_file=truth)
+    _say(f"wrote seated lab trial {args.output} ({args.kind}, {args.format}, {sim.t_frames.size} frames)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="seatforce", description="Forces of a seated person's body on the chair.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -553,6 +639,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="frames of fixed lag of the smoother, 0 to 600 (default 6)")
     lv.add_argument("--no-bands", action="store_true", help="leave out the _lo/_hi band columns")
     lv.add_argument("--plot", metavar="FILE.png", help="the operator's figure, redrawn every 2 s (scrolling)")
+    lv.add_argument("--serve", metavar="HOST:PORT", help="serve the operator's page at http://HOST:PORT/ "
+                    "(e.g. 127.0.0.1:8765; default off)")
     lv.set_defaults(func=_live)
 
     rp = sub.add_parser("replay", help="play a trial's forceplate.log onto a CAN bus at its own pace")
@@ -597,12 +685,27 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("trial", help="sit-to-stand trial directory (format seatforce-sts/1)")
         sp.add_argument("-o", "--output", required=True,
                         help="torques.csv" if name == "torques" else "result.json (and result_trajectory.csv beside it)")
+        if name == "torques":
+            sp.add_argument("--whole-trial", action="store_true",
+                            help="torques and J over the whole trial, not only from seat-off")
         if name == "learn":
             sp.add_argument("--episodes", type=_ranged(int, lo=1, hi=10_000_000), default=None,
                             help="training episodes, >= 1 (default: the controller's own)")
             sp.add_argument("--seed", type=_ranged(int, lo=0, hi=2**63 - 1), default=0,
                             help="random seed, >= 0 (default 0)")
         sp.set_defaults(func=_sts)
+    sx = stsub.add_parser("export-opensim", help="the trial as an OpenSim session: model, motion, ID setup")
+    sx.add_argument("trial")
+    sx.add_argument("-o", "--output", required=True, metavar="DIR")
+    sx.add_argument("--whole-trial", action="store_true", help="inverse dynamics over the whole trial, "
+                    "not only from seat-off")
+    sx.set_defaults(func=_sts_export)
+
+    eo = sub.add_parser("export-opensim", help="the trial as an OpenSim session: model, motion, loads, ID setup")
+    eo.add_argument("trial", help="trial directory (holds trial.toml)")
+    eo.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write the session into")
+    eo.add_argument("--forces", metavar="forces.csv", help="loads from this forces.csv (default: identify the trial)")
+    eo.set_defaults(func=_export_opensim)
 
     sm = sub.add_parser("smooth", help="smooth the channels of a CSV (value, rates, accelerations, 95 %% bands)")
     sm.add_argument("input", help="CSV with a time column and numeric channels")
@@ -630,6 +733,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--mu-from-prior", type=int, metavar="SEED", default=None,
                    help="draw the true mu_B, mu_C from trial.toml's prior (0.3 +- 0.1) with this seed")
     s.set_defaults(func=_simulate)
+
+    sl = sub.add_parser("simulate-lab", help="write a synthetic trial as a lab records it (C3D, or TRC + MOT)")
+    sl.add_argument("output", help="trial directory to create")
+    sl.add_argument("--sts", action="store_true", help="a sit-to-stand with feet and seat plates ([subject] only)")
+    sl.add_argument("--format", choices=("c3d", "trc"), default="c3d", help="seated: C3D (default) or TRC + MOT")
+    sl.add_argument("--kind", default="thrust", choices=("push", "thrust", "rocking", "liftoff", "long"))
+    sl.add_argument("--fps", type=float, default=None, help="marker rate (default 100 Hz; 60 Hz for TRC)")
+    sl.add_argument("--seed", type=int, default=0)
+    sl.add_argument("--no-seat-plate", action="store_true", help="sit-to-stand without the seat plate")
+    sl.add_argument("--platforms", action="store_true",
+                    help="sit-to-stand: the plates as C3D force platforms (FORCE_PLATFORM) instead of channels")
+    sl.add_argument("--truth", metavar="FILE.csv", help="also write the truth (outside the trial: no CSV in it)")
+    sl.set_defaults(func=_simulate_lab)
     return p
 
 

@@ -235,12 +235,16 @@ class OutputSet:
                 continue
             self._made.append(m)
 
-    def path(self, final) -> StagedPath:
-        """A staging path for the output ``final`` (its directory is created if missing)."""
+    def path(self, final, *, named: bool = False) -> StagedPath:
+        """A staging path for the output ``final`` (its directory is created if missing).
+        ``named``: a real hidden file with the output's extension, for writers that
+        need one (removed on failure; only a SIGKILL can leave it)."""
         final = Path(final)
         self._mkdirs(final.parent)
         mode = 0o666 & ~_umask()
         try:
+            if named:
+                raise OSError("a named temporary asked for")
             fd = os.open(final.parent, os.O_TMPFILE | os.O_RDWR, mode)
             staged = f"/proc/self/fd/{fd}"
             if not os.path.exists(staged):

@@ -94,6 +94,21 @@ def _optional_forces(d: Path, cfg: TrialConfig, key: str) -> Table | None:
     return None
 
 
+def lab_tables(d: Path, cfg: TrialConfig) -> tuple[Table | None, Table | None]:
+    """markers.csv and footrest.csv in memory from the C3D, or the TRC and MOT,
+    that ``[data]`` names, mapped by ``[lab]`` (None where there is none)."""
+    lab, files = cfg.lab, cfg.files
+    if lab is None:
+        return None, None
+    from .lab import chair_forces, chair_markers, read_lab_files
+    rec, storage = read_lab_files(d, cfg.path, files, lab)
+    markers = chair_markers(rec, lab, BODY_MARKERS) if rec is not None else None
+    force = None
+    if "footrest" in lab.forces:
+        force = chair_forces(rec, storage, lab, cfg.chair.footrest)
+    return markers, force
+
+
 def load_trial(directory) -> Trial:
     """Read and validate a trial directory; raises TrialError."""
     d = Path(directory)
@@ -109,11 +124,16 @@ def load_trial(directory) -> Trial:
         return p if p.exists() else None
 
     angles = markers = footrest = None
-    if (p := present("angles")) is not None:
+    lab_markers, lab_force = lab_tables(d, cfg)
+    if lab_markers is not None:       # a C3D or TRC named in [data] is what the user asked for
+        markers = lab_markers
+    elif (p := present("angles")) is not None:
         angles = read_angles(p)
     elif (p := present("markers")) is not None:
         markers = read_markers(p)
-    if (p := present("footrest")) is not None:
+    if lab_force is not None:
+        footrest = lab_force
+    elif (p := present("footrest")) is not None:
         footrest = read_footrest(p)
     seatback, seat = (_optional_forces(d, cfg, k) for k in ("seatback", "seat"))
     video = None
@@ -129,5 +149,5 @@ def load_trial(directory) -> Trial:
                 break
     log = present("forceplate")
     if angles is None and markers is None and video is None:
-        raise TrialError(d, f"no kinematics: none of {files['angles']}, {files['markers']} or a video")
+        raise TrialError(d, f"no kinematics: none of {files['angles']}, {files['markers']}, a lab file or a video")
     return Trial(str(d), cfg, angles, markers, footrest, video, None if log is None else str(log), seatback, seat)
