@@ -202,7 +202,7 @@ def write_file_atomic(path, write, *, named: bool = True) -> None:
     until complete (nothing survives any kill)."""
     from .atomic import OutputSet
     with OutputSet() as out:
-        write(out.path(path, named=named))
+        write(str(out.path(path, named=named)))   # a plain str: some writers (ezc3d) take nothing else
 
 
 def _first_beyond(table: Table, cols, limit: float):
