@@ -19,7 +19,7 @@ from pathlib import Path
 from ..io.errors import TrialError
 
 EXTRAS = {"cv2": "camera", "can": "can", "cantools": "can", "msgpack": "can", "dask": "batch",
-          "distributed": "batch", "cvxpy": "check", "filterpy": "check", "ezc3d": "lab", "opensim": "lab"}
+          "distributed": "batch", "cvxpy": "check", "filterpy": "check", "ezc3d": "lab", "opensim": "opensim"}
 """Optional imports -> the pyproject extra that installs them."""
 
 SIMULATE_FILES = {"trial.toml", "angles.csv", "markers.csv", "footrest.csv", "seatback.csv", "seat.csv", "truth.csv"}
@@ -546,14 +546,12 @@ def _simulate(args) -> int:
 
 
 def _smooth(args) -> int:
-    import os
+    from ..io.atomic import check_outputs, require_file
     from ..io.smoothed import parse_sd, read_channels, write_smoothed
     from ..kinematics.channels import smooth_channels
     out = Path(args.output)
-    if out.exists() and os.path.samefile(out, args.input) or out.resolve() == Path(args.input).resolve():
-        raise TrialError(f"-o {args.output}", "is the input file: choose another output")
-    if out.is_dir():
-        raise TrialError(f"-o {args.output}", "is a directory")
+    require_file(args.input)
+    check_outputs({"-o": args.output}, [args.input], make_dirs=True)
     t, names, y = read_channels(args.input)
     sd = parse_sd(args.sd, names)
     try:

@@ -187,7 +187,7 @@ def check_outputs(outputs: dict[str, object], inputs: Iterable = (), *, make_dir
             raise TrialError(where, why)
         for q in ins:
             if _same(p, q):
-                raise TrialError(where, f"is an input of this run ({q}); choose another output name")
+                raise TrialError(where, f"is the input file {q} of this run: choose another output name")
         for lab2, q in seen:
             if _same(p, q):
                 raise TrialError(where, f"is also given as {lab2}")
