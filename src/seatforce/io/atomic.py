@@ -104,7 +104,7 @@ def _describe(p: Path) -> str | None:
     if k in ("missing", "file"):
         return None
     if k.startswith("error: "):
-        return f"cannot use this path: {k[7:]}"
+        return f"cannot write here: {k[7:]}"
     if k == "directory":
         return "is a directory, expected a file name"
     return "exists and is not a regular file (a device, FIFO or socket)"
