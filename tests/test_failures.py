@@ -235,6 +235,10 @@ CASES = {
     "identify -o trial.toml": (lambda c: _identify(c.t, c.t / "trial.toml"), ("input",)),
     "identify --diagnostics = -o": (lambda c: ["identify", c.t, "-o", c.tmp / "f.csv", "--diagnostics",
                                                c.tmp / "f.csv"], ("also given as -o",)),
+    "identify --report = trial.toml": (lambda c: _identify(c.t, c.tmp / "f.csv", "--report", c.t / "trial.toml"),
+                                       ("--report", "input")),
+    "identify --report a directory": (lambda c: _identify(c.t, c.tmp / "f.csv", "--report", c.tmp),
+                                      ("--report", "directory")),
     "identify --plot = -o": (lambda c: _identify(c.t, c.tmp / "f.png", "--plot", c.tmp / "f.png"), ("also",)),
     "identify -o through a symlink": (lambda c: (os.symlink(c.t / "footrest.csv", c.tmp / "link.csv"),
                                                  _identify(c.t, c.tmp / "link.csv"))[1], ("input",)),
@@ -559,8 +563,8 @@ def test_a_kill_while_the_outputs_are_staged_leaves_nothing(ctx, sig):
     out = ctx.tmp / "out"
     out.mkdir()
     before = _snapshot(ctx.tmp)
-    p = _start(_identify(ctx.t, out / "forces.csv", "--plot", out / "forces.png", "--diagnostics",
-                         out / "d.csv"), "staged", ctx.tmp)
+    p = _start(["identify", ctx.t, "-o", out / "forces.csv", "--plot", out / "forces.png", "--diagnostics",
+                out / "d.csv", "--report", out / "report.json"], "staged", ctx.tmp)
     # every output is written in full and waits to be named: the worst moment to die
     p.send_signal(sig)
     _, rest = p.communicate(timeout=60)
@@ -583,9 +587,11 @@ def test_interrupt_during_start_up(ctx):
 
 def test_outputs_appear_together_after_success(ctx):
     out = ctx.tmp / "o"
-    rc, err, _ = _run(_identify(ctx.t, out / "forces.csv", "--plot", out / "forces.svg"))
+    rc, err, _ = _run(["identify", ctx.t, "-o", out / "forces.csv", "--plot", out / "forces.svg", "--diagnostics",
+                       out / "d.csv", "--report", out / "r.json"])
     assert rc == 0, err
-    assert sorted(p.name for p in out.iterdir()) == ["forces.csv", "forces.svg"]
+    assert sorted(p.name for p in out.iterdir()) == ["d.csv", "forces.csv", "forces.svg", "r.json"]
+    assert f"wrote {out / 'forces.csv'}, {out / 'd.csv'}, {out / 'forces.svg'}, {out / 'r.json'}" in err
     assert (out / "forces.svg").read_text().lstrip().startswith("<?xml")
     mode = (out / "forces.csv").stat().st_mode & 0o777
     um = os.umask(0)
