@@ -725,3 +725,30 @@ def test_any_can_log_gives_frames_or_one_trial_error(tmp_path_factory, content, 
     else:
         assert s.t.size == s.F_aN.size and s.lost + s.invalid <= s.t.size
 
+
+
+def _all_options():
+    """(command, option) of every option of every (sub)command."""
+    p = build_parser()
+    sub = p._subparsers._group_actions[0]
+    out = []
+
+    def walk(name, parser):
+        for a in parser._actions:
+            if isinstance(a, type(sub)):
+                for n, sp in a.choices.items():
+                    walk(f"{name} {n}".strip(), sp)
+            if a.option_strings and "--help" not in a.option_strings:
+                out.append((name, tuple(a.option_strings)))
+    walk("", p)
+    return out
+
+
+def test_readme_documents_every_command_and_option():
+    text = (ROOT / "README.md").read_text()
+    cmds = {c for c, _ in _all_options()} | set(build_parser()._subparsers._group_actions[0].choices)
+    missing = [c for c in sorted(cmds) if f"seatforce {c}" not in text]
+    assert not missing, f"commands not in README.md: {missing}"
+    undocumented = sorted({f"{c} {'/'.join(o)}" for c, o in _all_options()
+                           if not any(f"{x} " in text or f"{x}`" in text or f"{x}]" in text for x in o)})
+    assert not undocumented, f"options not in README.md: {undocumented}"
