@@ -25,6 +25,9 @@ EXTRAS = {"cv2": "camera", "can": "can", "cantools": "can", "msgpack": "can", "d
 SIMULATE_FILES = {"trial.toml", "angles.csv", "markers.csv", "footrest.csv", "seatback.csv", "seat.csv", "truth.csv"}
 """What ``seatforce simulate`` writes: a folder holding only these is an earlier output, replaced whole."""
 
+LAB_FILES = {"trial.toml", "trial.c3d", "markers.trc", "plate.mot"}
+"""What ``seatforce simulate-lab`` writes (likewise)."""
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2, as for a bad file
@@ -508,21 +511,30 @@ def _sts_export(args) -> int:
     return 0
 
 
-def _simulate(args) -> int:
-    from ..io.atomic import OutputSet, check_outputs
-    from ..sim.simulate import SimOptions, simulate, write_trial
-    from ..sim.simulate import MEASURABLE
-    d = Path(args.output)
-    if str(args.output).strip() == "":
-        raise TrialError("simulate", "empty folder name")
+def _fresh_folder(name, own_files, signature) -> Path:
+    """A folder a simulation may write whole: new, empty, or an earlier output of
+    the same command (only ``own_files``, including all of ``signature``), which
+    is then replaced whole.  Checked before anything runs."""
+    from ..io.atomic import check_outputs
+    if str(name).strip() == "":
+        raise TrialError("output", "empty folder name")
+    d = Path(name)
     if d.exists():
         if not d.is_dir():
             raise TrialError(d, "exists and is not a directory")
         names = {p.name for p in d.iterdir()}
-        if names and not ({"trial.toml", "truth.csv"} <= names <= SIMULATE_FILES):
-            raise TrialError(d, "exists and is not empty (and not an earlier simulate output, which is replaced "
-                             "whole): choose a new folder")
+        if names and not (set(signature) <= names <= set(own_files)):
+            raise TrialError(d, "exists and is not empty (and not an earlier output of this command, which is "
+                             "replaced whole): choose a new folder")
     check_outputs({"output": d / "trial.toml"}, make_dirs=True)
+    return d
+
+
+def _simulate(args) -> int:
+    from ..io.atomic import OutputSet, check_outputs
+    from ..sim.simulate import SimOptions, simulate, write_trial
+    from ..sim.simulate import MEASURABLE
+    d = _fresh_folder(args.output, SIMULATE_FILES, ("trial.toml", "truth.csv"))
     measure = tuple(q.strip() for q in (args.measure or "").split(",") if q.strip())
     bad = [q for q in measure if q not in MEASURABLE]
     if bad:
@@ -567,12 +579,19 @@ def _smooth(args) -> int:
 
 
 def _simulate_lab(args) -> int:
-    from pathlib import Path as _P
-    truth = _P(args.truth) if args.truth else None
+    from ..io.atomic import OutputSet, check_outputs
+    d = _fresh_folder(args.output, LAB_FILES, ("trial.toml",))
+    truth = Path(args.truth) if args.truth else None
+    if truth is not None:
+        check_outputs({"--truth": truth}, make_dirs=True)
+        if truth.resolve().parent == d.resolve():
+            raise TrialError(f"--truth {args.truth}", "must lie outside the trial folder (no CSV in a lab trial)")
     if args.sts:
         from ..sim.lab import StsLabOptions, write_sts_lab_trial
-        write_sts_lab_trial(args.output, StsLabOptions(seed=args.seed, fps=args.fps or 100.0),
-                            seat_plate=not args.no_seat_plate, truth_file=truth, platforms=args.platforms)
+        with OutputSet() as out:   # the folder (and --truth) appear at once
+            write_sts_lab_trial(out.directory(d), StsLabOptions(seed=args.seed, fps=args.fps or 100.0),
+                                seat_plate=not args.no_seat_plate, truth_file=truth and out.path(truth),
+                                platforms=args.platforms)
         _say(f"wrote sit-to-stand lab trial {args.output} (trial.toml with [subject] only, trial.c3d)")
         return 0
     from ..sim.lab import c3d_held, write_lab_trial
@@ -581,7 +600,8 @@ def _simulate_lab(args) -> int:
     sim = simulate(SimOptions(kind=args.kind, fps=fps, seed=args.seed, markers=True))
     if args.format == "c3d":
         sim = c3d_held(sim)
-    write_lab_trial(sim, args.output, fmt=args.format, truth_file=truth)
+    with OutputSet() as out:
+        write_lab_trial(sim, out.directory(d), fmt=args.format, truth_file=truth and out.path(truth))
     _say(f"wrote seated lab trial {args.output} ({args.kind}, {args.format}, {sim.t_frames.size} frames)")
     return 0
 
@@ -737,8 +757,9 @@ def build_parser() -> argparse.ArgumentParser:
     sl.add_argument("--sts", action="store_true", help="a sit-to-stand with feet and seat plates ([subject] only)")
     sl.add_argument("--format", choices=("c3d", "trc"), default="c3d", help="seated: C3D (default) or TRC + MOT")
     sl.add_argument("--kind", default="thrust", choices=("push", "thrust", "rocking", "liftoff", "long"))
-    sl.add_argument("--fps", type=float, default=None, help="marker rate (default 100 Hz; 60 Hz for TRC)")
-    sl.add_argument("--seed", type=int, default=0)
+    sl.add_argument("--fps", type=_ranged(float, lo=1, hi=1000), default=None,
+                    help="marker rate, 1 to 1000 (default 100 Hz; 60 Hz for TRC)")
+    sl.add_argument("--seed", type=_ranged(int, lo=0, hi=2**63 - 1), default=0, help="random seed, >= 0 (default 0)")
     sl.add_argument("--no-seat-plate", action="store_true", help="sit-to-stand without the seat plate")
     sl.add_argument("--platforms", action="store_true",
                     help="sit-to-stand: the plates as C3D force platforms (FORCE_PLATFORM) instead of channels")
