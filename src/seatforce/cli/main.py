@@ -429,9 +429,24 @@ def _sts(args) -> int:
     return 0
 
 
+def _session_folder(name) -> None:
+    """An export's output folder: a directory (new or existing) one can write in."""
+    from ..io.atomic import check_outputs
+    d = Path(name)
+    if str(name).strip() == "":
+        raise TrialError("-o", "empty folder name")
+    if d.exists() and not d.is_dir():
+        raise TrialError(f"-o {name}", "exists and is not a directory")
+    check_outputs({f"-o {name}": d / "session"}, make_dirs=True)
+
+
 def _export_opensim(args) -> int:
+    from ..io.atomic import require_file
     from ..io.opensim import export_seated, read_forces
     from ..io.trial import load_trial
+    _session_folder(args.output)
+    if args.forces:
+        require_file(args.forces)
     trial = load_trial(args.trial)
     for w in trial.config.warnings:
         _say(f"warning: {w}")
@@ -493,6 +508,7 @@ def _sts_export(args) -> int:
     from ..io.opensim import export_sts
     from ..io.sts import load_sts_trial
     import numpy as np
+    _session_folder(args.output)
     trial = load_sts_trial(args.trial)
     for w in trial.warnings:
         _say(f"warning: {w}")
