@@ -762,3 +762,27 @@ def test_readme_documents_every_command_and_option():
     undocumented = sorted({f"{c} {'/'.join(o)}" for c, o in _all_options()
                            if not any(f"{x} " in text or f"{x}`" in text or f"{x}]" in text for x in o)})
     assert not undocumented, f"options not in README.md: {undocumented}"
+
+
+@settings(max_examples=150, deadline=None)
+@given(value=st.one_of(st.text(max_size=12), st.floats(allow_nan=True, allow_infinity=True).map(repr),
+                       st.integers(-10**20, 10**20).map(str)),
+       option=st.sampled_from([("replay", "--speed", float, 0.0, True), ("replay", "--delay", float, 0.0, False),
+                               ("simulate", "--fps", float, 1.0, False), ("simulate", "--seed", int, 0, False),
+                               ("batch", "--workers", int, 1, False), ("simulate", "--duration", float, 0.0, True)]))
+def test_any_option_value_is_taken_in_range_or_refused_in_one_line(value, option):
+    cmd, opt, kind, lo, lo_open = option
+    base = {"replay": ["replay", "t", "--can-interface", "virtual", "--can-channel", "x"],
+            "simulate": ["simulate", "d"], "batch": ["batch", "d", "-o", "o"]}[cmd]
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        try:
+            args = build_parser().parse_args([*base, f"{opt}={value}"])
+        except SystemExit as e:
+            assert e.code == 2
+            lines = err.getvalue().strip().splitlines()
+            assert len(lines) == 1 and opt in lines[0], err.getvalue()
+            return
+    got = getattr(args, opt.lstrip("-"))
+    assert isinstance(got, kind) and np.isfinite(got) and (got > lo if lo_open else got >= lo)
+    assert "_" not in value
