@@ -570,8 +570,11 @@ def _start(argv, hook, tmp):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL, signal.SIGINT])
 def test_a_kill_while_the_outputs_are_staged_leaves_nothing(ctx, sig):
+    from seatforce.io.atomic import unnamed_staging
     out = ctx.tmp / "out"
     out.mkdir()
+    if sig == signal.SIGKILL and not unnamed_staging(out):
+        pytest.skip("no O_TMPFILE on this file system: a SIGKILL can leave a hidden temporary")
     before = _snapshot(ctx.tmp)
     p = _start(["identify", ctx.t, "-o", out / "forces.csv", "--plot", out / "forces.png", "--diagnostics",
                 out / "d.csv", "--report", out / "report.json"], "staged", ctx.tmp)

@@ -199,6 +199,17 @@ def check_outputs(outputs: dict[str, object], inputs: Iterable = (), *, make_dir
         _probe_dir(d, where)
 
 
+def unnamed_staging(directory) -> bool:
+    """Whether outputs in ``directory`` are staged unnamed (O_TMPFILE: nothing
+    survives even SIGKILL) rather than under a hidden temporary name."""
+    try:
+        fd = os.open(directory, os.O_TMPFILE | os.O_RDWR, 0o600)
+    except (OSError, AttributeError):
+        return False
+    os.close(fd)
+    return True
+
+
 class OutputSet:
     """Stage outputs, then make them all appear together.
 
