@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable
@@ -35,14 +33,35 @@ class Table:
         return name in self.columns
 
 
+_FLOAT = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_SPECIAL = {"nan", "+nan", "-nan", "inf", "+inf", "-inf", "infinity", "+infinity", "-infinity"}
+
+
+MAX_TIME_S = 1e7
+"""Times beyond about four months from time zero are not a trial's (a unit slip, a corrupt field)."""
+
+
+def parse_number(text: str) -> float:
+    """A decimal number as FORMATS.md writes them ('.' point, optional exponent),
+    also nan/inf; ValueError for anything else, including Python's extras
+    ('1_3' is not 13, no hex, no '١٢')."""
+    s = text.strip()
+    if _FLOAT.fullmatch(s) or s.lower() in _SPECIAL:
+        return float(s)
+    raise ValueError(text)
+
+
 def _number(text: str):
     s = text.strip()
     if s == "" or s.lower() == "nan":
         return math.nan
-    v = float(s)   # ValueError for text
+    v = parse_number(s)   # ValueError for text
     if math.isinf(v):
         raise ValueError(s)
     return v
+
+
+_NOT_PLAIN = re.compile(r"[^0-9eE+\-.,nNaA \t\r\n]")
 
 
 def _fast_table(text: str):
@@ -58,6 +77,8 @@ def _fast_table(text: str):
         return None
     header = next(csv.reader(lines[:1]))
     body = lines[1:]
+    if _NOT_PLAIN.search("\n".join(body)):
+        return None       # anything but plain decimals and nan: read cell by cell (strict syntax, named errors)
     try:
         out = np.loadtxt(body, delimiter=",", dtype=float, ndmin=2, comments=None)
     except ValueError:
@@ -72,7 +93,7 @@ def _fast_table(text: str):
 
 
 def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] = (),
-               what: str = "", timed: bool = True) -> Table:
+               what: str = "", timed: bool = True, text: Iterable[str] = ()) -> Table:
     """Read and validate one CSV file.
 
     Parameters
@@ -81,20 +102,34 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
     required : columns that must be present besides ``time``.
     what : a description of the allowed columns for the error message.
     timed : the file is a time series with a strictly increasing ``time`` column.
+    text : columns of free text (labels), checked for presence only and left out of ``columns``.
     """
+    from .atomic import require_file
     path = Path(path)
     where = str(path)
-    if not path.is_file():
-        raise TrialError(where, "no such file")
+    require_file(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")
+        content = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise TrialError(where, "not a UTF-8 text file") from None
-    fast = _fast_table(text)
+    if "\0" in content:
+        raise TrialError(where, "not a text file (it holds NUL bytes)")
+    text = set(text)
+    fast = None if text else _fast_table(content)
     if fast is not None:
         rows, out = fast
     else:
-        rows, out = list(csv.reader(text.splitlines())), None
+        out = None
+        rows = []
+        reader = csv.reader(content.splitlines())
+        while True:
+            try:
+                row = next(reader)
+            except StopIteration:
+                break
+            except csv.Error as exc:   # e.g. a field over csv.field_size_limit() characters
+                raise TrialError(f"{where}: row {reader.line_num}", f"unreadable CSV: {exc}") from None
+            rows.append(row)
     while rows and not any(f.strip() for f in rows[-1]):
         rows.pop()
     if not rows:
@@ -124,18 +159,25 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
                     raise TrialError(f"{where}: row {line}", "empty row")
                 raise TrialError(f"{where}: row {line}", f"has {len(row)} fields, the header has {len(header)}")
             for c, field in enumerate(row):
+                if header[c] in text:
+                    out[r, c] = math.nan
+                    continue
                 try:
                     out[r, c] = _number(field)
                 except ValueError:
                     raise TrialError(f"{where}: row {line}, column {header[c]}",
                                      f"not a number: {field.strip()!r}") from None
-    cols = {h: out[:, i].copy() for i, h in enumerate(header)}
+    cols = {h: out[:, i].copy() for i, h in enumerate(header) if h not in text}
     if not timed:
         return Table(where, cols)
     t = cols["time"]
     bad = np.flatnonzero(np.isnan(t))
     if bad.size:
         raise TrialError(f"{where}: row {bad[0] + 2}, column time", "missing time")
+    bad = np.flatnonzero(np.abs(t) > MAX_TIME_S)
+    if bad.size:
+        raise TrialError(f"{where}: row {bad[0] + 2}, column time",
+                         f"implausible time {t[bad[0]]:g} s: a trial's clock stays within +-{MAX_TIME_S:g} s")
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0)
     if bad.size:
@@ -153,46 +195,104 @@ def format_rows(columns: dict[str, np.ndarray]) -> list[str]:
     for k in columns:
         a = np.asarray(columns[k], float)
         c = np.char.mod("%.10g", a).astype(object)
+        edge = np.abs(a) > 1.7976931e308   # 10 digits would round past the largest float, to inf
+        if edge.any():
+            c[edge] = np.char.mod("%.17g", a[edge])
         c[~np.isfinite(a)] = ""
         text_cols.append(c)
     return [",".join(r) + "\n" for r in zip(*text_cols)] if text_cols else []
 
 
 def write_table(path, columns: dict[str, np.ndarray]) -> None:
-    """Write a CSV atomically (a temporary file renamed into place): a failure
-    never leaves a partial output.  NaN becomes an empty field."""
+    """Write a CSV atomically: to a staged file that takes its name only when
+    complete (:class:`~seatforce.io.atomic.OutputSet`), so a failure or a kill
+    never leaves a partial output.  NaN becomes an empty field.  ``path`` may be
+    a path an enclosing OutputSet handed out (then that set commits it)."""
     names = list(columns)
     write_atomic(path, [",".join(names) + "\n", *format_rows(columns)])
 
 
 def write_atomic(path, chunks) -> None:
-    """Write text (an iterable of strings) to ``path`` through a uniquely named
-    temporary file beside it, renamed into place: a failure or an interrupt
-    never leaves a partial output."""
+    """Write text (an iterable of strings) to ``path`` as one staged output
+    (:class:`~seatforce.io.atomic.OutputSet`): it takes its name only when
+    complete, so a failure, an interrupt or a kill never leaves a partial file.
+    ``path`` may be a path an enclosing OutputSet handed out (that set then
+    names it, together with the run's other outputs)."""
+    from .atomic import StagedPath
+    if isinstance(path, StagedPath):
+        with open(path, "w", newline="") as fh:
+            fh.writelines(chunks)
+        return
+
     def write(tmp):
         with open(tmp, "w", newline="") as fh:
             fh.writelines(chunks)
-    write_file_atomic(path, write)
+    write_file_atomic(path, write, named=False)
 
 
-def write_file_atomic(path, write) -> None:
-    """Atomic output by any writer: ``write(tmp)`` fills a temporary file (a
-    path) beside ``path``, which is then renamed into place; a failure or an
-    interrupt never leaves a partial output.  (For writers that want a file
-    name, such as ezc3d.)"""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)   # mkstemp makes it private; an output is an ordinary file
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+def write_file_atomic(path, write, *, named: bool = True) -> None:
+    """Atomic output by any writer: ``write(tmp)`` fills a staged file beside
+    ``path`` that takes its name only when complete; a failure or an interrupt
+    never leaves a partial output.  ``named``: the staged file has a real name
+    with the output's extension (for writers that insist on one, such as ezc3d;
+    it is removed on failure, but a SIGKILL can leave it), else it is unnamed
+    until complete (nothing survives any kill)."""
+    from .atomic import OutputSet
+    with OutputSet() as out:
+        write(str(out.path(path, named=named)))   # a plain str: some writers (ezc3d) take nothing else
+
+
+def _first_beyond(table: Table, cols, limit: float):
+    """(row number, column, value) of the first |value| > limit, or None."""
+    best = None
+    for c in cols:
+        if not table.has(c):
+            continue
+        a = np.abs(table.columns[c])
+        idx = np.flatnonzero(np.nan_to_num(a, nan=0.0) > limit)
+        if idx.size and (best is None or idx[0] < best[0]):
+            best = (int(idx[0]), c, float(table.columns[c][idx[0]]))
+    if best is None:
+        return None
+    return best[0] + 2, best[1], best[2]
+
+
+def _largest(table: Table, cols) -> float:
+    vals = [np.nanmax(np.abs(table.columns[c])) for c in cols
+            if table.has(c) and np.isfinite(table.columns[c]).any()]
+    return max(vals) if vals else math.nan
+
+
+def check_radians(table: Table, cols) -> None:
+    """Angles must be radians (|value| <= 2 pi + a margin) and not all missing."""
+    present = [c for c in cols if table.has(c)]
+    if present and not any(np.isfinite(table.columns[c]).any() for c in present):
+        raise TrialError(table.path, f"no angle values: every field of {', '.join(present)} is empty")
+    hit = _first_beyond(table, present, 2 * math.pi + 0.5)
+    if hit:
+        row, c, v = hit
+        big = _largest(table, present)
+        what = (f"angles look like degrees (max |{c}| {big:.4g}), expected radians" if big <= 400
+                else f"implausible angle {v:.4g}: expected radians, within +-2 pi")
+        raise TrialError(f"{table.path}: row {row}, column {c}", what)
+
+
+def check_metres(table: Table, cols, *, limit: float = 5.0) -> None:
+    """Marker positions must be metres in the chair frame (|value| <= limit)."""
+    present = [c for c in cols if table.has(c)]
+    hit = _first_beyond(table, present, limit)
+    if hit:
+        row, c, v = hit
+        big = _largest(table, present)
+        what = (f"markers look like millimetres (max |{c}| {big:.4g}), expected metres" if big <= 1000 * limit
+                else f"implausible position {v:.4g} m: expected metres within +-{limit:g} m of the chair origin")
+        raise TrialError(f"{table.path}: row {row}, column {c}", what)
+
+
+def check_newtons(table: Table, cols, *, limit: float = 20000.0) -> None:
+    """Forces must be plausible for a person on a chair (|value| <= limit N)."""
+    hit = _first_beyond(table, [c for c in cols if table.has(c)], limit)
+    if hit:
+        row, c, v = hit
+        raise TrialError(f"{table.path}: row {row}, column {c}",
+                         f"implausible force {v:.4g} N: a person on a chair gives |{c}| well below {limit:g} N")

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -10,8 +9,8 @@ import numpy as np
 
 from ..model.anthropometry import body_from_subject, feet_mass
 from ..model.sts import StsBody
-from .config import STS_ROLES, LabMap, _Reader, lab_section, segment_tables, subject_keys
-from .csvfiles import Table, read_table
+from .config import PLAUSIBLE, STS_ROLES, LabMap, _Reader, lab_section, read_toml, segment_tables, subject_keys
+from .csvfiles import Table, check_radians, read_table
 from .errors import TrialError
 
 FORMAT = "seatforce-sts/1"
@@ -62,12 +61,7 @@ def load_sts_trial(directory) -> StsTrial:
     if not d.is_dir():
         raise TrialError(d, "no such trial directory")
     path = d / "trial.toml"
-    if not path.is_file():
-        raise TrialError(path, "no such file")
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise TrialError(path, f"not valid TOML: {exc}") from None
+    raw = read_toml(path)
     where = str(path)
     r = _Reader(where)
     known = {"format", "name", "segments", "support", "sts", "noise", "data", "subject", "lab"}
@@ -82,7 +76,8 @@ def load_sts_trial(directory) -> StsTrial:
     support = None
     sup = r.table(raw, "support", required=False)
     if sup is not None:
-        support = (r.number(sup, "support", "x_m"), r.number(sup, "support", "y_m"))
+        support = (r.number(sup, "support", "x_m", plausible=(-5.0, 5.0, "m")),
+                   r.number(sup, "support", "y_m", plausible=(-5.0, 5.0, "m")))
     sts = r.table(raw, "sts", required=True)
     rv = sts.get("r")
     if rv is None:
@@ -92,7 +87,8 @@ def load_sts_trial(directory) -> StsTrial:
                    for x in rv)):
         r.fail("[sts] r", f"must be three numbers >= 0, got {rv!r}")
     noise = r.table(raw, "noise", required=False) or {}
-    asd = r.number(noise, "noise", "angle_sd_deg", required=False, positive=True)
+    asd = r.number(noise, "noise", "angle_sd_deg", required=False, positive=True,
+                   plausible=PLAUSIBLE["angle_sd_deg"])
     data = r.table(raw, "data", required=False) or {}
     files = {"angles": "angles.csv", "c3d": None, "trc": None, "mot": None}
     for k, v in data.items():
@@ -110,6 +106,7 @@ def load_sts_trial(directory) -> StsTrial:
         aname = files["angles"]
         cols = ("phi1", "phi2", "phi3")
         angles = read_table(d / aname, allowed=lambda h: h in cols, required=cols, what="phi1, phi2, phi3")
+        check_radians(angles, cols)
         if lab is not None and files["mot"]:
             lab_data = _lab_recording(d, where, files, lab)[1]
     if len(angles) < 8:
