@@ -99,3 +99,27 @@ def test_a_failed_first_solve_falls_back_and_says_so():
     good = ForceQP(seat_on).solve(D, B, g, mu_B_max=0.5, mu_C_max=0.5)
     assert good.report.status.usable and good.report.first_status is not SolverStatus.MAX_ITERATIONS
     np.testing.assert_allclose(sol.x, good.x, atol=0.5)
+
+
+def test_frames_missing_from_a_truncated_video_are_counted(tmp_path):
+    """A video cut short (its header declares more frames than can be read):
+    identify says so on stderr and in the report, never silently short."""
+    import shutil
+    import subprocess
+    import sys
+    from conftest import sample
+    pytest.importorskip("cv2")
+    d = tmp_path / "t"
+    shutil.copytree(sample("sample_raw"), d)
+    for p in d.iterdir():
+        p.chmod(0o644)
+    video = d / "video.avi"
+    data = video.read_bytes()
+    video.write_bytes(data[: len(data) * 2 // 3])
+    rep = tmp_path / "r.json"
+    r = subprocess.run([sys.executable, "-m", "seatforce", "identify", str(d), "-o", str(tmp_path / "f.csv"),
+                        "--report", str(rep)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    missing = json.loads(rep.read_text())["kinematics"]["video_frames_missing"]
+    assert missing and missing > 0
+    assert f"({missing} video frames unreadable)" in r.stderr

@@ -121,6 +121,7 @@ def measurements(trial: Trial) -> Measurements:
     from seat.csv."""
     cfg = trial.config
     markers = None
+    video_missing = 0 if trial.angles is None and trial.markers is None else None
     if trial.angles is not None:
         tab = trial.angles
         t = tab.time
@@ -150,6 +151,8 @@ def measurements(trial: Trial) -> Measurements:
         avail = [True, True, True]
         source = "video"
         markers = pts
+        if res.frames_declared is not None and res.frames_declared > res.led_brightness.size:
+            video_missing = int(res.frames_declared - res.led_brightness.size)
     plate = None
     forces = []
     if trial.footrest is not None:
@@ -165,7 +168,7 @@ def measurements(trial: Trial) -> Measurements:
     for tab, q in ((trial.seatback, "F_CN"), (trial.seat, "F_BN")):
         if tab is not None:
             forces.append(ForceSamples(q, tab.time, tab.columns[q]))
-    return Measurements(t, ang, tuple(avail), source, tuple(forces), markers, plate)
+    return Measurements(t, ang, tuple(avail), source, tuple(forces), markers, plate, video_missing)
 
 
 def output_rows(meas: Measurements) -> np.ndarray:
