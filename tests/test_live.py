@@ -286,11 +286,16 @@ def test_live_command_on_a_virtual_bus_and_replay_command(raw, tmp_path, capsys)
     out = tmp_path / "l.csv"
     rc = main(["live", "--config", str(raw / "trial.toml"), "--camera", str(raw / "video.avi"),
                "--can-interface", "virtual", "--can-channel", "nobody", "-o", str(out),
-               "--record", str(tmp_path / "r")])
+               "--record", str(tmp_path / "r"), "--report", str(tmp_path / "live.json")])
     err = capsys.readouterr().err
     assert rc == 0 and err.splitlines()[0] == "ready", err
     cols = _read(out)
     assert cols["time"][0] == 0 and "latency_s" in cols
+    import json
+    rep = json.loads((tmp_path / "live.json").read_text())     # the session's facts, keys of docs/report.md
+    assert rep["rows"] == cols["time"].size and rep["frames"] >= rep["rows"]
+    assert set(rep["latency_s"]) == {"p50", "p99", "max"} and rep["force_plate"]["frames"] == 0   # nobody on the bus
+    assert rep["recording"] == str(tmp_path / "r")
     assert (tmp_path / "r" / "video.avi").stat().st_size > 10_000
     assert main(["replay", str(raw), "--can-interface", "virtual", "--can-channel", "x", "--speed", "50"]) == 0
     assert "replayed" in capsys.readouterr().err

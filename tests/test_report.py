@@ -123,3 +123,18 @@ def test_frames_missing_from_a_truncated_video_are_counted(tmp_path):
     missing = json.loads(rep.read_text())["kinematics"]["video_frames_missing"]
     assert missing and missing > 0
     assert f"({missing} video frames unreadable)" in r.stderr
+
+
+def test_sts_torques_report(tmp_path):
+    from conftest import sample
+    out, rep = tmp_path / "t.csv", tmp_path / "r.json"
+    assert main(["sts", "torques", str(sample("sample_sts")), "-o", str(out), "--report", str(rep)]) == 0
+    d = json.loads(rep.read_text())
+    keys = {"trial", "frames", "phase_frames", "whole_trial", "seat_off_s", "seat_off_from", "kinematics", "cost_J",
+            "mean_abs_torque_Nm", "feet_plate_residual", "plates", "band_share", "warnings", "version"}
+    assert set(d) == keys
+    rows = len(out.read_text().splitlines()) - 1
+    assert d["frames"] == rows and 0 < d["phase_frames"] <= rows
+    assert d["seat_off_from"] in ("seat plate", "kinematics", "none") and d["cost_J"] > 0
+    for k in keys:
+        assert f"`{k}`" in (ROOT / "docs" / "report.md").read_text()

@@ -94,6 +94,65 @@ class IdentifyReport:
         return next((f for f in self.forces if f.quantity == name), None)
 
 
+@dataclass_frozen
+class StsTorquesReport:
+    """The facts of one ``sts torques`` run: frames, the analysed phase
+    (seat-off and where it came from), the smoother's noise per channel, the
+    measured motion's cost J and mean |T| over the phase, the feet plate's
+    residual (implied - measured, RMS) and the band's shares."""
+
+    trial: str
+    frames: int
+    phase_frames: int
+    whole_trial: bool
+    seat_off_s: float | None
+    seat_off_from: str
+    kinematics: KinematicsReport
+    cost_J: float
+    mean_abs_torque_Nm: float
+    feet_plate_residual: dict | None = None
+    plates: dict | None = None
+    band_share: dict | None = None
+    warnings: tuple[str, ...] = ()
+    version: str = ""
+
+
+@dataclass_frozen
+class LiveReport:
+    """The facts of one ``live`` session, written at its end (also after Ctrl-C).
+
+    frames : camera frames tracked; rows : rows written (one per frame from
+    time zero); skipped : rows written without estimation (the machine could
+    not keep up); unsolved : rows the QP left without forces; latency_s,
+    window_cost_s : percentiles (p50, p99, max); force_plate : frames, lost,
+    invalid, malformed, duplicates; force_timeouts : blocks estimated without
+    waiting longer for the force.
+    """
+
+    config: str
+    output: str
+    frames: int
+    rows: int
+    skipped: int
+    unsolved: int
+    latency_s: dict
+    window_cost_s: dict
+    force_plate: dict | None
+    force_timeouts: int
+    recording: str | None = None
+    camera_error: str | None = None
+    bus_error: str | None = None
+    version: str = ""
+
+
+def percentiles(values) -> dict:
+    """p50, p99 and max of a list of numbers (empty dict when none)."""
+    a = np.asarray(values, float)
+    if not a.size:
+        return {}
+    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
+
+
 def as_json_dict(obj):
     """A JSON-able form of a report: dataclasses as objects, enums as their
     values, arrays as lists, non-finite floats as null."""

@@ -284,14 +284,15 @@ def _live(args) -> int:
     from ..io.atomic import check_outputs, require_file
     from ..io.config import load_config
     from ..live.core import LiveOptions
-    from ..live.session import LiveSession, summary_lines
+    from ..live.session import LiveSession, live_report, summary_lines
     cfg = load_config(args.config)
     serve = _serve_address(args.serve) if args.serve else None
     camera_file = None if str(args.camera).isdigit() or "://" in str(args.camera) else args.camera
     if camera_file is not None:
         require_file(camera_file)
     # live writes each row as it is estimated (no staging): its directory must exist already
-    check_outputs({"-o": args.output, "--plot": args.plot}, [args.config, camera_file], plots=("--plot",))
+    check_outputs({"-o": args.output, "--plot": args.plot, "--report": args.report}, [args.config, camera_file],
+                  plots=("--plot",))
     if args.record:
         rec = Path(args.record)
         if rec.exists() and not rec.is_dir():
@@ -322,6 +323,10 @@ def _live(args) -> int:
         _say(line)
     if args.record:
         _say(f"recorded the session in {args.record} (trial.toml, video.avi, forceplate.log)")
+    if args.report:
+        from ..io.outputs import write_report
+        write_report(args.report, live_report(sess, config=args.config, recording=args.record))
+        _say(f"wrote {args.report}")
     return 0
 
 
@@ -405,7 +410,9 @@ def _sts(args) -> int:
     from ..io.sts import load_sts_trial
     trial = load_sts_trial(args.trial)
     outputs = {"-o": args.output}
-    if args.sts_command != "torques":
+    if args.sts_command == "torques":
+        outputs["--report"] = args.report
+    else:
         o = Path(args.output)
         outputs["trajectory"] = o.with_name(o.stem + "_trajectory.csv")
     check_outputs(outputs, [trial.path, trial.angles.path], make_dirs=True)
@@ -478,9 +485,17 @@ def _sts_torques(args, trial) -> None:
     from ..control.standing import standing_phase
     from ..io.csvfiles import write_table
     from ..io.sts import torques_columns
+    from ..io.atomic import OutputSet
     tq, _, _, _, _ = measured_motion(trial)
     an = standing_phase(trial, tq, whole_trial=args.whole_trial)
-    write_table(args.output, torques_columns(trial, tq, an))
+    with OutputSet() as out:     # torques.csv and the report appear together
+        write_table(out.path(args.output), torques_columns(trial, tq, an))
+        if args.report:
+            from ..io.outputs import write_report
+            from ..io.sts import torques_report
+            write_report(out.path(args.report), torques_report(trial, tq, an, whole_trial=args.whole_trial))
+    if args.report:
+        _say(f"wrote {args.report}")
     rep = tq.report
     if an.seat_off is not None:
         _say(f"seat-off at {an.seat_off:.3f} s (from the {an.seat_off_from}"
@@ -685,6 +700,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="frames of fixed lag of the smoother, 0 to 600 (default 6)")
     lv.add_argument("--no-bands", action="store_true", help="leave out the _lo/_hi band columns")
     lv.add_argument("--plot", metavar="FILE.png", help="the operator's figure, redrawn every 2 s (scrolling)")
+    lv.add_argument("--report", metavar="FILE.json",
+                    help="the session's facts as one JSON object, written at its end (also after Ctrl-C)")
     lv.add_argument("--serve", metavar="HOST:PORT", help="serve the operator's page at http://HOST:PORT/ "
                     "(e.g. 127.0.0.1:8765; default off)")
     lv.set_defaults(func=_live)
@@ -734,6 +751,8 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "torques":
             sp.add_argument("--whole-trial", action="store_true",
                             help="torques and J over the whole trial, not only from seat-off")
+            sp.add_argument("--report", metavar="FILE.json",
+                            help="the run's facts as one JSON object (seat-off, noise levels, J, residual)")
         if name == "learn":
             sp.add_argument("--episodes", type=_ranged(int, lo=1, hi=10_000_000), default=None,
                             help="training episodes, >= 1 (default: the controller's own)")

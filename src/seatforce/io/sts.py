@@ -215,3 +215,24 @@ def torques_columns(trial: StsTrial, tq, an) -> dict[str, np.ndarray]:
             cols["COP_x_measured"] = an.cop_measured
     cols["standing"] = ph.astype(float)
     return cols
+
+
+def torques_report(trial: StsTrial, tq, an, *, whole_trial: bool):
+    """The facts of an ``sts torques`` run as a typed report (``--report``)."""
+    from .. import __version__
+    from ..report import ChannelNoise, KinematicsReport, StsTorquesReport
+    rep = tq.report
+    kin = KinematicsReport(
+        smoother="kalman", source="markers" if getattr(trial, "lab", None) is not None else "angles",
+        channels=tuple(ChannelNoise(c, float(v), "deg", str(src))
+                       for c, v, src in zip(rep.get("channels", ("phi1", "phi2", "phi3")),
+                                            np.broadcast_to(rep.get("meas_sd_deg_channels", rep["meas_sd_deg"]), (3,)),
+                                            np.broadcast_to(np.asarray(rep.get("meas_sd_sources", rep["meas_sd_from"]),
+                                                                       dtype=object), (3,)))),
+        missing=int(rep["missing"]), rejected=int(rep["rejected_glitches"]),
+        process_density=tuple(float(v) for v in rep["q_c"]), order=3)
+    plates = {k: int(v) for k, v in an.report.items() if k.endswith(("_missing", "_samples"))} or None
+    return StsTorquesReport(trial.name, int(tq.t.size), int(an.phase.sum()), bool(whole_trial),
+                            an.seat_off, an.seat_off_from, kin, float(an.measured.J),
+                            float(an.measured.mean_abs_T), an.residual, plates, rep.get("band_share"),
+                            tuple(trial.warnings), __version__)

@@ -227,6 +227,18 @@ class LiveSession:
         return self.core.stats
 
 
+def live_report(sess: LiveSession, *, config: str, recording: str | None = None):
+    """The session's facts as a typed report (``live --report``)."""
+    from .. import __version__
+    from ..report import LiveReport, percentiles
+    st, p = sess.stats, sess.plate
+    plate = None if p is None else {"frames": int(p.frames), "lost": int(p.lost), "invalid": int(p.invalid),
+                                    "malformed": int(p.malformed), "duplicates": int(p.duplicates)}
+    return LiveReport(str(config), str(sess.out_path), st.frames, st.rows, st.skipped, st.unsolved,
+                      percentiles(st.latencies), percentiles(st.window_s), plate, st.force_timeouts,
+                      None if recording is None else str(recording), st.camera_error, st.bus_error, __version__)
+
+
 def summary_lines(sess: LiveSession) -> list[str]:
     """What the command line says at the end of a session."""
     st, p = sess.stats, sess.plate
