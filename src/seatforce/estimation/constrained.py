@@ -22,9 +22,10 @@ import numpy as np
 from ..model.body import Body, Chair
 from ..model.chain import chain_state
 from ..model.dynamics import IDX, V_SLIP, equations_of_motion, friction_ratio_slip
-from ..kinematics.derived import state_jacobian
+from ..kinematics.derived import state_jacobians
 from ..linalg import cholesky, inverse_blocks
 from . import friction as fr
+from . import perturb
 from .exact import solve_tied
 from .qp import ForceQP, QPTerms, hessian_blocks
 from .results import ContactDiagnostics, ForceEstimate, FrictionEstimate
@@ -98,49 +99,75 @@ def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_o
            J_eom=None):
     """QPTerms for given parameters (W and the slip speeds' variance reused
     when passed: a systematic perturbation changes neither), and the
-    ChainState and ds variance used.  ``base`` = (st, M, rhs) of the same
+    ChainState, ds variance and Jacobian of the equations' residual used
+    (None when W was given without it).  ``base`` = (st, M, rhs) of the same
     body, when only friction changes."""
     W_given = W
-    J = None
+    J = J_eom
     if base is None:
         st = chain_state(q, dq, ddq, body, chair, seat_on=closed)
         M, rhs = equations_of_motion(st, body, chair)
     else:
         st, M, rhs = base
-    if W is None:
+    n = M.shape[0]
+    # the kinematic Jacobians needed: of the equations' residual at xbar and of the slip speeds,
+    # from one evaluation of the chain at the perturbed states
+    fns = {}
+    if W is None and J is None:
         def residual(s):
             Ms, rs = equations_of_motion(s, body, chair)
-            return np.einsum("nij,nj->ni", Ms, xbar) - rs
-        J = J_eom if J_eom is not None else state_jacobian(q, dq, ddq, body, chair, seat_on=closed, fn=residual)
-        S = J @ P_state @ np.transpose(J, (0, 2, 1))
-        floor = np.array([opts.eom_floor_N, opts.eom_floor_N, opts.eom_floor_Nm] * 3) ** 2
-        S[:, np.arange(9), np.arange(9)] += floor
-        W = np.linalg.inv(S)
-    ch = replace(chair, mu_B=chair.mu_B if mu_B is None else mu_B, mu_C=chair.mu_C if mu_C is None else mu_C)
+            return np.einsum("nij,nj->ni", Ms, np.tile(xbar, (Ms.shape[0] // n, 1))) - rs
+        fns["eom"] = residual
     if ds_var is None:
-        Js = state_jacobian(q, dq, ddq, body, chair, seat_on=closed, fn=lambda s: np.stack([s.ds_B, s.ds_C], 1))
+        fns["ds"] = lambda s: np.stack([s.ds_B, s.ds_C], 1)
+    jac = dict(zip(fns, state_jacobians(q, dq, ddq, body, chair, seat_on=closed, fns=fns.values()))) if fns \
+        else {}
+    if W is None:
+        J = jac.get("eom", J)
+        W = _eom_weights(J, P_state, opts)
+    if ds_var is None:
+        Js = jac["ds"]
         ds_var = np.einsum("nij,njk,nik->ni", Js, P_state, Js)
+    c_B, c_C, v_B, v_C = _friction_terms(_friction_moments(st, ds_var, opts),
+                                         chair.mu_B if mu_B is None else mu_B,
+                                         chair.mu_C if mu_C is None else mu_C, xbar, seat_on, opts)
+    rate_sd = np.array([opts.rate_sd_N] * 10 + [opts.rate_sd_Nm] * 2)
+    rate_var = rate_sd[None, :] ** 2 * np.asarray(dt)[:, None]
+    y, y_var = _as_measured(y, y_var, n)
+    T = QPTerms(M, rhs, W, y, y_var, c_B, c_C, v_B, v_C, np.asarray(seat_on, bool), rate_var)
+    return T, st, ds_var, (J if W_given is None else J_eom)
+
+
+def _eom_weights(J, P_state, opts: EstimationOptions):
+    """W = (J P J^T + F)^-1: the inverse covariance of the equations' residual
+    from the kinematic state's covariance P (n, 3d, 3d), J (n, 9, 3d) the
+    residual's Jacobian, F the model-error floor."""
+    S = J @ P_state @ np.transpose(J, (0, 2, 1))
+    floor = np.array([opts.eom_floor_N, opts.eom_floor_N, opts.eom_floor_Nm] * 3) ** 2
+    S[:, np.arange(9), np.arange(9)] += floor
+    return np.linalg.inv(S)
+
+
+def _friction_moments(st, ds_var, opts: EstimationOptions):
+    """E[tanh], E[tanh^2], E[sech^2] of the slip law at B and at C (each a
+    triple of (n,)), over the slip speeds' uncertainty (variance ds_var (n, 2))."""
+    return tuple(_tanh_moments(ds, np.sqrt(ds_var[:, j]), opts.v_slip) for j, ds in enumerate((st.ds_B, st.ds_C)))
+
+
+def _friction_terms(moments, mu_B, mu_C, xbar, seat_on, opts: EstimationOptions):
+    """c_B, c_C, v_B, v_C of the QP's friction terms (F_T - c F_N)^2 / v at
+    coefficients mu_B, mu_C, from the slip law's moments (:func:`_friction_moments`)."""
     out = []
-    cs = []
-    for mu, ds, dv, iN in ((ch.mu_B, st.ds_B, ds_var[:, 0], IDX["F_BN"]),
-                           (ch.mu_C, st.ds_C, ds_var[:, 1], IDX["F_CN"])):
-        # the friction law is steep near zero slip: average it over the slip
-        # speed's uncertainty (Gauss-Hermite) instead of linearising
-        th, th2, sech2 = _tanh_moments(ds, np.sqrt(dv), opts.v_slip)
+    for mu, (th, th2, sech2), iN in ((mu_B, moments[0], IDX["F_BN"]), (mu_C, moments[1], IDX["F_CN"])):
+        # the friction law is steep near zero slip: averaged over the slip speed's uncertainty
+        # (Gauss-Hermite) instead of linearised
         c = -mu * th
         var_c = (mu**2 * np.maximum(th2 - th**2, 0.0) + opts.sd_slide**2 * th2
                  + (opts.stick_fraction * mu) ** 2 * sech2)
         scale = np.maximum(xbar[:, iN], 0.0) + opts.normal_scale_floor_N
-        out.append(var_c * scale**2 + 1.0)
-        cs.append(c)
-    c_B, c_C = cs
-    v_B, v_C = out
-    v_B = np.where(seat_on, v_B, np.inf)
-    rate_sd = np.array([opts.rate_sd_N] * 10 + [opts.rate_sd_Nm] * 2)
-    rate_var = rate_sd[None, :] ** 2 * np.asarray(dt)[:, None]
-    y, y_var = _as_measured(y, y_var, M.shape[0])
-    T = QPTerms(M, rhs, W, y, y_var, c_B, c_C, v_B, v_C, np.asarray(seat_on, bool), rate_var)
-    return T, st, ds_var, (J if W_given is None else J_eom)
+        out.append((c, var_c * scale**2 + 1.0))
+    (c_B, v_B), (c_C, v_C) = out
+    return c_B, c_C, np.where(seat_on, v_B, np.inf), v_C
 
 
 _GH_X, _GH_W = np.polynomial.hermite_e.hermegauss(15)
@@ -239,50 +266,37 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     if not bands:
         return ForceEstimate(np.asarray(t, float), x, None, None, None, sol.report, contacts, friction)
     # Laplace covariance of the minimiser (F_BN, F_BT pinned where the seat contact is off),
-    # with the smoother's covariance calibrated (kin_var_scale) for the band
-    big = 1e12
-
-    def pinned(Dm):
-        Dm = Dm.copy()
-        Dm[~seat_on, IDX["F_BN"], IDX["F_BN"]] += big
-        Dm[~seat_on, IDX["F_BT"], IDX["F_BT"]] += big
-        return Dm
-
-    Dp = pinned(D)
-    fac = cholesky(Dp, B)
+    # with the smoother's covariance calibrated (kin_var_scale) for the band: the same terms with
+    # the kinematic covariance scaled in the equations' weights and the slip moments
+    fac = cholesky(_pin(D, seat_on), B)
     if opts.kin_var_scale != 1.0:
-        Tb = _terms(q, dq, ddq, P_state * opts.kin_var_scale, xbar, y, y_var, body, used, seat_on,
-                    closed, dt, opts, ds_var=ds_var * opts.kin_var_scale, base=(st, T.M, T.rhs), J_eom=J_eom)[0]
-        Db = pinned(hessian_blocks(Tb)[0])
-        Sig = inverse_blocks(Db, B)
+        s = opts.kin_var_scale
+        Tb = replace(T, W=_eom_weights(J_eom, P_state * s, opts),
+                     **dict(zip(("c_B", "c_C", "v_B", "v_C"), _friction_terms(
+                         _friction_moments(st, ds_var * s, opts), used.mu_B, used.mu_C, xbar, seat_on, opts))))
+        Sig = inverse_blocks(_pin(hessian_blocks(Tb)[0], seat_on), B)
     else:
         Sig = fac.inverse_blocks()
     var_lap = np.clip(np.diagonal(Sig, axis1=1, axis2=2), 0.0, None)
     contrib = {"kinematics, force plate and friction indeterminacy": var_lap}
-    # systematic parameters: first-order change of the minimiser
-    perturbed = {}
+    # systematic parameters: first-order change of the minimiser, dx = -H^-1 (change of the gradient at x)
+    grad = {}
     if friction.sd_B > 0 or friction.sd_C > 0:
         # the coefficients' (posterior) uncertainty, moved along the columns of its Cholesky factor:
         # the sum of the two squared changes is the first-order variance, correlation included
         L = friction.cholesky()
-        perturbed["mu_B"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, used, seat_on, closed, dt, opts,
-                                   mu_B=used.mu_B + L[0, 0], mu_C=used.mu_C + L[1, 0], W=T.W, ds_var=ds_var,
-                                   base=(st, T.M, T.rhs))[0]
-        perturbed["mu_C"] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, used, seat_on, closed, dt, opts,
-                                   mu_C=used.mu_C + L[1, 1], W=T.W, ds_var=ds_var, base=(st, T.M, T.rhs))[0]
+        moments = _friction_moments(st, ds_var, opts)
+        for name, (dB, dC) in (("mu_B", L[:, 0]), ("mu_C", (0.0, L[1, 1]))):
+            grad[name] = perturb.friction_gradient_change(
+                T, x, *_friction_terms(moments, used.mu_B + dB, used.mu_C + dC, xbar, seat_on, opts))
     for name, key, sd in body_perturbations(opts):
-        perturbed[name] = _terms(q, dq, ddq, P_state, xbar, y, y_var, body.scaled(**{key: 1 + sd}), used,
-                                 seat_on, closed, dt, opts, W=T.W, ds_var=ds_var)[0]
-    if perturbed:
-        rhs_list = []
-        for Tp in perturbed.values():
-            Dq, _, gq = hessian_blocks(Tp)
-            rhs_list.append(np.einsum("nij,nj->ni", Dq - D, x) + (gq - g))
-        R = np.stack(rhs_list, axis=-1)                   # (n, 12, p)
+        grad[name] = perturb.body_gradient_change(T, x, st, body, body.scaled(**{key: 1 + sd}), used)
+    if grad:
+        R = np.stack(list(grad.values()), axis=-1)        # (n, 12, p)
         R[~seat_on, IDX["F_BN"], :] = 0.0
         R[~seat_on, IDX["F_BT"], :] = 0.0
         dX = -fac.solve(R)
-        for k, name in enumerate(perturbed):
+        for k, name in enumerate(grad):
             contrib[name] = dX[:, :, k] ** 2
     var = sum(contrib.values())
     sd = np.sqrt(var)
@@ -341,10 +355,7 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
             q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
             mu_B=float(mu[0]), mu_C=float(mu[1]), W=T.W, ds_var=ds_var, base=base)[0]
         D, B, g = hessian_blocks(Tm)
-        Dp = D.copy()
-        Dp[~seat_on, IDX["F_BN"], IDX["F_BN"]] += 1e12
-        Dp[~seat_on, IDX["F_BT"], IDX["F_BT"]] += 1e12
-        fac = cholesky(Dp, B)
+        fac = cholesky(_pin(D, seat_on), B)
         last = None
         if bounded:
             bound = mu + opts.mu_bound_sds * np.maximum(sd, opts.sd_slide)
@@ -419,11 +430,17 @@ def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
     return est, Tm, xbar, last
 
 
-def _pinned_blocks(Tm, seat_on):
-    D, B, _ = hessian_blocks(Tm)
+def _pin(D, seat_on):
+    """Diagonal blocks with F_BN, F_BT pinned (a large weight) where the seat contact is off (a copy)."""
+    D = D.copy()
     D[~seat_on, IDX["F_BN"], IDX["F_BN"]] += 1e12
     D[~seat_on, IDX["F_BT"], IDX["F_BT"]] += 1e12
-    return D, B
+    return D
+
+
+def _pinned_blocks(Tm, seat_on):
+    D, B, _ = hessian_blocks(Tm)
+    return _pin(D, seat_on), B
 
 
 def _as_measured(y, y_var, n):
