@@ -1,0 +1,81 @@
+"""The bands' systematic-parameter part (estimation/perturb.py) and the
+batched chain Jacobians against the implementation they replaced: per
+parameter a full chain evaluation, its QP terms and Hessian rebuilt
+(tests/data/bands_reference.npz: inputs and results of that code on three
+windows of a simulated thrust: F_aN alone on 8 frames, F_aN with the seat
+contact lost half way, F_aN + F_aT + F_CN with the coefficients estimated)."""
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from seatforce.estimation.constrained import estimate_forces
+from seatforce.estimation.perturb import same_motion
+from seatforce.kinematics.derived import fd_jacobian, state_jacobian
+from seatforce.model.chain import chain_state
+from seatforce.model.dynamics import equations_of_motion
+from seatforce.sim import DEFAULT_BODY as BODY, DEFAULT_CHAIR as CHAIR
+
+REF = Path(__file__).parent / "data" / "bands_reference.npz"
+
+
+@pytest.fixture(scope="module")
+def ref():
+    with np.load(REF) as z:
+        return dict(z)
+
+
+@pytest.mark.parametrize("case", ["aN", "aN_off", "three"])
+def test_bands_equal_the_previous_implementation(ref, case):
+    n = int(ref[f"{case}_frames"])
+    s = slice(0, n)
+    chair = replace(CHAIR, mu_sd=float(ref["mu_sd"]))
+    r = estimate_forces(ref["t"][s], ref["q"][s], ref["dq"][s], ref["ddq"][s], ref["cov"][s], ref[f"{case}_y"][s],
+                        ref[f"{case}_var"][s], BODY, chair, ref[f"{case}_seat_on"][s], closed=True)
+    x_ref = ref[f"{case}_x"]
+    np.testing.assert_allclose(r.x, x_ref, rtol=0, atol=1e-6 * np.abs(x_ref).max())
+    names = [k[len(case) + 9:] for k in ref if k.startswith(f"{case}_contrib_")]
+    assert sorted(names) == sorted(r.contributions)
+    for name in names:
+        sd_ref = np.sqrt(ref[f"{case}_contrib_{name}"])
+        np.testing.assert_allclose(np.sqrt(r.contributions[name]), sd_ref, rtol=1e-6, atol=1e-6 * sd_ref.max(),
+                                   err_msg=name)
+    np.testing.assert_allclose(r.sd, ref[f"{case}_sd"], rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("key", ["mass", "inertia", "com"])
+def test_same_motion_equals_the_chain_of_the_scaled_body(ref, key):
+    q, dq, ddq = ref["q"], ref["dq"], ref["ddq"]
+    other = BODY.scaled(**{key: 1.07})
+    st = chain_state(q, dq, ddq, BODY, CHAIR)
+    direct = chain_state(q, dq, ddq, other, CHAIR)
+    moved = same_motion(st, BODY, other)
+    np.testing.assert_allclose(moved.com_acc, direct.com_acc, rtol=1e-12, atol=1e-12)
+    M1, r1 = equations_of_motion(moved, other, CHAIR)
+    M2, r2 = equations_of_motion(direct, other, CHAIR)
+    np.testing.assert_allclose(M1, M2, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(r1, r2, rtol=1e-12, atol=1e-10)
+
+
+@pytest.mark.parametrize("open_chain", [False, True])
+def test_stacked_jacobian_equals_one_column_at_a_time(ref, open_chain):
+    rng = np.random.default_rng(3)
+    q = ref["q"]
+    if open_chain:
+        q = np.column_stack([q[:, 0], chain_state(ref["q"], ref["dq"], ref["ddq"], BODY, CHAIR).theta[:, 1]])
+    dq, ddq = rng.normal(size=q.shape), rng.normal(size=q.shape)
+    xbar = rng.normal(size=(q.shape[0], 12)) * 100
+
+    def eom(a, b, c):
+        M, r = equations_of_motion(chain_state(a, b, c, BODY, CHAIR, seat_on=not open_chain), BODY, CHAIR)
+        return np.einsum("nij,nj->ni", M, xbar) - r
+
+    def eom_stacked(s):
+        M, r = equations_of_motion(s, BODY, CHAIR)
+        return np.einsum("nij,nj->ni", M, np.tile(xbar, (M.shape[0] // xbar.shape[0], 1))) - r
+
+    J1 = fd_jacobian(eom, q, dq, ddq)
+    J2 = state_jacobian(q, dq, ddq, BODY, CHAIR, seat_on=not open_chain, fn=eom_stacked)
+    assert J2.shape == (q.shape[0], 9, 3 * q.shape[1])
+    np.testing.assert_array_equal(J1, J2)
