@@ -63,3 +63,12 @@ def test_not_positive_definite_raises():
     D = np.array([[[1.0]], [[-1.0]]]); O = np.array([[[0.0]]])
     with pytest.raises(np.linalg.LinAlgError):
         linalg.cholesky(D, O)
+
+
+def test_inverse_blocks_of_a_long_matrix():
+    # many chunks of the scan, the last one padded (n = 23^2 - 6)
+    rng = np.random.default_rng(5)
+    A, D, O = _random_spd(rng, 523, 2)
+    Ai = np.linalg.inv(A)
+    dense_blocks = np.stack([Ai[2 * k:2 * k + 2, 2 * k:2 * k + 2] for k in range(523)])
+    np.testing.assert_allclose(linalg.cholesky(D, O).inverse_blocks(), dense_blocks, rtol=1e-7, atol=1e-9)

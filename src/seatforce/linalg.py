@@ -13,8 +13,8 @@ A matrix A of n x n blocks of size b is given by its diagonal blocks
 - :meth:`Factor.inverse_blocks`: the diagonal blocks of A^-1 (selected
   inversion, Takahashi's equations on the block-bidiagonal factor)
   Sigma_k = R_k^-1 R_k^-T + W_k Sigma_{k+1} W_k^T,  W_k = R_k^-1 U_{k,k+1},
-  evaluated as a parallel (doubling) scan of the affine maps
-  X -> A_k + W_k X W_k^T: log2(n) batched numpy steps, no per-block loop.
+  evaluated as a scan of the affine maps X -> A_k + W_k X W_k^T in chunks
+  of about sqrt(n) blocks: O(sqrt(n)) batched numpy steps, no per-block loop.
 - :func:`matvec`: A x for x (n, b) or (n, b, r).
 
 The LAPACK calls run with one BLAS thread (threadpoolctl): the blocks are
@@ -150,17 +150,38 @@ class Factor:
         W = np.zeros_like(R)
         if n > 1:
             W[:-1] = Ri[:-1] @ B
-        # suffix scan of X -> A_k + W_k X W_k^T (the last map is the constant A_{n-1})
-        d = 1
-        while d < n:
-            Wt = np.transpose(W[:-d], (0, 2, 1))
-            Amap_new = Amap.copy()
-            Amap_new[:-d] = Amap[:-d] + W[:-d] @ Amap[d:] @ Wt
-            W_new = W.copy()
-            W_new[:-d] = W[:-d] @ W[d:]
-            Amap, W = Amap_new, W_new
-            d *= 2
+        Amap = _affine_suffix_scan(Amap, W)
         return 0.5 * (Amap + np.transpose(Amap, (0, 2, 1)))
+
+
+def _affine_suffix_scan(A, W):
+    """X_k = A_k + W_k X_{k+1} W_k^T from X_{n-1} = A_{n-1} (W_{n-1} = 0), (n, b, b).
+
+    In chunks of c ~ sqrt(n) blocks: the maps of every chunk composed from
+    its end (c steps, each batched over the chunks), the values at the
+    chunks' first blocks (one small step per chunk), then every X_k from its
+    chunk's composite and the next chunk's first value: O(n b^3) work in
+    O(sqrt(n)) numpy steps (a doubling scan takes log2(n) steps over all n)."""
+    n, b, _ = A.shape
+    c = max(1, int(np.ceil(np.sqrt(n))))
+    m = -(-n // c)
+    pad = np.zeros((m * c - n, b, b))                 # trailing maps X -> 0
+
+    def by_position(Y):                               # (c, m, b, b): position j of every chunk contiguous
+        return np.ascontiguousarray(np.concatenate([Y, pad]).reshape(m, c, b, b).transpose(1, 0, 2, 3))
+    Ap, Wp = by_position(A), by_position(W)
+    WpT = np.ascontiguousarray(np.transpose(Wp, (0, 1, 3, 2)))
+    CA = np.empty_like(Ap)                            # composite of maps j..c-1 of each chunk: X -> CA + CW X CW^T
+    CW = np.empty_like(Wp)
+    CA[c - 1], CW[c - 1] = Ap[c - 1], Wp[c - 1]
+    for j in range(c - 2, -1, -1):
+        CA[j] = Ap[j] + Wp[j] @ CA[j + 1] @ WpT[j]
+        CW[j] = Wp[j] @ CW[j + 1]
+    first = np.zeros((m + 1, b, b))                   # X at each chunk's first block (after the last: 0)
+    for i in range(m - 1, -1, -1):
+        first[i] = CA[0, i] + CW[0, i] @ first[i + 1] @ CW[0, i].T
+    X = CA + CW @ (first[1:][None] @ np.transpose(CW, (0, 1, 3, 2)))
+    return X.transpose(1, 0, 2, 3).reshape(m * c, b, b)[:n]
 
 
 def solve_triangular_batch(R, Y):
