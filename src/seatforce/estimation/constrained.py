@@ -289,8 +289,9 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
         for name, (dB, dC) in (("mu_B", L[:, 0]), ("mu_C", (0.0, L[1, 1]))):
             grad[name] = perturb.friction_gradient_change(
                 T, x, *_friction_terms(moments, used.mu_B + dB, used.mu_C + dC, xbar, seat_on, opts))
+    g0 = perturb.eom_gradient(T.W, T.M, T.rhs, x)
     for name, key, sd in body_perturbations(opts):
-        grad[name] = perturb.body_gradient_change(T, x, st, body, body.scaled(**{key: 1 + sd}), used)
+        grad[name] = perturb.body_gradient_change(T, x, st, body, body.scaled(**{key: 1 + sd}), used, g0=g0)
     if grad:
         R = np.stack(list(grad.values()), axis=-1)        # (n, 12, p)
         R[~seat_on, IDX["F_BN"], :] = 0.0

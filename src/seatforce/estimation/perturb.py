@@ -51,13 +51,10 @@ def same_motion(st: ChainState, body: Body, other: Body) -> ChainState:
     return st._replace(com_acc=base + l2[None, :, None] * e)
 
 
-def eom_gradient_change(T: QPTerms, x, M, rhs):
-    """Change of the cost's gradient at x (n, 12) when the equations of
-    motion become M x = rhs (W kept): M^T W (M x - rhs) - M0^T W (M0 x - rhs0), (n, 12)."""
-    def grad(Mm, r):
-        res = np.einsum("nij,nj->ni", Mm, x) - r
-        return np.einsum("nji,njk,nk->ni", Mm, T.W, res)
-    return grad(M, rhs) - grad(T.M, T.rhs)
+def eom_gradient(W, M, rhs, x):
+    """Gradient M^T W (M x - rhs) of the equations' cost 1/2 (M x - rhs)^T W (M x - rhs) at x, (n, 12)."""
+    res = np.einsum("nij,nj->ni", M, x) - rhs
+    return np.einsum("nji,nj->ni", M, np.einsum("nij,nj->ni", W, res))
 
 
 def friction_gradient_change(T: QPTerms, x, c_B, c_C, v_B, v_C):
@@ -74,7 +71,8 @@ def friction_gradient_change(T: QPTerms, x, c_B, c_C, v_B, v_C):
     return out
 
 
-def body_gradient_change(T: QPTerms, x, st: ChainState, body: Body, other: Body, chair: Chair):
-    """Change of the cost's gradient at x when the body becomes ``other`` (same motion)."""
+def body_gradient_change(T: QPTerms, x, st: ChainState, body: Body, other: Body, chair: Chair, *, g0=None):
+    """Change of the cost's gradient at x when the body becomes ``other`` (same motion, W kept);
+    g0: :func:`eom_gradient` of T at x, when already computed."""
     M, rhs = equations_of_motion(same_motion(st, body, other), other, chair)
-    return eom_gradient_change(T, x, M, rhs)
+    return eom_gradient(T.W, M, rhs, x) - (eom_gradient(T.W, T.M, T.rhs, x) if g0 is None else g0)
