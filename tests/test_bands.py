@@ -12,7 +12,8 @@ import pytest
 
 from seatforce.estimation.constrained import estimate_forces
 from seatforce.estimation.perturb import same_motion
-from seatforce.kinematics.derived import fd_jacobian, state_jacobian
+from seatforce.kinematics import derived
+from seatforce.kinematics.derived import fd_jacobian, state_jacobian, state_jacobians
 from seatforce.model.chain import chain_state
 from seatforce.model.dynamics import equations_of_motion
 from seatforce.sim import DEFAULT_BODY as BODY, DEFAULT_CHAIR as CHAIR
@@ -59,7 +60,7 @@ def test_same_motion_equals_the_chain_of_the_scaled_body(ref, key):
 
 
 @pytest.mark.parametrize("open_chain", [False, True])
-def test_stacked_jacobian_equals_one_column_at_a_time(ref, open_chain):
+def test_stacked_jacobian_equals_one_column_at_a_time(ref, open_chain, monkeypatch):
     rng = np.random.default_rng(3)
     q = ref["q"]
     if open_chain:
@@ -71,11 +72,16 @@ def test_stacked_jacobian_equals_one_column_at_a_time(ref, open_chain):
         M, r = equations_of_motion(chain_state(a, b, c, BODY, CHAIR, seat_on=not open_chain), BODY, CHAIR)
         return np.einsum("nij,nj->ni", M, xbar) - r
 
-    def eom_stacked(s):
+    def eom_stacked(s, sample):
         M, r = equations_of_motion(s, BODY, CHAIR)
-        return np.einsum("nij,nj->ni", M, np.tile(xbar, (M.shape[0] // xbar.shape[0], 1))) - r
+        return np.einsum("nij,nj->ni", M, xbar[sample]) - r
 
     J1 = fd_jacobian(eom, q, dq, ddq)
-    J2 = state_jacobian(q, dq, ddq, BODY, CHAIR, seat_on=not open_chain, fn=eom_stacked)
-    assert J2.shape == (q.shape[0], 9, 3 * q.shape[1])
-    np.testing.assert_array_equal(J1, J2)
+    for rows in (derived.STACKED_ROWS, 7):      # one chain evaluation, or blocks of samples
+        monkeypatch.setattr(derived, "STACKED_ROWS", rows)
+        J2, Jg = state_jacobians(q, dq, ddq, BODY, CHAIR, seat_on=not open_chain,
+                                 fns=(eom_stacked, lambda s, _: s.gap_B[:, None]))
+        assert J2.shape == (q.shape[0], 9, 3 * q.shape[1])
+        np.testing.assert_array_equal(J1, J2)
+        np.testing.assert_array_equal(
+            Jg, state_jacobian(q, dq, ddq, BODY, CHAIR, seat_on=not open_chain, fn=lambda s: s.gap_B[:, None]))

@@ -114,12 +114,12 @@ def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_o
     # from one evaluation of the chain at the perturbed states
     fns = {}
     if W is None and J is None:
-        def residual(s):
+        def residual(s, sample):
             Ms, rs = equations_of_motion(s, body, chair)
-            return np.einsum("nij,nj->ni", Ms, np.tile(xbar, (Ms.shape[0] // n, 1))) - rs
+            return np.einsum("nij,nj->ni", Ms, xbar[sample]) - rs
         fns["eom"] = residual
     if ds_var is None:
-        fns["ds"] = lambda s: np.stack([s.ds_B, s.ds_C], 1)
+        fns["ds"] = lambda s, _: np.stack([s.ds_B, s.ds_C], 1)
     jac = dict(zip(fns, state_jacobians(q, dq, ddq, body, chair, seat_on=closed, fns=fns.values()))) if fns \
         else {}
     if W is None:

@@ -30,26 +30,40 @@ def fd_jacobian(f, q, dq, ddq, *, eps: float = 1e-6):
     return _central(F, eps)
 
 
-def state_jacobians(q, dq, ddq, body: Body, chair: Chair, *, seat_on: bool, fns, eps: float = 1e-6):
-    """Jacobians of several fn(ChainState) -> (m, k) with respect to the
-    smoothed state (q, dq, ddq) of the chain, each (n, k, 3d).
+STACKED_ROWS = 60_000
+"""At most this many perturbed states per chain evaluation in
+:func:`state_jacobians` (memory: the equations of motion of 60 000 states
+take about 50 MB); longer trials are taken in blocks of samples."""
 
-    The chain is evaluated once, at every perturbed state stacked
-    (6 d n rows, perturbation by perturbation, each block the n samples in
-    order), and each fn once on that stacked state: fn must act sample by
-    sample (row i of its result from row i of the state; a per-sample
-    argument of n rows is repeated with ``np.tile(a, (m // n, 1))``)."""
+
+def state_jacobians(q, dq, ddq, body: Body, chair: Chair, *, seat_on: bool, fns, eps: float = 1e-6):
+    """Jacobians of several fn(ChainState, sample) -> (m, k) with respect to
+    the smoothed state (q, dq, ddq) of the chain, each (n, k, 3d).
+
+    The chain is evaluated once for every perturbed state stacked (for a
+    block of samples, perturbation by perturbation; at most STACKED_ROWS
+    rows), and each fn once on that stacked state: fn must act sample by
+    sample, row i of its result from row i of the state, ``sample`` (m,) the
+    index of the sample each row belongs to (to pick per-sample arguments)."""
     n, d = q.shape
-    Z = _stencil(q, dq, ddq, eps).reshape(-1, 3 * d)
-    st = chain_state(Z[:, :d], Z[:, d:2 * d], Z[:, 2 * d:], body, chair, seat_on=seat_on)
-    return [_central(np.asarray(fn(st)).reshape(3 * d, 2, n, -1), eps) for fn in fns]
+    p = 6 * d
+    block = max(1, STACKED_ROWS // p)
+    out = [[] for _ in fns]
+    for s0 in range(0, n, block):
+        rows = np.arange(s0, min(n, s0 + block))
+        Z = _stencil(q[rows], dq[rows], ddq[rows], eps).reshape(-1, 3 * d)
+        st = chain_state(Z[:, :d], Z[:, d:2 * d], Z[:, 2 * d:], body, chair, seat_on=seat_on)
+        sample = np.tile(rows, p)
+        for o, fn in zip(out, fns):
+            o.append(_central(np.asarray(fn(st, sample)).reshape(3 * d, 2, rows.size, -1), eps))
+    return [np.concatenate(o) for o in out]
 
 
 def state_jacobian(q, dq, ddq, body: Body, chair: Chair, *, seat_on: bool, fn, eps: float = 1e-6):
     """Jacobian of fn(ChainState) -> (n, k) with respect to the smoothed state
     (q, dq, ddq) of the chain: (n, k, 3d) (fn acting sample by sample, see
     :func:`state_jacobians`)."""
-    return state_jacobians(q, dq, ddq, body, chair, seat_on=seat_on, fns=(fn,), eps=eps)[0]
+    return state_jacobians(q, dq, ddq, body, chair, seat_on=seat_on, fns=(lambda st, _: fn(st),), eps=eps)[0]
 
 
 def angles_vector(st: ChainState) -> np.ndarray:
