@@ -169,19 +169,18 @@ def _affine_suffix_scan(A, W):
 
     def by_position(Y):                               # (c, m, b, b): position j of every chunk contiguous
         return np.ascontiguousarray(np.concatenate([Y, pad]).reshape(m, c, b, b).transpose(1, 0, 2, 3))
-    Ap, Wp = by_position(A), by_position(W)
-    WpT = np.ascontiguousarray(np.transpose(Wp, (0, 1, 3, 2)))
-    CA = np.empty_like(Ap)                            # composite of maps j..c-1 of each chunk: X -> CA + CW X CW^T
-    CW = np.empty_like(Wp)
-    CA[c - 1], CW[c - 1] = Ap[c - 1], Wp[c - 1]
+    # in place, from each chunk's end: CA[j], CW[j] the composite X -> CA + CW X CW^T of its maps j..c-1
+    CA, CW = by_position(A), by_position(W)
     for j in range(c - 2, -1, -1):
-        CA[j] = Ap[j] + Wp[j] @ CA[j + 1] @ WpT[j]
-        CW[j] = Wp[j] @ CW[j + 1]
+        CA[j] += CW[j] @ CA[j + 1] @ np.transpose(CW[j], (0, 2, 1))
+        CW[j] = CW[j] @ CW[j + 1]
     first = np.zeros((m + 1, b, b))                   # X at each chunk's first block (after the last: 0)
     for i in range(m - 1, -1, -1):
         first[i] = CA[0, i] + CW[0, i] @ first[i + 1] @ CW[0, i].T
-    X = CA + CW @ (first[1:][None] @ np.transpose(CW, (0, 1, 3, 2)))
-    return X.transpose(1, 0, 2, 3).reshape(m * c, b, b)[:n]
+    tail = first[1:][None] @ np.transpose(CW, (0, 1, 3, 2))
+    CA += CW @ tail
+    del CW, tail
+    return CA.transpose(1, 0, 2, 3).reshape(m * c, b, b)[:n]
 
 
 def solve_triangular_batch(R, Y):
