@@ -128,13 +128,12 @@ def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_o
     if ds_var is None:
         Js = jac["ds"]
         ds_var = np.einsum("nij,njk,nik->ni", Js, P_state, Js)
-    c_B, c_C, v_B, v_C = _friction_terms(_friction_moments(st, ds_var, opts),
-                                         chair.mu_B if mu_B is None else mu_B,
-                                         chair.mu_C if mu_C is None else mu_C, xbar, seat_on, opts)
+    slip_terms = _friction_terms(_friction_moments(st, ds_var, opts), chair.mu_B if mu_B is None else mu_B,
+                                 chair.mu_C if mu_C is None else mu_C, xbar, seat_on, opts)
     rate_sd = np.array([opts.rate_sd_N] * 10 + [opts.rate_sd_Nm] * 2)
     rate_var = rate_sd[None, :] ** 2 * np.asarray(dt)[:, None]
     y, y_var = _as_measured(y, y_var, n)
-    T = QPTerms(M, rhs, W, y, y_var, c_B, c_C, v_B, v_C, np.asarray(seat_on, bool), rate_var)
+    T = QPTerms(M, rhs, W, y, y_var, **slip_terms, seat_on=np.asarray(seat_on, bool), rate_var=rate_var)
     return T, st, ds_var, (J if W_given is None else J_eom)
 
 
@@ -155,8 +154,9 @@ def _friction_moments(st, ds_var, opts: EstimationOptions):
 
 
 def _friction_terms(moments, mu_B, mu_C, xbar, seat_on, opts: EstimationOptions):
-    """c_B, c_C, v_B, v_C of the QP's friction terms (F_T - c F_N)^2 / v at
-    coefficients mu_B, mu_C, from the slip law's moments (:func:`_friction_moments`)."""
+    """The QP's friction terms (F_T - c F_N)^2 / v at coefficients mu_B, mu_C,
+    from the slip law's moments (:func:`_friction_moments`): {"c_B", "c_C",
+    "v_B", "v_C": (n,)}, the QPTerms fields."""
     out = []
     for mu, (th, th2, sech2), iN in ((mu_B, moments[0], IDX["F_BN"]), (mu_C, moments[1], IDX["F_CN"])):
         # the friction law is steep near zero slip: averaged over the slip speed's uncertainty
@@ -167,7 +167,7 @@ def _friction_terms(moments, mu_B, mu_C, xbar, seat_on, opts: EstimationOptions)
         scale = np.maximum(xbar[:, iN], 0.0) + opts.normal_scale_floor_N
         out.append((c, var_c * scale**2 + 1.0))
     (c_B, v_B), (c_C, v_C) = out
-    return c_B, c_C, np.where(seat_on, v_B, np.inf), v_C
+    return {"c_B": c_B, "c_C": c_C, "v_B": np.where(seat_on, v_B, np.inf), "v_C": v_C}
 
 
 _GH_X, _GH_W = np.polynomial.hermite_e.hermegauss(15)
@@ -272,8 +272,8 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
     if opts.kin_var_scale != 1.0:
         s = opts.kin_var_scale
         Tb = replace(T, W=_eom_weights(J_eom, P_state * s, opts),
-                     **dict(zip(("c_B", "c_C", "v_B", "v_C"), _friction_terms(
-                         _friction_moments(st, ds_var * s, opts), used.mu_B, used.mu_C, xbar, seat_on, opts))))
+                     **_friction_terms(_friction_moments(st, ds_var * s, opts), used.mu_B, used.mu_C, xbar,
+                                       seat_on, opts))
         Sig = inverse_blocks(_pin(hessian_blocks(Tb)[0], seat_on), B)
     else:
         Sig = fac.inverse_blocks()
@@ -288,7 +288,7 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
         moments = _friction_moments(st, ds_var, opts)
         for name, (dB, dC) in (("mu_B", L[:, 0]), ("mu_C", (0.0, L[1, 1]))):
             grad[name] = perturb.friction_gradient_change(
-                T, x, *_friction_terms(moments, used.mu_B + dB, used.mu_C + dC, xbar, seat_on, opts))
+                T, x, **_friction_terms(moments, used.mu_B + dB, used.mu_C + dC, xbar, seat_on, opts))
     g0 = perturb.eom_gradient(T.W, T.M, T.rhs, x)
     for name, key, sd in body_perturbations(opts):
         grad[name] = perturb.body_gradient_change(T, x, st, body, body.scaled(**{key: 1 + sd}), used, g0=g0)
