@@ -271,7 +271,7 @@ def smooth_chain(t, y, model, *, meas_sd=None, order: int = 3,
                  q_c=None, outlier_z: float = 4.5, max_iter: int = 30,
                  tune: bool = True, init=None, covariance: str = "banded",
                  tune_tol: float = 1e-3, smoothest: bool = True,
-                 fixed_label: str = "trial.toml") -> KinematicEstimate:
+                 fixed_label: str = "trial.toml", reweight_iterations: int = 8) -> KinematicEstimate:
     """Smooth the chain's motion from measurements.
 
     Parameters
@@ -294,6 +294,9 @@ def smooth_chain(t, y, model, *, meas_sd=None, order: int = 3,
         likelihood within 1.92 of its maximum: a 95 % profile interval), take
         the smoothest; False takes the maximum-likelihood one.
     fixed_label : how a given meas_sd is reported (meas_sd_source).
+    reweight_iterations : at most this many Student-t reweighting passes
+        against glitches before the outright rejection (a live window keeps it
+        small: its cost must stay bounded; the rejection still runs).
     """
     t = np.asarray(t, float); y = np.asarray(y, float)
     if y.ndim == 1:
@@ -301,7 +304,7 @@ def smooth_chain(t, y, model, *, meas_sd=None, order: int = 3,
     sd, src = _noise_levels(t, y, meas_sd, fixed_label)
     names = tuple(getattr(model, "names", ())) or tuple(f"y{k}" for k in range(y.shape[1]))
     kw = dict(order=order, outlier_z=outlier_z, max_iter=max_iter, tune=tune, covariance=covariance,
-              tune_tol=tune_tol, smoothest=smoothest)
+              tune_tol=tune_tol, smoothest=smoothest, reweight_iterations=reweight_iterations)
     if isinstance(model, DirectMeasurement) and model.dof > 1:
         # independent channels: one small problem each, linear in channels
         qcs = np.broadcast_to(np.asarray(q_c, float), (model.dof,)) if q_c is not None else [None] * model.dof
@@ -391,7 +394,8 @@ def _side_runs(q, mirror):
     return [(int(a), int(b)) for a, b in zip(starts, stops) if side[a] != 0]
 
 
-def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, covariance, tune_tol, smoothest):
+def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, covariance, tune_tol, smoothest,
+            reweight_iterations=8):
     """The smoother for one coupled problem with noise levels sd (m,) fixed."""
     tau = float(np.median(np.diff(t)))
     pb = _Problem(t, y, model, order, tau)
@@ -560,7 +564,7 @@ def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, cov
     nu = 4.0
     hq, _ = model(zq)
     clean = np.nanmax(np.abs(model.residual(y, hq)) / sd) < outlier_z if np.isfinite(y).any() else True
-    for _ in range(0 if clean else 8):
+    for _ in range(0 if clean else reweight_iterations):
         hq, _ = model(zq)
         r = model.residual(y, hq) / sd
         new_w = np.where(pb.missing, 0.0, (nu + 1.0) / (nu + np.nan_to_num(r) ** 2))

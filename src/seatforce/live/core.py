@@ -45,7 +45,10 @@ class LiveOptions:
     may catch the subject still and tune it orders of magnitude off);
     smoother_iterations : its Gauss-Newton iterations (warm-started: on the
     40 s benchmark recording 3 give the rows of 8, at three quarters of the
-    cost); qp_frames : frames of the QP (the block plus context before it);
+    cost); reweight_iterations : its Student-t passes against glitches (the
+    onset of a fast motion in a short window can ask for all eight of the
+    offline default, 60 ms on 2 cores; the outright rejection still runs after
+    them); qp_frames : frames of the QP (the block plus context before it);
     stride : rows per block (None: ceil(fps / 15): a window every 67 ms at
     most, which a 2-core PC estimates in time; the latency of a row is one
     window's cost, whatever the stride); force_wait_s : s to wait
@@ -59,6 +62,7 @@ class LiveOptions:
     lag: int = 6
     window: int = 30
     smoother_iterations: int = 3
+    reweight_iterations: int = 2
     qp_frames: int = 5
     stride: int | None = None
     force_wait_s: float = 0.5
@@ -167,7 +171,8 @@ class WindowEstimator:
                              for i in range(p_q.shape[1])], 1)
         est = smooth_chain(tt, Y, self.model, meas_sd=self.cfg.noise.marker_sd,
                            q_c=None if tune else (self.q_c or 10.0), tune=tune, max_iter=o.smoother_iterations,
-                           init=init, covariance="batch", tune_tol=0.05, smoothest=False)
+                           init=init, covariance="batch", tune_tol=0.05, smoothest=False,
+                           reweight_iterations=o.reweight_iterations)
         self._prev = (lo_k, est.q)
         if tune:
             self.q_c = float(np.atleast_1d(est.q_c)[0])
