@@ -105,13 +105,17 @@ def test_seams_are_invisible_with_the_same_noise_levels(long_trial):
     assert rw.solver.status is SolverStatus.SOLVED and rw.solver.iterations > r1.solver.iterations
 
 
-def test_noise_tuned_on_the_first_window_stays_inside_the_whole_bands(long_trial):
+def test_default_windows_tune_once_on_the_whole_recording_and_equal_the_whole_solve(long_trial):
+    """The default: the smoother's noise tuned once on the whole recording, then fixed in every
+    window, so the windowed result equals the whole-trial solve within 1e-3 of each range."""
     trial, whole = long_trial
     win = identify(trial, windows=WindowOptions(frames=200, margin=80, workers=1))
+    assert win.report.windows["count"] == 3
+    assert _rel(win.x, whole.x, whole.x).max() < 1e-3
+    assert _rel(win.lo, whole.lo, whole.x).max() < 1e-3 and _rel(win.hi, whole.hi, whole.x).max() < 1e-3
     inside = (win.x >= whole.lo - 1e-9) & (win.x <= whole.hi + 1e-9)
-    assert inside.mean() > 0.99
-    assert "first window" in win.report.kinematics.channels[0].source or \
-        win.report.kinematics.channels[0].source == "trial.toml"
+    assert inside.all()
+    assert [c.sd for c in win.report.kinematics.channels] == [c.sd for c in whole.report.kinematics.channels]
 
 
 def test_seat_contact_decided_window_by_window(tmp_path):

@@ -62,8 +62,7 @@ class WindowOptions:
     window after another, as for fewer than 3 windows); progress : a tqdm
     bar on stderr;
     kin_noise : (process density (d,), measurement sd) of the Kalman smoother
-    for every window instead of tuning them on the first window (e.g. those
-    of a whole-trial solve).
+    for every window instead of tuning them once on the whole recording.
     """
 
     frames: int | None = None
@@ -226,19 +225,18 @@ def identify_windowed(trial, meas: Measurements, rows, *, method: str, smoother:
         else:
             closed, seat, seat_note = decide_contact(trial, meas, rows, smoother=smoother)
             seat = np.asarray(seat, bool)
-        # the smoother's noise: tuned on the first window, then fixed
+        # the smoother's noise: tuned once on the whole recording (one pass of the linear-time
+        # smoother, O(n) memory like the output itself), then fixed in every window, so the
+        # windows reproduce the whole-trial solve (docs/long-recordings.md)
         kin_noise, kin_first = None, None
         if smoother == "kalman" and windows.kin_noise is not None:
             kin_noise = (np.asarray(windows.kin_noise[0], float), np.asarray(windows.kin_noise[1], float))
         elif smoother == "kalman":
-            m0, r0 = spans[0]
-            _, _, _, rep0, est0 = smooth_kinematics(light, m0, r0, smoother="kalman", seat_on=closed,
+            _, _, _, rep0, est0 = smooth_kinematics(light, meas, rows, smoother="kalman", seat_on=closed,
                                                     use_all_angles=use_all_angles)
             kin_noise = (np.asarray(est0.q_c, float), np.asarray(est0.meas_sd, float))
-            kin_first = _kinematics_report(rep0, m0, est0)
-            kin_first = replace(kin_first, channels=tuple(
-                replace(c, source=c.source + (" on the first window" if c.source != "trial.toml" else ""))
-                for c in kin_first.channels))
+            kin_first = _kinematics_report(rep0, meas, est0)
+            del est0
         t_setup = clock() - t0
         tasks = [(light, m, r, w.core, kw, FixedChoices(problem, kin_noise, closed, seat[w.start:w.stop], seat_note))
                  for (m, r), w in zip(spans, plan)]
