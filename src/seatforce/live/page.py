@@ -21,6 +21,7 @@ import collections
 import json
 import math
 import multiprocessing as mp
+import os
 import threading
 import time
 import uuid
@@ -132,6 +133,10 @@ def _serve_main(host, port, rows_conn, jpeg_conn, ready):
     import signal
     from http.server import ThreadingHTTPServer
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the session's: it ends us by closing the pipes
+    try:
+        os.nice(10)     # the page may lag; the estimator and the camera must not (2 cores)
+    except OSError:
+        pass
     state = _State()
     try:
         httpd = ThreadingHTTPServer((host, port), _handler(state))
