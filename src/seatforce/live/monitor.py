@@ -53,10 +53,11 @@ def draw(csv_path, png_path, *, window_s: float = 10.0) -> bool:
     axes[0].set_title(title, fontsize=10)
     axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
-    tmp = Path(png_path).with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    os.replace(tmp, png_path)
+    from ..io.csvfiles import write_file_atomic
+    try:       # a uniquely named temporary beside it, renamed into place: never a half-drawn PNG
+        write_file_atomic(png_path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
+    finally:
+        plt.close(fig)
     return True
 
 

@@ -241,16 +241,16 @@ def live_report(sess: LiveSession, *, config: str, recording: str | None = None)
 
 def summary_lines(sess: LiveSession) -> list[str]:
     """What the command line says at the end of a session."""
+    from ..report import percentiles
     st, p = sess.stats, sess.plate
-    lat = np.asarray(st.latencies)
+    lat, w = percentiles(st.latencies), percentiles(st.window_s)
     out = [f"{st.frames} frames, {st.rows} rows written to {sess.out_path}"
-           + (f"; latency p50 {1000 * np.percentile(lat, 50):.1f} ms, p99 {1000 * np.percentile(lat, 99):.1f} ms, "
-              f"max {1000 * lat.max():.1f} ms" if lat.size else "")
+           + (f"; latency p50 {1000 * lat['p50']:.1f} ms, p99 {1000 * lat['p99']:.1f} ms, "
+              f"max {1000 * lat['max']:.1f} ms" if lat else "")
            + (f"; estimation skipped for {st.skipped} rows (the machine could not keep up)" if st.skipped else "")]
-    if st.window_s:
-        w = 1000 * np.asarray(st.window_s)
-        out.append(f"{w.size} windows estimated; cost per window p50 {np.percentile(w, 50):.1f} ms, "
-                   f"p99 {np.percentile(w, 99):.1f} ms")
+    if w:
+        out.append(f"{len(st.window_s)} windows estimated; cost per window p50 {1000 * w['p50']:.1f} ms, "
+                   f"p99 {1000 * w['p99']:.1f} ms")
     if p is not None:
         out.append(f"force plate: {p.frames} frames, lost {p.lost}, invalid {p.invalid}"
                    + (f", malformed {p.malformed}" if p.malformed else "")
