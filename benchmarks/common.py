@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from seatforce import QUANTITIES
-from seatforce.io import load_trial
+from seatforce.readers.trial import load_trial
+
 from seatforce.sim import SimOptions, simulate, write_trial
 
 SUITE = {

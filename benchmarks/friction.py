@@ -16,7 +16,8 @@ import numpy as np
 from tqdm import tqdm
 
 from common import coverage, nrmse
-from seatforce.io import load_trial
+from seatforce.readers.trial import load_trial
+
 from seatforce.pipeline import identify
 from seatforce.sim import SimOptions, simulate, write_trial
 

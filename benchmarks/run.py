@@ -21,7 +21,7 @@ from common import SUITE, coverage, materialise, negative_normals, nrmse  # noqa
 from friction import bench_friction  # noqa: E402
 from seatforce.sim import SimOptions, simulate, write_trial  # noqa: E402
 from seatforce.pipeline import identify  # noqa: E402
-from seatforce.io.errors import TrialError  # noqa: E402
+from seatforce.errors import TrialError  # noqa: E402
 
 METHODS = [("exact", "poly4", "paper: exact+poly4"), ("exact", "kalman", "exact+kalman"),
            ("qp", "kalman", "qp+kalman (default)")]
@@ -117,7 +117,8 @@ def bench_smoother(trials):
 def _bench_smoother_speed_and_case2():
     """Speed of the smoother (noise tuning included) and the paper's case 2 from one angle."""
     from dataclasses import replace
-    from seatforce.io import load_trial
+    from seatforce.readers.trial import load_trial
+
     from seatforce.kinematics.channels import smooth_channels
     from seatforce.sim import DEFAULT_BODY
     shared = Path(__file__).resolve().parents[1].parent / "shared"
@@ -170,10 +171,14 @@ def _bench_smoother_speed_and_case2():
 def bench_raw():
     """Tracking and decoding on synthetic raw recordings, and identify from them."""
     import tempfile
-    from seatforce.io import load_trial
-    from seatforce.io.config import load_config
-    from seatforce.io.forceplate import decode_forceplate
-    from seatforce.io.video import markers_columns, track_video
+    from seatforce.readers.trial import load_trial
+
+    from seatforce.readers.config import load_config
+
+    from seatforce.readers.forceplate import decode_forceplate
+
+    from seatforce.readers.video import markers_columns, track_video
+
     from seatforce.sim import SimOptions
     from seatforce.sim.raw import RawOptions, write_raw_trial
     print("\n== raw recordings: marker RMSE (mm), found where visible / found where hidden, LED, decoded force, "
@@ -345,7 +350,8 @@ def bench_sts():
     from seatforce.control.optimal import optimal_motion
     from seatforce.control.qlearning import QLearningOptions, learn
     from seatforce.control.run import measured_motion
-    from seatforce.io.sts import load_sts_trial
+    from seatforce.readers.sts import load_sts_trial
+
     shared = Path(__file__).resolve().parents[1].parent / "shared"
     d = shared / "samples" / "sample_sts"
     print("\n== sit-to-stand (sample_sts): torques, Q-learning and the optimum ==")
@@ -374,7 +380,8 @@ def bench_sts():
         print(f"{name:24s} J {m.J:.4f}  mean|T| {m.mean_abs_T:5.1f} N m  final error max {err:.2f} deg  {secs:.1f} s")
     print(f"Q-learning J / optimum = {ql.J / opt.J:.2f}; paper: mean |T| 35.8 (Q-learning) vs 35.5 N m (measured)")
     # the planar core on the ISB running data
-    from seatforce.io.isb import COM_FROM_PROXIMAL, INERTIA, MASS, load_isb_running
+    from seatforce.readers.isb import COM_FROM_PROXIMAL, INERTIA, MASS, load_isb_running
+
     from seatforce.kinematics.kalman import smooth_chain
     from seatforce.kinematics.measurement import DirectMeasurement
     from seatforce.kinematics.baselines import butterworth_derivatives

@@ -85,7 +85,8 @@ def capture_qp(trial_dir: Path):
     """The whole-trial QP's numbers (D, B, g and the bounds) of ``identify``
     without bands, caught where ForceQP.solve receives them."""
     from seatforce.estimation import qp as qpmod
-    from seatforce.io import load_trial
+    from seatforce.readers.trial import load_trial
+
     from seatforce.pipeline import identify
     from seatforce.windowed import WindowOptions
     caught = {}

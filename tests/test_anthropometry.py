@@ -3,7 +3,8 @@ import math
 
 import pytest
 
-from seatforce.io import parse_config
+from seatforce.readers.config import parse_config
+
 from seatforce.model import body_from_subject
 from seatforce.model.anthropometry import DE_LEVA_1996
 

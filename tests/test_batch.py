@@ -12,7 +12,8 @@ import pytest
 
 from seatforce.batch.run import run_batch, run_sensitivity, parse_vary
 from seatforce.cli.main import main
-from seatforce.io.errors import TrialError
+from seatforce.errors import TrialError
+
 from seatforce.sim import SimOptions, simulate, write_trial
 
 pytest.importorskip("dask.distributed")

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from conftest import ROOT  # noqa: F401
-from seatforce.io import load_trial
+from seatforce.readers.trial import load_trial
+
 from seatforce.model.chain import chain_state, physical_intervals, valid_closure
 from seatforce.pipeline import identify
 from seatforce.sim import DEFAULT_BODY, SimOptions, simulate, write_trial

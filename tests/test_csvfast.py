@@ -4,7 +4,8 @@ import math
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from seatforce.io.csvfiles import read_table
+from seatforce.readers.csv import read_table
+
 
 cell = st.one_of(st.floats(allow_nan=False, allow_infinity=False, width=32).map(repr), st.just(""),
                  st.just("nan"), st.just(" NaN "), st.integers(-10**6, 10**6).map(str))

@@ -210,7 +210,8 @@ def _sts_angles(c, value):
 
 
 def _dbc_without(c, signal_name):
-    from seatforce.io.forceplate import default_dbc
+    from seatforce.readers.forceplate import default_dbc
+
     lines = default_dbc().read_text().splitlines()
     keep = [ln for ln in lines if f"SG_ {signal_name} " not in ln]
     assert len(keep) < len(lines)
@@ -570,7 +571,8 @@ def _start(argv, hook, tmp):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL, signal.SIGINT])
 def test_a_kill_while_the_outputs_are_staged_leaves_nothing(ctx, sig):
-    from seatforce.io.atomic import unnamed_staging
+    from seatforce.writers.atomic import unnamed_staging
+
     out = ctx.tmp / "out"
     out.mkdir()
     if sig == signal.SIGKILL and not unnamed_staging(out):
@@ -616,9 +618,10 @@ def test_outputs_appear_together_after_success(ctx):
 
 from hypothesis import HealthCheck, assume, given, settings, strategies as st  # noqa: E402
 
-from seatforce.io.config import TrialConfig, load_config, parse_config  # noqa: E402
-from seatforce.io.csvfiles import read_table, write_table  # noqa: E402
-from seatforce.io.errors import TrialError  # noqa: E402
+from seatforce.readers.config import TrialConfig, load_config, parse_config  # noqa: E402
+from seatforce.readers.csv import read_table
+from seatforce.writers.csv import write_table  # noqa: E402
+from seatforce.errors import TrialError  # noqa: E402
 
 _TOML_VALUES = st.recursive(
     st.none().map(lambda _: "x") | st.booleans() | st.integers(-10**30, 10**30)
@@ -721,8 +724,10 @@ _CAN_LINE = st.builds(lambda ts, aid, data: f"({ts:.6f}) can0 {aid}#{data}",
                          .map(lambda ls: "\n".join(ls).encode("utf-8", errors="surrogatepass"))),
        suffix=st.sampled_from([".log", ".asc", ".blf", ".csv", ".trc", ".mf4", ".bin"]))
 def test_any_can_log_gives_frames_or_one_trial_error(tmp_path_factory, content, suffix):
-    from seatforce.io.config import ForcePlate
-    from seatforce.io.forceplate import decode_forceplate, read_messages
+    from seatforce.readers.config import ForcePlate
+
+    from seatforce.readers.forceplate import decode_forceplate, read_messages
+
     p = tmp_path_factory.mktemp("can") / f"forceplate{suffix}"
     p.write_bytes(content)
     try:

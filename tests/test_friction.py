@@ -15,7 +15,8 @@ from seatforce.cli.main import main
 from seatforce.estimation import friction as fr
 from seatforce.estimation.constrained import EstimationOptions, _tanh_moments, _terms
 from seatforce.estimation.qp import hessian_blocks
-from seatforce.io import load_trial
+from seatforce.readers.trial import load_trial
+
 from seatforce.kinematics.kalman import smooth_chain
 from seatforce.kinematics.measurement import AngleMeasurement
 from seatforce.model.chain import chain_state
@@ -238,7 +239,8 @@ def test_any_corrupted_sensor_field_is_refused_cleanly_or_read(good, tmp_path_fa
 
 
 def _shear_dbc(tmp_path):
-    from seatforce.io.forceplate import default_dbc
+    from seatforce.readers.forceplate import default_dbc
+
     text = default_dbc().read_text().replace('SG_ Reserved : 48|16@1+ (1,0) [0|65535] "" Host',
                                              'SG_ ShearStrain : 48|16@1- (1,0) [-32768|32767] "counts" Host')
     p = tmp_path / "shear.dbc"
@@ -248,8 +250,10 @@ def _shear_dbc(tmp_path):
 
 def test_can_signals_map_to_quantities_with_their_own_gain(tmp_path, capsys):
     import cantools
-    from seatforce.io.config import load_config
-    from seatforce.io.forceplate import decode_forceplate, mapped_quantities
+    from seatforce.readers.config import load_config
+
+    from seatforce.readers.forceplate import decode_forceplate, mapped_quantities
+
     dbc = _shear_dbc(tmp_path)
     msg = cantools.database.load_file(str(dbc)).get_message_by_name("FootrestForce")
     raw = [(1000 + k, -200 + 3 * k, 1 if k == 4 else 0) for k in range(10)]

@@ -7,7 +7,8 @@ import pytest
 
 from seatforce import KINEMATICS, QUANTITIES
 from seatforce.cli.main import main
-from seatforce.io import load_trial
+from seatforce.readers.trial import load_trial
+
 from seatforce.pipeline import identify
 from seatforce.sim import SimOptions, simulate, write_trial
 

@@ -6,9 +6,13 @@ import pytest
 
 from seatforce import QUANTITIES
 from seatforce.cli.main import main
-from seatforce.io.config import load_config
-from seatforce.io.lab import chair_forces, read_c3d, read_storage, read_trc, write_c3d, write_storage, write_trc
-from seatforce.io.trial import load_trial
+from seatforce.readers.config import load_config
+
+from seatforce.readers.lab import chair_forces, read_c3d, read_storage, read_trc
+from seatforce.writers.lab import write_c3d, write_storage, write_trc
+
+from seatforce.readers.trial import load_trial
+
 from seatforce.sim.lab import LabFrame, c3d_held, footrest_vector, write_lab_trial
 from seatforce.sim.simulate import SimOptions, simulate, write_trial
 
@@ -95,7 +99,8 @@ def test_footrest_force_vector_resolves_along_the_footrest(tmp_path):
     N, T = np.array([200.0, 150.0]), np.array([30.0, -10.0])
     v = footrest_vector(N, T, thf, frame)
     write_storage(tmp_path / "p.mot", {"time": np.array([0.0, 0.01]), "fx": v[:, 0], "fy": v[:, 1], "fz": v[:, 2]})
-    from seatforce.io.config import LabMap, ForceMap
+    from seatforce.readers.config import LabMap, ForceMap
+
     lab = LabMap("t", 0, -1.0, 1, 1.0, (0.0, 0.0, 0.0), {}, {"footrest": ForceMap(force=("fx", "fy", "fz"))})
     tab = chair_forces(None, read_storage(tmp_path / "p.mot").signals(), lab, thf)
     np.testing.assert_allclose(tab.columns["F_aN"], N)
@@ -130,7 +135,8 @@ def test_lab_errors_are_one_line_exit_2(seated_pair, tmp_path, capsys, old, new,
 
 
 def test_malformed_lab_files(tmp_path):
-    from seatforce.io.errors import TrialError
+    from seatforce.errors import TrialError
+
     (tmp_path / "x.c3d").write_bytes(b"not a c3d")
     with pytest.raises(TrialError, match="not a readable C3D"):
         read_c3d(tmp_path / "x.c3d")
@@ -154,7 +160,8 @@ def test_malformed_lab_files(tmp_path):
 
 def test_config_lab_needs_roles(seated_pair, tmp_path):
     import shutil
-    from seatforce.io.errors import TrialError
+    from seatforce.errors import TrialError
+
     d = tmp_path / "t"
     shutil.copytree(seated_pair / "c3d", d)
     _break(d, ', shoulder = "RSHO"', "")
@@ -201,7 +208,8 @@ _TRC = ("PathFileType\t4\t(X/Y/Z)\tm.trc\nDataRate\tCameraRate\tNumFrames\tNumMa
 @given(which=st.sampled_from(["mot", "trc"]), pos=st.integers(0, 10_000),
        cut=st.integers(0, 6), insert=st.text(alphabet="\t\n=x-.e0123456789 nan", max_size=6))
 def test_any_mangled_trc_or_mot_gives_a_clean_error(tmp_path, which, pos, cut, insert):
-    from seatforce.io.errors import TrialError
+    from seatforce.errors import TrialError
+
     text = _MOT if which == "mot" else _TRC
     i = pos % (len(text) + 1)
     p = tmp_path / f"f.{which}"
@@ -262,6 +270,7 @@ def test_footrest_from_a_c3d_force_platform(tmp_path):
     np.testing.assert_allclose(tab.columns["F_aN"], N, rtol=1e-5)
     np.testing.assert_allclose(tab.columns["F_aT"], T, atol=1e-3)
     p.write_text(p.read_text().replace("plate = 1", "plate = 2"))
-    from seatforce.io.errors import TrialError
+    from seatforce.errors import TrialError
+
     with pytest.raises(TrialError, match="force platform 2: not in the file"):
         load_trial(tmp_path / "t")

@@ -22,11 +22,16 @@ import pytest
 from seatforce import QUANTITIES
 from seatforce.camera.track import MarkerTracker
 from seatforce.cli.main import main
-from seatforce.io import load_trial
-from seatforce.io.config import load_config
-from seatforce.io.forceplate import read_plate
-from seatforce.io.outputs import ForcesRowWriter
-from seatforce.io.video import track_video
+from seatforce.readers.trial import load_trial
+
+from seatforce.readers.config import load_config
+
+from seatforce.readers.forceplate import read_plate
+
+from seatforce.writers.forces import ForcesRowWriter
+
+from seatforce.readers.video import track_video
+
 from seatforce.live.core import END, MARKERS, LiveOptions, TrackedFrame, offline_rows
 from seatforce.live.session import LiveSession
 from seatforce.pipeline import identify
@@ -252,7 +257,8 @@ def test_plate_decoder_counts_the_same_fed_frame_by_frame_or_from_a_log(raw, tmp
     whole = read_plate(raw / "forceplate.log", cfg.forceplate)
     clock = FakeClock()
     bus = FakeBus(raw / "forceplate.log", clock, 0.0)
-    from seatforce.io.forceplate import PlateDecoder, load_dbc
+    from seatforce.readers.forceplate import PlateDecoder, load_dbc
+
     dec = PlateDecoder(load_dbc(cfg.forceplate), cfg.forceplate)
     clock.now = 1e9
     for aid, ext, data, t in bus.drain():

@@ -9,7 +9,8 @@ import pytest
 from seatforce import QUANTITIES
 from seatforce.estimation.constrained import EstimationOptions, _terms, estimate_forces
 from seatforce.estimation.qp import ForceQP, hessian_blocks
-from seatforce.io import load_trial
+from seatforce.readers.trial import load_trial
+
 from seatforce.kinematics.kalman import smooth_chain
 from seatforce.kinematics.measurement import AngleMeasurement
 from seatforce.pipeline import identify

@@ -10,11 +10,16 @@ import pytest
 
 from seatforce import QUANTITIES
 from seatforce.cli.main import main
-from seatforce.io import load_trial
-from seatforce.io.config import load_config
-from seatforce.io.errors import TrialError
-from seatforce.io.forceplate import decode_forceplate
-from seatforce.io.video import markers_columns, track_video
+from seatforce.readers.trial import load_trial
+
+from seatforce.readers.config import load_config
+
+from seatforce.errors import TrialError
+
+from seatforce.readers.forceplate import decode_forceplate
+
+from seatforce.readers.video import markers_columns, track_video
+
 from seatforce.pipeline import identify
 from seatforce.sim import SimOptions
 from seatforce.sim.raw import HOMOGRAPHY, RawOptions, write_raw_trial

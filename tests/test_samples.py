@@ -5,7 +5,8 @@ import pytest
 
 from seatforce import QUANTITIES
 from seatforce.estimation import solve_tied
-from seatforce.io import load_config
+from seatforce.readers.config import load_config
+
 from seatforce.model import chain_state, equations_of_motion, friction_ratio_slip
 from seatforce.model.dynamics import V_SLIP
 

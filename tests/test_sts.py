@@ -13,7 +13,8 @@ from seatforce.cli.main import main
 from seatforce.control.optimal import optimal_motion
 from seatforce.control.qlearning import QLearningOptions, dynamic_programming, learn
 from seatforce.control.run import measured_motion
-from seatforce.io.sts import load_sts_trial
+from seatforce.readers.sts import load_sts_trial
+
 from seatforce.model.body import Segment
 from seatforce.model.planar import leg_moments, newton_euler_chain
 from seatforce.model.sts import (StsBody, bias, inverse_dynamics, mass_matrix, min_torque_support, simulate,
@@ -198,7 +199,8 @@ def test_planar_core_on_the_isb_running_data():
     smoother and solved by the planar Newton-Euler chain: moments against the
     data set's truth.  Their sign is the counter-clockwise moment of the
     proximal segment on the distal one (x forward, y up): mapped 1:1."""
-    from seatforce.io.isb import COM_FROM_PROXIMAL, INERTIA, MASS, load_isb_running
+    from seatforce.readers.isb import COM_FROM_PROXIMAL, INERTIA, MASS, load_isb_running
+
     from seatforce.kinematics.kalman import smooth_chain
     from seatforce.kinematics.measurement import DirectMeasurement
     d = SHARED / "data" / "isb-running"

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from seatforce.cli.main import main
-from seatforce.io.sts import load_sts_trial
+from seatforce.readers.sts import load_sts_trial
+
 from seatforce.model.anthropometry import body_from_subject, feet_mass
 from seatforce.model.body import Segment
 from seatforce.model.planar import newton_euler_chain

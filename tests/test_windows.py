@@ -12,7 +12,8 @@ from hypothesis import given, settings, strategies as st
 from seatforce.cli.main import main
 from seatforce.estimation.results import SolverReport, SolverStatus
 from seatforce.estimation.windows import merge_solver_reports, plan_windows, stitch, take
-from seatforce.io import load_trial
+from seatforce.readers.trial import load_trial
+
 from seatforce.pipeline import identify
 from seatforce.sim import SimOptions, simulate, write_trial
 from seatforce.windowed import WindowOptions, use_windows

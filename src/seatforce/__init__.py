@@ -10,19 +10,13 @@ Layout (one room per role):
 - ``seatforce.model``: geometry, closed chain, equations of motion, body parameters
 - ``seatforce.kinematics``: smoothing of angles into rates and accelerations
 - ``seatforce.estimation``: the paper's exact solves (and later the QP)
-- ``seatforce.io``: trial files, validation, outputs
+- ``seatforce.readers``: trial files and validation (measurements in)
+- ``seatforce.writers``: forces.csv, reports, lab and OpenSim files (results out)
 - ``seatforce.sim``: synthetic trials with known truth
 - ``seatforce.pipeline``: identify a trial (ties the rooms together)
 - ``seatforce.plot``: figures
 - ``seatforce.cli``: the ``seatforce`` command
 """
 
-__version__ = "0.1.0"
-
-QUANTITIES = ("F_aN", "F_aT", "F_kx", "F_ky", "F_hx", "F_hy",
-              "F_BN", "F_BT", "F_CN", "F_CT", "tau_k", "tau_h")
-"""The twelve unknowns of seed 000, eq. (1), in the order used everywhere."""
-
-KINEMATICS = ("theta1", "theta2", "theta3", "dtheta1", "dtheta2", "dtheta3",
-              "ddtheta1", "ddtheta2", "ddtheta3")
-"""Kinematic columns of forces.csv (rad, rad/s, rad/s^2)."""
+from ._version import __version__
+from .quantities import KINEMATICS, QUANTITIES

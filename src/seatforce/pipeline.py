@@ -10,9 +10,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import __version__
-from .io.errors import TrialError
-from .io.trial import ANGLE_COLUMNS, Trial
+from ._version import __version__
+
+from .errors import TrialError
+
+from .readers.trial import ANGLE_COLUMNS, Trial
+
 from .kinematics.assemble import CASE2_PREFERENCE, chain_from_angles
 from .kinematics.derived import chain_with_covariance
 from .kinematics.kalman import smooth_chain
@@ -142,7 +145,8 @@ def measurements(trial: Trial) -> Measurements:
         source = "markers"
         markers = pts
     else:
-        from .io.video import markers_columns, track_video
+        from .readers.video import markers_columns, track_video
+
         res, fps, _ = track_video(trial.video, cfg)
         cols = markers_columns(res, fps)
         t = cols["time"]
@@ -159,7 +163,8 @@ def measurements(trial: Trial) -> Measurements:
         forces += [ForceSamples(q, trial.footrest.time, trial.footrest.columns[q])
                    for q in ("F_aN", "F_aT") if trial.footrest.has(q)]
     elif trial.forceplate_log is not None:
-        from .io.forceplate import decode_forceplate, mapped_quantities
+        from .readers.forceplate import decode_forceplate, mapped_quantities
+
         if cfg.forceplate is None:
             raise TrialError(cfg.path, "missing section [forceplate] (needed to decode forceplate.log)")
         plate = decode_forceplate(trial.forceplate_log, cfg.forceplate, trial_dir=trial.directory)

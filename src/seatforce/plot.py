@@ -10,7 +10,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
-from . import QUANTITIES
+from .quantities import QUANTITIES
+
 
 
 def _subplots(nrows: int, ncols: int = 1, **kw):

@@ -35,7 +35,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
+
 from .estimation.problem import ForceProblem, ForceSamples, MeasuredForces
 from .estimation.results import ContactDiagnostics
 from .estimation.windows import Window, merge_solver_reports, plan_windows, stitch, take

@@ -14,8 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.csvfiles import write_table
-from ..io.errors import TrialError
+from ..writers.csv import write_table
+
+from ..errors import TrialError
+
 from .tasks import FRICTION_COLUMNS, PEAKS, identify_task, sensitivity_task
 
 SUMMARY_COLUMNS = ("trial", "status", "error", "frames", "lost_samples", "runtime_s", "solver_status",
@@ -62,7 +64,8 @@ def _name(root: Path, trial: Path) -> str:
 def _write_summary(path, rows):
     """summary.csv, staged under a unique unnamed temporary until complete."""
     import csv
-    from ..io.atomic import OutputSet
+    from ..writers.atomic import OutputSet
+
     with OutputSet() as out, open(out.path(path), "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=SUMMARY_COLUMNS, extrasaction="ignore")
         w.writeheader()
@@ -140,7 +143,8 @@ def parse_vary(spec: str):
 def _optional_noise_key(raw: dict, key: str, create: bool):
     """[noise] keys may be varied although trial.toml leaves them out (their default applies
     there): 'F_aT_sd_N' or 'noise.F_aT_sd_N'.  The table to write it in, or None."""
-    from ..io.config import _SECTIONS
+    from ..readers.config import _SECTIONS
+
     name = key.split(".", 1)[1] if key.startswith("noise.") else key
     if "." in name or name not in _SECTIONS["noise"]:
         return None
@@ -190,7 +194,8 @@ def run_sensitivity(trial_dir, varies, out, *, scheduler=None, method="qp", smoo
     """Identify the trial over the grid of the varied parameters."""
     import copy
     from dask.distributed import as_completed
-    from ..io.config import read_toml
+    from ..readers.config import read_toml
+
     trial_dir = Path(trial_dir)
     raw = read_toml(trial_dir / "trial.toml")
     keys = [k for k, _ in varies]
@@ -227,7 +232,8 @@ def run_sensitivity(trial_dir, varies, out, *, scheduler=None, method="qp", smoo
 
 def write_sensitivity(path, keys, rows):
     """sensitivity.csv at ``path``: the varied values, peak and band width of each quantity."""
-    from .. import QUANTITIES
+    from ..quantities import QUANTITIES
+
     cols = {}
     for k in keys:
         cols[k] = np.array([r[k] for r in rows])

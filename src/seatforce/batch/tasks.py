@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import QUANTITIES
+from ..quantities import QUANTITIES
+
 
 PEAKS = ("F_BN", "F_CN", "tau_k", "tau_h")
 FRICTION_COLUMNS = ("friction_mu_B", "friction_mu_C", "friction_sd_B", "friction_sd_C", "friction_estimated")
@@ -17,9 +18,12 @@ and 1 where at least one was estimated from the data (0: the prior)."""
 
 def identify_task(trial_dir: str, out_dir: str, method: str, smoother: str, plot: bool = True) -> dict:
     """Identify one trial into out_dir/forces.csv (and forces.png); a summary row."""
-    from ..io.errors import TrialError
-    from ..io.outputs import write_forces
-    from ..io.trial import load_trial
+    from ..errors import TrialError
+
+    from ..writers.forces import write_forces
+
+    from ..readers.trial import load_trial
+
     from ..pipeline import EstimationError, identify
     t0 = time.perf_counter()
     row = {"trial": Path(trial_dir).name, "path": trial_dir, "status": "ok", "error": "", "frames": 0,
@@ -29,11 +33,13 @@ def identify_task(trial_dir: str, out_dir: str, method: str, smoother: str, plot
     try:
         trial = load_trial(trial_dir)
         ident = identify(trial, method=method, smoother=smoother)
-        from ..io.atomic import OutputSet
+        from ..writers.atomic import OutputSet
+
         out = Path(out_dir)
         with OutputSet() as staged:   # forces.csv, report.json and forces.png appear together
             write_forces(staged.path(out / "forces.csv"), ident)
-            from ..io.outputs import write_report
+            from ..writers.forces import write_report
+
             write_report(staged.path(out / "report.json"), ident.report)
             if plot:
                 from ..plot import plot_forces
@@ -58,9 +64,12 @@ def sensitivity_task(trial_dir: str, raw_config: dict, label: dict, method: str,
     """Identify a trial under a modified trial.toml; peak |value| of each
     quantity and the band's width there."""
     from dataclasses import replace
-    from ..io.config import parse_config
-    from ..io.errors import TrialError
-    from ..io.trial import load_trial
+    from ..readers.config import parse_config
+
+    from ..errors import TrialError
+
+    from ..readers.trial import load_trial
+
     from ..pipeline import EstimationError, identify
     row = dict(label)
     try:

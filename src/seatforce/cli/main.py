@@ -3,9 +3,9 @@
 A user's mistake gets one line on stderr naming the file, row or key and the
 problem, exit status 2, and no output file.  Every option is checked where it
 enters (an argparse ``type``), every output path before anything runs
-(:func:`~seatforce.io.atomic.check_outputs`: not an input, a writable place, a
+(:func:`~seatforce.writers.atomic.check_outputs`: not an input, a writable place, a
 known figure format), and all the outputs of a run appear together at the end
-or not at all (:class:`~seatforce.io.atomic.OutputSet`), also on Ctrl-C and
+or not at all (:class:`~seatforce.writers.atomic.OutputSet`), also on Ctrl-C and
 SIGTERM.  Heavy imports happen inside the commands, so that Ctrl-C during
 start-up is one line too.
 """
@@ -16,7 +16,8 @@ import math
 import sys
 from pathlib import Path
 
-from ..io.errors import TrialError
+from ..errors import TrialError
+
 
 EXTRAS = {"cv2": "camera", "can": "can", "cantools": "can", "msgpack": "can", "dask": "batch",
           "distributed": "batch", "cvxpy": "check", "filterpy": "check", "ezc3d": "lab", "opensim": "opensim"}
@@ -40,7 +41,8 @@ def _say(msg: str) -> None:
 
 def _number(text: str) -> float:
     """A float written plainly (no '1_3', no hex): argparse type helper."""
-    from ..io.csvfiles import parse_number
+    from ..readers.csv import parse_number
+
     try:
         v = parse_number(text)
     except ValueError:
@@ -90,7 +92,8 @@ def _scheduler(text: str) -> str:
 
 def _trial_inputs(trial) -> list[Path]:
     """Every file a seated trial run may read (an output must be none of them)."""
-    from ..io.trial import VIDEO_NAMES
+    from ..readers.trial import VIDEO_NAMES
+
     d = Path(trial.directory)
     files = [d / "trial.toml", *(d / v for v in trial.config.files.values() if isinstance(v, str) and v),
              *(d / nm for nm in VIDEO_NAMES)]
@@ -104,9 +107,12 @@ def _trial_inputs(trial) -> list[Path]:
 
 
 def _identify(args) -> int:
-    from ..io.atomic import OutputSet, check_outputs
-    from ..io.outputs import write_forces
-    from ..io.trial import load_trial
+    from ..writers.atomic import OutputSet, check_outputs
+
+    from ..writers.forces import write_forces
+
+    from ..readers.trial import load_trial
+
     from ..pipeline import identify
     from ..windowed import WindowOptions
     if args.window_frames is not None and args.window_frames < 0:
@@ -124,13 +130,15 @@ def _identify(args) -> int:
         write_forces(out.path(args.output), ident, bands=not args.no_bands)
         diagnostics = args.diagnostics if args.diagnostics and ident.estimate.contacts is not None else None
         if diagnostics:
-            from ..io.outputs import write_diagnostics
+            from ..writers.forces import write_diagnostics
+
             write_diagnostics(out.path(diagnostics), ident)
         if args.plot:
             from ..plot import plot_forces
             plot_forces(ident, out.path(args.plot))
         if args.report:
-            from ..io.outputs import write_report
+            from ..writers.forces import write_report
+
             write_report(out.path(args.report), ident.report)
     for line in report_lines(ident.report):
         _say(line)
@@ -185,11 +193,17 @@ def report_lines(rep) -> list[str]:
 
 
 def _forceplate(args) -> int:
-    from ..io.config import load_config
-    from ..io.csvfiles import write_table
-    from ..io.forceplate import decode_forceplate
-    from ..io.atomic import check_outputs, require_file
-    from ..io.forceplate import dbc_path
+    from ..readers.config import load_config
+
+    from ..writers.csv import write_table
+
+    from ..readers.forceplate import decode_forceplate
+
+    from ..writers.atomic import check_outputs
+    from ..readers.files import require_file
+
+    from ..readers.forceplate import dbc_path
+
     cfg = load_config(args.config)
     if cfg.forceplate is None:
         raise TrialError(cfg.path, "missing section [forceplate] (rate_hz, gain_N_per_count, offset_counts)")
@@ -207,11 +221,16 @@ def _forceplate(args) -> int:
 
 
 def _track(args) -> int:
-    from ..io.config import load_config
-    from ..io.csvfiles import write_table
+    from ..readers.config import load_config
+
+    from ..writers.csv import write_table
+
     import numpy as np
-    from ..io.atomic import OutputSet, check_outputs, require_file
-    from ..io.video import markers_columns, track_video
+    from ..writers.atomic import OutputSet, check_outputs
+    from ..readers.files import require_file
+
+    from ..readers.video import markers_columns, track_video
+
     cfg = load_config(args.config)
     require_file(args.video)
     check_outputs({"-o": args.output, "--overlay": args.overlay}, [args.video, args.config], make_dirs=True,
@@ -243,7 +262,8 @@ def _track(args) -> int:
 def _calibrate(args) -> int:
     import numpy as np
     from ..camera.track import homography_from_points
-    from ..io.csvfiles import read_table
+    from ..readers.csv import read_table
+
     need = ("x_m", "y_m", "u_px", "v_px")
     tab = read_table(args.points, allowed=lambda h: h in need + ("name",), required=need,
                      what="x_m, y_m, u_px, v_px (and optionally name)", timed=False, text=("name",))
@@ -281,8 +301,11 @@ def _serve_address(text: str):
 
 
 def _live(args) -> int:
-    from ..io.atomic import check_outputs, require_file
-    from ..io.config import load_config
+    from ..writers.atomic import check_outputs
+    from ..readers.files import require_file
+
+    from ..readers.config import load_config
+
     from ..live.core import LiveOptions
     from ..live.session import LiveSession, live_report, summary_lines
     cfg = load_config(args.config)
@@ -324,7 +347,8 @@ def _live(args) -> int:
     if args.record:
         _say(f"recorded the session in {args.record} (trial.toml, video.avi, forceplate.log)")
     if args.report:
-        from ..io.outputs import write_report
+        from ..writers.forces import write_report
+
         write_report(args.report, live_report(sess, config=args.config, recording=args.record))
         _say(f"wrote {args.report}")
     return 0
@@ -335,9 +359,11 @@ def _say_plain(msg: str) -> None:
 
 
 def _replay(args) -> int:
-    from ..io.trial import load_trial
-    from ..io.config import load_config
-    from ..io.forceplate import read_messages
+
+    from ..readers.config import load_config
+
+    from ..readers.forceplate import read_messages
+
     from ..live.replay import replay_log
     d = Path(args.trial)
     if not d.is_dir():
@@ -357,7 +383,8 @@ def _replay(args) -> int:
 
 def _batch(args) -> int:
     from ..batch.run import find_trials, run_batch
-    from ..io.atomic import check_outputs
+    from ..writers.atomic import check_outputs
+
     root, out = Path(args.directory), Path(args.output)
     find_trials(root)
     if out.exists() and not out.is_dir():
@@ -377,8 +404,10 @@ def _batch(args) -> int:
 
 def _sensitivity(args) -> int:
     from ..batch.run import parse_vary, run_sensitivity, write_sensitivity
-    from ..io.atomic import OutputSet, check_outputs
-    from ..io.config import load_config
+    from ..writers.atomic import OutputSet, check_outputs
+
+    from ..readers.config import load_config
+
     from ..plot import plot_sensitivity
     varies = [parse_vary(v) for v in args.vary]
     d, out_dir = Path(args.trial), Path(args.output)
@@ -406,8 +435,10 @@ def _sensitivity(args) -> int:
 
 
 def _sts(args) -> int:
-    from ..io.atomic import check_outputs
-    from ..io.sts import load_sts_trial
+    from ..writers.atomic import check_outputs
+
+    from ..readers.sts import load_sts_trial
+
     trial = load_sts_trial(args.trial)
     outputs = {"-o": args.output}
     if args.sts_command == "torques":
@@ -443,7 +474,8 @@ def _sts(args) -> int:
 
 def _session_folder(name) -> None:
     """An export's output folder: a directory (new or existing) one can write in."""
-    from ..io.atomic import check_outputs
+    from ..writers.atomic import check_outputs
+
     d = Path(name)
     if str(name).strip() == "":
         raise TrialError("-o", "empty folder name")
@@ -453,9 +485,13 @@ def _session_folder(name) -> None:
 
 
 def _export_opensim(args) -> int:
-    from ..io.atomic import require_file
-    from ..io.opensim import export_seated, read_forces
-    from ..io.trial import load_trial
+    from ..readers.files import require_file
+
+    from ..writers.opensim import export_seated
+    from ..readers.results import read_forces
+
+    from ..readers.trial import load_trial
+
     _session_folder(args.output)
     if args.forces:
         require_file(args.forces)
@@ -466,7 +502,8 @@ def _export_opensim(args) -> int:
         cols = read_forces(args.forces)
         src = args.forces
     else:
-        from ..io.outputs import forces_columns
+        from ..writers.forces import forces_columns
+
         from ..pipeline import identify
         ident = identify(trial, bands=False)
         cols = forces_columns(ident, bands=False)
@@ -483,16 +520,21 @@ def _export_opensim(args) -> int:
 def _sts_torques(args, trial) -> None:
     from ..control.run import measured_motion
     from ..control.standing import standing_phase
-    from ..io.csvfiles import write_table
-    from ..io.sts import torques_columns
-    from ..io.atomic import OutputSet
+    from ..writers.csv import write_table
+
+    from ..writers.sts import torques_columns
+
+    from ..writers.atomic import OutputSet
+
     tq, _, _, _, _ = measured_motion(trial)
     an = standing_phase(trial, tq, whole_trial=args.whole_trial)
     with OutputSet() as out:     # torques.csv and the report appear together
         write_table(out.path(args.output), torques_columns(trial, tq, an))
         if args.report:
-            from ..io.outputs import write_report
-            from ..io.sts import torques_report
+            from ..writers.forces import write_report
+
+            from ..writers.sts import torques_report
+
             write_report(out.path(args.report), torques_report(trial, tq, an, whole_trial=args.whole_trial))
     if args.report:
         _say(f"wrote {args.report}")
@@ -525,8 +567,10 @@ def _sts_torques(args, trial) -> None:
 def _sts_export(args) -> int:
     from ..control.run import measured_motion
     from ..control.standing import standing_phase
-    from ..io.opensim import export_sts
-    from ..io.sts import load_sts_trial
+    from ..writers.opensim import export_sts
+
+    from ..readers.sts import load_sts_trial
+
     import numpy as np
     _session_folder(args.output)
     trial = load_sts_trial(args.trial)
@@ -551,7 +595,8 @@ def _fresh_folder(name, own_files, signature) -> Path:
     """A folder a simulation may write whole: new, empty, or an earlier output of
     the same command (only ``own_files``, including all of ``signature``), which
     is then replaced whole.  Checked before anything runs."""
-    from ..io.atomic import check_outputs
+    from ..writers.atomic import check_outputs
+
     if str(name).strip() == "":
         raise TrialError("output", "empty folder name")
     d = Path(name)
@@ -567,7 +612,8 @@ def _fresh_folder(name, own_files, signature) -> Path:
 
 
 def _simulate(args) -> int:
-    from ..io.atomic import OutputSet, check_outputs
+    from ..writers.atomic import OutputSet
+
     from ..sim.simulate import SimOptions, simulate, write_trial
     from ..sim.simulate import MEASURABLE
     d = _fresh_folder(args.output, SIMULATE_FILES, ("trial.toml", "truth.csv"))
@@ -594,8 +640,12 @@ def _simulate(args) -> int:
 
 
 def _smooth(args) -> int:
-    from ..io.atomic import check_outputs, require_file
-    from ..io.smoothed import parse_sd, read_channels, write_smoothed
+    from ..writers.atomic import check_outputs
+    from ..readers.files import require_file
+
+    from ..readers.channels import parse_sd, read_channels
+    from ..writers.smoothed import write_smoothed
+
     from ..kinematics.channels import smooth_channels
     out = Path(args.output)
     require_file(args.input)
@@ -615,7 +665,8 @@ def _smooth(args) -> int:
 
 
 def _simulate_lab(args) -> int:
-    from ..io.atomic import OutputSet, check_outputs
+    from ..writers.atomic import OutputSet, check_outputs
+
     d = _fresh_folder(args.output, LAB_FILES, ("trial.toml",))
     truth = Path(args.truth) if args.truth else None
     if truth is not None:
@@ -853,7 +904,8 @@ def main(argv=None) -> int:
     internal error, 130 Ctrl-C, 143 SIGTERM), always with at most one error line."""
     import os
     import signal
-    from ..io.atomic import Terminated, hook, terminate_as_interrupt
+    from ..writers.atomic import Terminated, hook, terminate_as_interrupt
+
     os.environ.setdefault("OPENCV_LOG_LEVEL", "OFF")        # OpenCV and ffmpeg do not talk beside our line
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     import logging

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.sts import StsBody, inverse_dynamics, min_torque_support
-from .optimal import Motion, score, spline_motion
+from .optimal import score, spline_motion
 
 ACTIONS = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)])
 

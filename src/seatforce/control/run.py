@@ -6,7 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.csvfiles import write_table
+from ..writers.csv import write_table
+
 from .optimal import Motion, optimal_motion, score
 from .qlearning import QLearningOptions, learn
 from .torques import torques_with_bands
@@ -25,7 +26,8 @@ def measured_motion(trial):
 
 def write_result(path, motion: Motion, meas: Motion, target, extra: dict) -> None:
     """result.json and its trajectory CSV (FORMATS.md), staged and named together."""
-    from ..io.atomic import OutputSet
+    from ..writers.atomic import OutputSet
+
     path = Path(path)
     traj = path.with_name(path.stem + "_trajectory.csv")
     cols = {"time": motion.t}

@@ -15,7 +15,7 @@ moves by its standard deviation.  Normal-force bands are cut at zero.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 

@@ -17,7 +17,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .. import QUANTITIES
+from ..quantities import QUANTITIES
+
 from ..model.body import Body, Chair
 from ..model.dynamics import IDX, equations_of_motion, friction_ratio_paper
 from .constrained import EstimationOptions, body_uncertainty, estimate_forces
@@ -158,7 +159,7 @@ class ForceProblem:
 
     @classmethod
     def from_config(cls, cfg, *, bands: bool = True, options: EstimationOptions | None = None) -> "ForceProblem":
-        """Build the problem of a validated trial.toml (:class:`seatforce.io.config.TrialConfig`)."""
+        """Build the problem of a validated trial.toml (:class:`seatforce.readers.config.TrialConfig`)."""
         opts = options or replace(EstimationOptions(), **body_uncertainty(cfg.body_from))
         noise = []
         for name in QUANTITIES:

@@ -34,7 +34,7 @@ import scipy.sparse as sp
 
 from ..linalg import matvec
 from ..model.dynamics import IDX
-from .results import BOUND_NAMES, SEAT_BOUNDS, SolverReport, SolverStatus
+from .results import SEAT_BOUNDS, SolverReport, SolverStatus
 
 NQ = 12
 _aN, _BN, _BT, _CN, _CT = IDX["F_aN"], IDX["F_BN"], IDX["F_BT"], IDX["F_CN"], IDX["F_CT"]

@@ -5,7 +5,7 @@ played at its own frame rate, as a camera would deliver it).  Each frame is
 tracked (:class:`~seatforce.camera.track.MarkerTracker`, the same tracker as
 ``seatforce track``), its markers and LED brightness are sent to the
 estimator down a pipe, then it is appended to the recording's video.avi
-(:class:`~seatforce.io.video.MjpegAviWriter`, on disk frame by frame).  For
+(:class:`~seatforce.writers.video.MjpegAviWriter`, on disk frame by frame).  For
 the operator's page, a JPEG of the latest frame with the tracked markers
 drawn on it (480 pixels wide) goes to the page server every ``jpeg_period``
 seconds.  Running
@@ -19,7 +19,8 @@ import time
 
 import numpy as np
 
-from ..io.errors import TrialError
+from ..errors import TrialError
+
 from .core import END, MARKERS, TrackedFrame
 COLOURS = {"knee": (60, 200, 60), "hip": (230, 120, 40), "shoulder": (40, 40, 230)}   # BGR
 
@@ -53,8 +54,10 @@ def _main(conn, src, config_path, video_path, jpeg_conn, jpeg_period, stop):
     import cv2
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the session's: it stops us through ``stop``
     from ..camera.track import MarkerTracker
-    from ..io.config import load_config
-    from ..io.video import MjpegAviWriter
+    from ..readers.config import load_config
+
+    from ..writers.video import MjpegAviWriter
+
     try:
         cfg = load_config(config_path)
         cap, fps, is_file = _open_capture(src)

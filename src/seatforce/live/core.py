@@ -26,7 +26,8 @@ import numpy as np
 
 from ..camera.track import LedDetector
 from ..estimation.problem import MIN_SAMPLES_FOR_NOISE, ForceProblem, ForceSamples, KinematicRows
-from ..io.forceplate import PlateDecoder
+from ..readers.forceplate import PlateDecoder
+
 from ..kinematics.kalman import smooth_chain
 from ..kinematics.measurement import MarkerMeasurement
 from ..model.chain import chain_state
@@ -238,7 +239,7 @@ class LiveCore:
     Parameters
     ----------
     cfg : TrialConfig; message : the DBC's FootrestForce; fps : camera rate;
-    writer : a :class:`seatforce.io.outputs.ForcesRowWriter` (columns with
+    writer : a :class:`seatforce.writers.forces.ForcesRowWriter` (columns with
     ``latency_s``); clock : () -> s, the only source of time; opts :
     LiveOptions; say : one line to the operator (stderr); publish : called
     with each block's rows (t, x, lo, hi, latency, counters) for the page.
@@ -372,7 +373,7 @@ def offline_rows(cfg, fps: float, xy, k_led: int, plate: PlateDecoder, writer, *
     blocks and windows, in the same order, by the same :class:`WindowEstimator`.
 
     xy : (n, 3, 2) chair-frame markers of every frame (knee, hip, shoulder;
-    e.g. from :func:`seatforce.io.video.track_video`); k_led : time zero's
+    e.g. from :func:`seatforce.readers.video.track_video`); k_led : time zero's
     frame; plate : a decoder fed the whole CAN log; writer : a ForcesRowWriter
     (latency_s written empty).  Returns the rows written.
     """

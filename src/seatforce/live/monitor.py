@@ -52,7 +52,8 @@ def draw(csv_path, png_path, *, window_s: float = 10.0) -> bool:
     axes[0].set_title(title, fontsize=10)
     axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
-    from ..io.csvfiles import write_file_atomic
+    from ..writers.csv import write_file_atomic
+
     try:       # a uniquely named temporary beside it, renamed into place: never a half-drawn PNG
         write_file_atomic(png_path, lambda tmp: fig.savefig(tmp, dpi=90, format="png"))
     finally:

@@ -29,8 +29,10 @@ from importlib import resources
 
 import numpy as np
 
-from .. import QUANTITIES
-from ..io.errors import TrialError
+from ..quantities import QUANTITIES
+
+from ..errors import TrialError
+
 
 HISTORY_S = 12.0
 STATIC = {"/": ("index.html", "text/html; charset=utf-8"),

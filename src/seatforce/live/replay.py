@@ -4,14 +4,16 @@ from __future__ import annotations
 import math
 import time
 
-from ..io.errors import TrialError
+from ..errors import TrialError
+
 
 
 def replay_log(path, bus, *, speed: float = 1.0, delay_s: float = 0.0, stop=None) -> int:
     """Send every frame of a python-can readable log on ``bus``, keeping the
     log's own time differences (divided by ``speed``).  Returns frames sent."""
     import can
-    from ..io.forceplate import read_messages
+    from ..readers.forceplate import read_messages
+
     if not (math.isfinite(speed) and speed > 0):
         raise TrialError("--speed", f"must be a finite number > 0, got {speed}")
     if not (math.isfinite(delay_s) and delay_s >= 0):

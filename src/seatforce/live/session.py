@@ -27,11 +27,13 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 
-from ..io.errors import TrialError
-from ..io.forceplate import load_dbc
-from ..io.outputs import ForcesRowWriter
+from ..errors import TrialError
+
+from ..readers.forceplate import load_dbc
+
+from ..writers.forces import ForcesRowWriter
+
 from .core import END, LiveCore, LiveOptions, LiveStats
 
 
@@ -229,7 +231,8 @@ class LiveSession:
 
 def live_report(sess: LiveSession, *, config: str, recording: str | None = None):
     """The session's facts as a typed report (``live --report``)."""
-    from .. import __version__
+    from .._version import __version__
+
     from ..report import LiveReport, percentiles
     st, p = sess.stats, sess.plate
     plate = None if p is None else {"frames": int(p.frames), "lost": int(p.lost), "invalid": int(p.invalid),

@@ -12,8 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.csvfiles import write_table
-from ..io.lab import write_c3d, write_storage, write_trc
+from ..writers.csv import write_table
+
+from ..writers.lab import write_c3d, write_storage, write_trc
+
 from .simulate import SimTrial, trial_toml
 
 MARKER_LABELS = {"knee": "RKNE", "hip": "RGTR", "shoulder": "RSHO"}

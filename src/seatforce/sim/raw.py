@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from ..camera.track import to_pixel
-from ..io.csvfiles import write_table
+from ..writers.csv import write_table
+
 from .simulate import SimOptions, _profile, _truth_at, trial_toml
 
 HOMOGRAPHY = ((0.003, 0.0, -0.85), (0.0, -0.003, 0.8), (0.0, 0.0, 1.0))
@@ -210,7 +211,8 @@ def write_raw_trial(opts: SimOptions, raw: RawOptions, directory, *, video_name:
     write_table(d / "truth_markers.csv", cols)
     keep = truth.t_frames >= 0
     _, st, x, _ = _points(opts, truth.t_frames[keep])
-    from .. import QUANTITIES
+    from ..quantities import QUANTITIES
+
     tcols = {"time": truth.t_frames[keep]}
     for k in range(3):
         tcols[f"theta{k + 1}"] = st.theta[:, k]

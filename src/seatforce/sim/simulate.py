@@ -24,8 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import QUANTITIES
-from ..io.csvfiles import write_table
+from ..quantities import QUANTITIES
+
+from ..writers.csv import write_table
+
 from ..model.body import Body, Chair, Segment
 from ..model.chain import chain_state
 from ..model.dynamics import G, equations_of_motion, friction_ratio_slip

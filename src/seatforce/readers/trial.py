@@ -6,8 +6,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .config import TrialConfig, load_config
-from .csvfiles import Table, check_metres, check_newtons, check_radians, read_table
-from .errors import TrialError
+from .csv import Table, check_metres, check_newtons, check_radians, read_table
+
+from ..errors import TrialError
+
 
 ANGLE_COLUMNS = ("theta1", "theta2", "theta3")
 BODY_MARKERS = ("knee", "hip", "shoulder")

@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from .config import ForcePlate
-from .errors import TrialError
+from ..errors import TrialError
+
 
 MESSAGE = "FootrestForce"
 COUNTER_MODULUS = 65536
@@ -65,7 +66,8 @@ def dbc_path(fp: ForcePlate | None, trial_dir=None) -> Path:
 
 def load_dbc(fp: ForcePlate | None, trial_dir=None):
     import cantools
-    from .atomic import input_kind
+    from .files import input_kind
+
     path = dbc_path(fp, trial_dir)
     why = input_kind(path)
     if why is not None:
@@ -100,7 +102,8 @@ def read_messages(path) -> list:
     TrialError for a file python-can cannot read, naming the file (and the row
     for a candump -L log)."""
     import can
-    from .atomic import require_file
+    from .files import require_file
+
     path = Path(path)
     require_file(path)
     if path.stat().st_size == 0:

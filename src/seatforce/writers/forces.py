@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import KINEMATICS, QUANTITIES
-from .csvfiles import format_rows, write_table
+from ..quantities import KINEMATICS, QUANTITIES
+
+from .csv import format_rows, write_table
+
 
 
 def forces_table(t, x, lo, hi, state, *, bands: bool = True) -> dict[str, np.ndarray]:
@@ -38,7 +40,7 @@ def write_forces(path, ident, *, bands: bool = True) -> None:
 class ForcesRowWriter:
     """forces.csv written row by row as rows are estimated (``live``): the
     columns of :func:`forces_table` plus ``extra`` ones (live: ``latency_s``),
-    the numbers of :func:`seatforce.io.csvfiles.format_rows`, each batch of
+    the numbers of :func:`seatforce.writers.csv.format_rows`, each batch of
     rows flushed to the file at once so a killed session keeps every row
     written before."""
 
@@ -71,7 +73,8 @@ def write_report(path, report) -> None:
     """The run's facts as one JSON object (docs/report.md), written atomically."""
     import json
     from ..report import as_json_dict
-    from .csvfiles import write_atomic
+    from .csv import write_atomic
+
     write_atomic(path, [json.dumps(as_json_dict(report), indent=2, allow_nan=False) + "\n"])
 
 

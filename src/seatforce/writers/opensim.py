@@ -32,7 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from ..model.body import Segment
-from .csvfiles import write_atomic
+from .csv import write_atomic
+
 from .lab import write_storage
 
 VERSION = "40600"
@@ -208,7 +209,8 @@ def write_session(directory, name: str, links, ankle_xy, t, theta, loads: list[L
 def _check_folder(d: Path, setup: str) -> None:
     """The folder must not already hold another InverseDynamicsTool setup
     (the session's one is replaced)."""
-    from .errors import TrialError
+    from ..errors import TrialError
+
     if d.exists() and not d.is_dir():
         raise TrialError(d, "exists and is not a folder")
     if not d.is_dir():
@@ -226,7 +228,6 @@ def _text(path, text):
 SEATED_LINKS = ("shank", "thigh", "torso")
 STS_LINKS = ("shank", "thigh", "hat")
 TIP_MARKERS = ("knee", "hip", "shoulder")
-_NEEDED = ("theta1", "theta2", "theta3", "F_aN", "F_aT", "F_BN", "F_BT", "F_CN", "F_CT")
 
 
 def session_name(name: str) -> str:
@@ -234,23 +235,11 @@ def session_name(name: str) -> str:
     return s or "seatforce"
 
 
-def read_forces(path):
-    """forces.csv for an export: time, theta1..3 and the contact forces, every row complete."""
-    from .csvfiles import read_table
-    from .errors import TrialError
-    tab = read_table(path, allowed=lambda h: True, required=_NEEDED)
-    for c in _NEEDED:
-        bad = np.flatnonzero(~np.isfinite(tab.columns[c]))
-        if bad.size:
-            raise TrialError(f"{path}: row {bad[0] + 2}, column {c}",
-                             "empty: OpenSim needs every row's kinematics and loads")
-    return tab.columns
-
-
 def export_seated(directory, config, cols) -> dict[str, Path]:
     """The seated session of a trial: ``config`` a TrialConfig; ``cols`` the
     columns of forces.csv (time, theta1..3 and the twelve quantities)."""
-    from .. import QUANTITIES
+    from ..quantities import QUANTITIES
+
     from ..model.chain import chain_state
     from ..model.contacts import contact_loads
     body, chair = config.body, config.chair

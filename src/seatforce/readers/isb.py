@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TrialError
+from ..errors import TrialError
+
 
 RATE_HZ = 10000.0
 # segment parameters of the data set's README: thigh, shank, foot

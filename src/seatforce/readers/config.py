@@ -16,7 +16,8 @@ from typing import Any
 
 from ..model.anthropometry import body_from_subject
 from ..model.body import Body, Chair, Segment
-from .errors import TrialError
+from ..errors import TrialError
+
 
 FORMAT = "seatforce-trial/1"
 
@@ -111,7 +112,8 @@ MAX_TOML_BYTES = 10_000_000
 def read_toml(path) -> dict:
     """Parse a TOML file; TrialError (one line) for anything that is not one:
     missing, a directory or device, binary, not UTF-8, malformed, nested too deeply."""
-    from .atomic import require_file
+    from .files import require_file
+
     path = Path(path)
     require_file(path)
     if path.stat().st_size > MAX_TOML_BYTES:
