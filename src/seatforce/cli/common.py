@@ -1,0 +1,138 @@
+"""What every command shares: the parser that fails in one line, option
+types checked where they enter, the operator's line on stderr, and the checks
+of trial inputs and output folders."""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from ..errors import TrialError
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, as for a bad file
+        self.exit(2, f"seatforce: error: {message}\n")
+
+
+def say(msg: str) -> None:
+    print(f"seatforce: {msg}", file=sys.stderr)
+
+
+def say_plain(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def number(text: str) -> float:
+    """A float written plainly (no '1_3', no hex): argparse type helper."""
+    from ..readers.csv import parse_number
+
+    try:
+        v = parse_number(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+    return v
+
+
+def ranged(kind, *, lo=None, hi=None, lo_open=False, what=""):
+    """An argparse type: a number of ``kind`` (int or float) within [lo, hi]
+    (``lo_open``: > lo)."""
+    def parse(text: str):
+        v = number(text)
+        if kind is int:
+            if v != int(v) or any(c in text for c in ".eE"):
+                raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}")
+            v = int(v)
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise argparse.ArgumentTypeError(f"must be {'>' if lo_open else '>='} {lo:g}{what}, got {text!r}")
+        if hi is not None and v > hi:
+            raise argparse.ArgumentTypeError(f"must be at most {hi:g}{what}, got {text!r}")
+        return v
+    parse.__name__ = "integer" if kind is int else "number"
+    return parse
+
+
+def led_roi(text: str) -> str:
+    """--led-roi: four whole numbers x, y, width, height (brackets and commas optional)."""
+    import re
+    parts = [p for p in re.split(r"[\s,]+", text.strip().strip("[]").strip()) if p]
+    if len(parts) != 4 or not all(re.fullmatch(r"\d+", p) for p in parts):
+        raise argparse.ArgumentTypeError(f"expected four whole pixel numbers x, y, width, height, got {text!r}")
+    x, y, w, h = (int(p) for p in parts)
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"width and height must be > 0, got {text!r}")
+    return f"[{x}, {y}, {w}, {h}]"
+
+
+def scheduler_address(text: str) -> str:
+    """--scheduler: a Dask address protocol://host:port."""
+    import re
+    if not re.fullmatch(r"(tcp|tls|ucx|inproc|ws|wss)://[A-Za-z0-9_.\-\[\]:]+(:\d+)?/?", text.strip()):
+        raise argparse.ArgumentTypeError(f"expected a Dask scheduler address like tcp://host:8786, got {text!r}")
+    return text.strip()
+
+
+def trial_inputs(trial) -> list[Path]:
+    """Every file a seated trial run may read (an output must be none of them)."""
+    from ..readers.trial import VIDEO_NAMES
+
+    d = Path(trial.directory)
+    files = [d / "trial.toml", *(d / v for v in trial.config.files.values() if isinstance(v, str) and v),
+             *(d / nm for nm in VIDEO_NAMES)]
+    for p in (trial.video, trial.forceplate_log):
+        if p:
+            files.append(Path(p))
+    fp = trial.config.forceplate
+    if fp is not None and fp.dbc:
+        files.append(d / fp.dbc)
+    return files
+
+
+def open_bus(interface, channel):
+    import can
+    try:
+        return can.Bus(interface=interface, channel=channel)
+    except Exception as exc:   # python-can raises many kinds on a bad interface or channel
+        raise TrialError(f"--can-interface {interface} --can-channel {channel}", f"cannot open the bus: {exc}") from None
+
+
+def serve_address(text: str):
+    host, sep, port = str(text).rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
+        raise TrialError("--serve", f"expected HOST:PORT (e.g. 127.0.0.1:8765), got {text!r}")
+    return host, int(port)
+
+
+def fresh_folder(name, own_files, signature) -> Path:
+    """A folder a simulation may write whole: new, empty, or an earlier output of
+    the same command (only ``own_files``, including all of ``signature``), which
+    is then replaced whole.  Checked before anything runs."""
+    from ..writers.atomic import check_outputs
+
+    if str(name).strip() == "":
+        raise TrialError("output", "empty folder name")
+    d = Path(name)
+    if d.exists():
+        if not d.is_dir():
+            raise TrialError(d, "exists and is not a directory")
+        names = {p.name for p in d.iterdir()}
+        if names and not (set(signature) <= names <= set(own_files)):
+            raise TrialError(d, "exists and is not empty (and not an earlier output of this command, which is "
+                             "replaced whole): choose a new folder")
+    check_outputs({"output": d / "trial.toml"}, make_dirs=True)
+    return d
+
+
+def session_folder(name) -> None:
+    """An export's output folder: a directory (new or existing) one can write in."""
+    from ..writers.atomic import check_outputs
+
+    d = Path(name)
+    if str(name).strip() == "":
+        raise TrialError("-o", "empty folder name")
+    if d.exists() and not d.is_dir():
+        raise TrialError(f"-o {name}", "exists and is not a directory")
+    check_outputs({f"-o {name}": d / "session"}, make_dirs=True)

@@ -1,0 +1,47 @@
+"""``seatforce export-opensim``: a trial as an OpenSim session."""
+from __future__ import annotations
+
+
+from .common import (say, session_folder)
+
+
+def _export_opensim(args) -> int:
+    from ..readers.files import require_file
+
+    from ..writers.opensim import export_seated
+    from ..readers.results import read_forces
+
+    from ..readers.trial import load_trial
+
+    session_folder(args.output)
+    if args.forces:
+        require_file(args.forces)
+    trial = load_trial(args.trial)
+    for w in trial.config.warnings:
+        say(f"warning: {w}")
+    if args.forces:
+        cols = read_forces(args.forces)
+        src = args.forces
+    else:
+        from ..writers.forces import forces_columns
+
+        from ..pipeline import identify
+        ident = identify(trial, bands=False)
+        cols = forces_columns(ident, bands=False)
+        src = f"seatforce identify ({ident.report.solve})"
+    files = export_seated(args.output, trial.config, cols)
+    say(f"{trial.name}: {len(cols['time'])} frames, loads from {src}")
+    say("OpenSim coordinates: ankle_angle = theta1, knee_angle = theta2 - theta1, hip_angle = theta3 - theta2; "
+         "knee_angle_moment = tau_k, hip_angle_moment = tau_h (ground = the chair frame)")
+    say(f"wrote {', '.join(p.name for k, p in files.items() if k != 'output')} in {args.output}; "
+         f"run {files['setup'].name} with OpenSim's InverseDynamicsTool to get {files['output'].name}")
+    return 0
+
+
+def register(sub) -> None:
+    """Add this group's commands to the ``seatforce`` parser."""
+    eo = sub.add_parser("export-opensim", help="the trial as an OpenSim session: model, motion, loads, ID setup")
+    eo.add_argument("trial", help="trial directory (holds trial.toml)")
+    eo.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write the session into")
+    eo.add_argument("--forces", metavar="forces.csv", help="loads from this forces.csv (default: identify the trial)")
+    eo.set_defaults(func=_export_opensim)

@@ -1,0 +1,115 @@
+"""``seatforce live`` and ``seatforce replay``: the rig."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..errors import TrialError
+from .common import (open_bus, ranged, say, say_plain, serve_address)
+
+
+def _live(args) -> int:
+    from ..writers.atomic import check_outputs
+    from ..readers.files import require_file
+
+    from ..readers.config import load_config
+
+    from ..live.core import LiveOptions
+    from ..live.session import LiveSession, live_report, summary_lines
+    cfg = load_config(args.config)
+    serve = serve_address(args.serve) if args.serve else None
+    camera_file = None if str(args.camera).isdigit() or "://" in str(args.camera) else args.camera
+    if camera_file is not None:
+        require_file(camera_file)
+    # live writes each row as it is estimated (no staging): its directory must exist already
+    check_outputs({"-o": args.output, "--plot": args.plot, "--report": args.report}, [args.config, camera_file],
+                  plots=("--plot",))
+    if args.record:
+        rec = Path(args.record)
+        if rec.exists() and not rec.is_dir():
+            raise TrialError(f"--record {args.record}", "exists and is not a directory")
+        for p in (args.config, camera_file, args.output, args.plot):
+            if p and rec.exists() and Path(p).resolve().parent == rec.resolve():
+                raise TrialError(f"--record {args.record}", f"holds {p}, which the recording would overwrite")
+    bus = open_bus(args.can_interface, args.can_channel)
+    monitor = None
+    try:
+        sess = LiveSession(cfg, args.config, args.camera, bus, args.output, record_dir=args.record,
+                           opts=LiveOptions(lag=args.lag, bands=not args.no_bands), say=say_plain,
+                           channel_name=str(args.can_channel)[:15], serve=serve)
+        if args.plot:   # the operator's figure, drawn by a separate process
+            import subprocess
+            monitor = subprocess.Popen([sys.executable, "-m", "seatforce.live.monitor", str(args.output),
+                                        str(args.plot)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        sess.run()
+    finally:
+        bus.shutdown()
+        if monitor is not None:
+            monitor.terminate()
+            monitor.wait(timeout=10)
+    if args.plot:
+        from ..live.monitor import draw
+        draw(args.output, args.plot, window_s=1e9)
+    for line in summary_lines(sess):
+        say(line)
+    if args.record:
+        say(f"recorded the session in {args.record} (trial.toml, video.avi, forceplate.log)")
+    if args.report:
+        from ..writers.forces import write_report
+
+        write_report(args.report, live_report(sess, config=args.config, recording=args.record))
+        say(f"wrote {args.report}")
+    return 0
+
+
+def _replay(args) -> int:
+
+    from ..readers.config import load_config
+
+    from ..readers.forceplate import read_messages
+
+    from ..live.replay import replay_log
+    d = Path(args.trial)
+    if not d.is_dir():
+        raise TrialError(d, "no such trial directory")
+    log = d / load_config(d / "trial.toml").files["forceplate"]   # the log alone is enough: no kinematics needed
+    if not log.exists():
+        raise TrialError(args.trial, f"no {log.name} to replay")
+    read_messages(log)   # a garbage line or a binary file: one line before the bus opens
+    bus = open_bus(args.can_interface, args.can_channel)
+    try:
+        n = replay_log(log, bus, speed=args.speed, delay_s=args.delay)
+    finally:
+        bus.shutdown()
+    say(f"replayed {n} frames of {log}")
+    return 0
+
+
+def register(sub) -> None:
+    """Add this group's commands to the ``seatforce`` parser."""
+    lv = sub.add_parser("live", help="identify live from a camera and a CAN bus")
+    lv.add_argument("--config", required=True, help="trial.toml of the session")
+    lv.add_argument("--camera", required=True, help="device index, stream URL, or a video file (played at its rate)")
+    lv.add_argument("--can-interface", required=True, help="python-can interface (socketcan, udp_multicast, ...)")
+    lv.add_argument("--can-channel", required=True, help="channel (can0, a multicast group, ...)")
+    lv.add_argument("-o", "--output", required=True, help="live.csv, one row per frame as estimated")
+    lv.add_argument("--record", metavar="DIR", help="save the session as a trial directory as it goes")
+    lv.add_argument("--lag", type=ranged(int, lo=0, hi=600), default=6,
+                    help="frames of fixed lag of the smoother, 0 to 600 (default 6)")
+    lv.add_argument("--no-bands", action="store_true", help="leave out the _lo/_hi band columns")
+    lv.add_argument("--plot", metavar="FILE.png", help="the operator's figure, redrawn every 2 s (scrolling)")
+    lv.add_argument("--report", metavar="FILE.json",
+                    help="the session's facts as one JSON object, written at its end (also after Ctrl-C)")
+    lv.add_argument("--serve", metavar="HOST:PORT", help="serve the operator's page at http://HOST:PORT/ "
+                    "(e.g. 127.0.0.1:8765; default off)")
+    lv.set_defaults(func=_live)
+
+    rp = sub.add_parser("replay", help="play a trial's forceplate.log onto a CAN bus at its own pace")
+    rp.add_argument("trial", help="trial directory holding forceplate.log")
+    rp.add_argument("--can-interface", required=True, help="python-can interface (socketcan, udp_multicast, ...)")
+    rp.add_argument("--can-channel", required=True, help="channel (can0, a multicast group, ...)")
+    rp.add_argument("--speed", type=ranged(float, lo=0, lo_open=True, hi=1000), default=1.0,
+                    help="playback speed, > 0 (default 1: the log's own pace; 2: twice as fast)")
+    rp.add_argument("--delay", type=ranged(float, lo=0, hi=3600), default=0.0,
+                    help="seconds to wait before the first frame, >= 0 (default 0)")
+    rp.set_defaults(func=_replay)

@@ -1,0 +1,149 @@
+"""``seatforce sts ...``: sit-to-stand (seed 001)."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from .common import (Parser, ranged, say, session_folder)
+
+
+def _sts(args) -> int:
+    from ..writers.atomic import check_outputs
+
+    from ..readers.sts import load_sts_trial
+
+    trial = load_sts_trial(args.trial)
+    outputs = {"-o": args.output}
+    if args.sts_command == "torques":
+        outputs["--report"] = args.report
+    else:
+        o = Path(args.output)
+        outputs["trajectory"] = o.with_name(o.stem + "_trajectory.csv")
+    check_outputs(outputs, [trial.path, trial.angles.path], make_dirs=True)
+    for w in trial.warnings:
+        say(f"warning: {w}")
+    if args.sts_command == "torques":
+        _sts_torques(args, trial)
+    elif args.sts_command == "learn":
+        from tqdm import tqdm
+        from ..control.qlearning import QLearningOptions
+        from ..control.run import run_learn
+        total = args.episodes if args.episodes is not None else QLearningOptions().episodes
+        with tqdm(total=total, desc="Q-learning", unit="episode", disable=not sys.stderr.isatty()) as bar:
+            motion, meas = run_learn(trial, args.output, episodes=args.episodes, seed=args.seed,
+                                     progress=bar.update)
+        say(f"learned: J {motion.J:.4g} (measured {meas.J:.4g}), mean |T| {motion.mean_abs_T:.1f} N m "
+             f"(measured {meas.mean_abs_T:.1f})")
+    else:
+        from tqdm import tqdm
+        from ..control.run import run_optimal
+        with tqdm(desc="optimising", unit="iteration", disable=not sys.stderr.isatty()) as bar:
+            motion, meas = run_optimal(trial, args.output, progress=lambda: bar.update(1))
+        say(f"optimal: J {motion.J:.4g} (measured {meas.J:.4g}), mean |T| {motion.mean_abs_T:.1f} N m "
+             f"(measured {meas.mean_abs_T:.1f})")
+    say(f"wrote {args.output}")
+    return 0
+
+
+def _sts_torques(args, trial) -> None:
+    from ..control.run import measured_motion
+    from ..control.standing import standing_phase
+    from ..writers.csv import write_table
+
+    from ..writers.sts import torques_columns
+
+    from ..writers.atomic import OutputSet
+
+    tq, _, _, _, _ = measured_motion(trial)
+    an = standing_phase(trial, tq, whole_trial=args.whole_trial)
+    with OutputSet() as out:     # torques.csv and the report appear together
+        write_table(out.path(args.output), torques_columns(trial, tq, an))
+        if args.report:
+            from ..writers.forces import write_report
+
+            from ..writers.sts import torques_report
+
+            write_report(out.path(args.report), torques_report(trial, tq, an, whole_trial=args.whole_trial))
+    if args.report:
+        say(f"wrote {args.report}")
+    rep = tq.report
+    if an.seat_off is not None:
+        say(f"seat-off at {an.seat_off:.3f} s (from the {an.seat_off_from}"
+             + (f": vertical load below 5 % of body weight, {an.report['weight_N']:.0f} N)"
+                if an.seat_off_from == "seat plate" else ": the hip's rise)"))
+    else:
+        say("seat-off not found (" + ("the seat plate never unloads" if an.seat_off_from == "seat plate"
+                                       else "the hip never rises 1 cm") + "): the whole trial is analysed")
+    phase = "the whole trial" if args.whole_trial or an.seat_off is None else "the standing phase"
+    say(f"{trial.name}: {tq.t.size} frames, {int(an.phase.sum())} in {phase}; noise sd {rep['meas_sd_deg']:.3g} deg "
+         f"({rep['meas_sd_from']}); {rep['missing']} missing, {rep['rejected_glitches']} glitches rejected; "
+         f"measured J {an.measured.J:.4g}, mean |T| {an.measured.mean_abs_T:.1f} N m over {phase}")
+    for name in ("feet", "seat"):
+        if f"{name}_samples" in an.report:
+            say(f"{name} plate: {an.report[f'{name}_missing']} of {an.report[f'{name}_samples']} samples missing"
+                 " (left out, not filled)")
+    if an.residual is not None:
+        r = an.residual
+        if r.get("GRF_x") is None:
+            say("feet plate: no sample inside the analysed phase to compare with")
+        else:
+            say(f"feet plate, implied - measured over {r['frames']} frames: RMS GRF_x {r['GRF_x']:.1f} N, "
+                 f"GRF_y {r['GRF_y']:.1f} N" + (f", COP_x {1000 * r['COP_x']:.1f} mm" if r.get("COP_x") is not None
+                                               else ""))
+
+
+def _sts_export(args) -> int:
+    from ..control.run import measured_motion
+    from ..control.standing import standing_phase
+    from ..writers.opensim import export_sts
+
+    from ..readers.sts import load_sts_trial
+
+    import numpy as np
+    session_folder(args.output)
+    trial = load_sts_trial(args.trial)
+    for w in trial.warnings:
+        say(f"warning: {w}")
+    tq, _, _, _, _ = measured_motion(trial)
+    an = standing_phase(trial, tq, whole_trial=args.whole_trial)
+    t = trial.angles.time
+    rows = np.flatnonzero(an.phase)
+    files = export_sts(args.output, trial.name, trial.body, t, tq.phi, support=trial.support, f=tq.f,
+                       time_range=(float(t[rows[0]]), float(t[rows[-1]])))
+    say(f"{trial.name}: {t.size} frames; inverse dynamics over {t[rows[0]]:.3f}..{t[rows[-1]]:.3f} s"
+         + (f" (from seat-off, {an.seat_off_from})" if an.seat_off is not None and not args.whole_trial else ""))
+    say("OpenSim coordinates: ankle_angle = phi1, knee_angle = phi2 - phi1, hip_angle = phi3 - phi2; "
+         "ankle/knee/hip_angle_moment = T1/T2/T3 (ground: x forward, y up, origin at the ankle)")
+    say(f"wrote {', '.join(p.name for k, p in files.items() if k != 'output')} in {args.output}; "
+         f"run {files['setup'].name} with OpenSim's InverseDynamicsTool to get {files['output'].name}")
+    return 0
+
+
+def register(sub) -> None:
+    """Add this group's commands to the ``seatforce`` parser."""
+    st = sub.add_parser("sts", help="sit-to-stand (seed 001)")
+    stsub = st.add_subparsers(dest="sts_command", required=True, parser_class=Parser)
+    for name, hlp in (("torques", "joint torques of the measured motion, with 95 %% bands"),
+                      ("learn", "the paper's Q-learning controller"),
+                      ("optimal", "minimum-cost motion by trajectory optimisation")):
+        sp = stsub.add_parser(name, help=hlp)
+        sp.add_argument("trial", help="sit-to-stand trial directory (format seatforce-sts/1)")
+        sp.add_argument("-o", "--output", required=True,
+                        help="torques.csv" if name == "torques" else "result.json (and result_trajectory.csv beside it)")
+        if name == "torques":
+            sp.add_argument("--whole-trial", action="store_true",
+                            help="torques and J over the whole trial, not only from seat-off")
+            sp.add_argument("--report", metavar="FILE.json",
+                            help="the run's facts as one JSON object (seat-off, noise levels, J, residual)")
+        if name == "learn":
+            sp.add_argument("--episodes", type=ranged(int, lo=1, hi=10_000_000), default=None,
+                            help="training episodes, >= 1 (default: the controller's own)")
+            sp.add_argument("--seed", type=ranged(int, lo=0, hi=2**63 - 1), default=0,
+                            help="random seed, >= 0 (default 0)")
+        sp.set_defaults(func=_sts)
+    sx = stsub.add_parser("export-opensim", help="the trial as an OpenSim session: model, motion, ID setup")
+    sx.add_argument("trial")
+    sx.add_argument("-o", "--output", required=True, metavar="DIR")
+    sx.add_argument("--whole-trial", action="store_true", help="inverse dynamics over the whole trial, "
+                    "not only from seat-off")
+    sx.set_defaults(func=_sts_export)
