@@ -20,3 +20,5 @@ Layout (one room per role):
 
 from ._version import __version__
 from .quantities import KINEMATICS, QUANTITIES
+
+__all__ = ["KINEMATICS", "QUANTITIES", "__version__"]

@@ -182,7 +182,7 @@ def _executor(opts: WindowOptions, n_windows: int):
     if opts.scheduler is None and (opts.workers is None or opts.workers <= 1 or n_windows < 3):
         yield _InProcess()
         return
-    from .batch.run import dask_client
+    from .cluster import dask_client
     with dask_client(opts.scheduler, workers=opts.workers) as client:
         yield _OnDask(client)
 

@@ -7,9 +7,7 @@ sends the same tasks to an existing cluster (``dask scheduler`` and
 """
 from __future__ import annotations
 
-import contextlib
 import itertools
-import os
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +16,7 @@ from ..writers.csv import write_table
 
 from ..errors import TrialError
 
+from ..cluster import dask_client
 from .tasks import FRICTION_COLUMNS, PEAKS, identify_task, sensitivity_task
 
 SUMMARY_COLUMNS = ("trial", "status", "error", "frames", "lost_samples", "runtime_s", "solver_status",
@@ -30,30 +29,6 @@ def find_trials(root) -> list[Path]:
     if not root.is_dir():
         raise TrialError(root, "no such directory")
     return sorted(p.parent for p in root.rglob("trial.toml"))
-
-
-@contextlib.contextmanager
-def dask_client(scheduler: str | None, *, workers: int | None = None):
-    from dask.distributed import Client, LocalCluster
-    if workers is not None and workers < 1:
-        raise TrialError(f"--workers {workers}", "must be at least 1")
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, ValueError, TypeError) as exc:   # unreachable, or not an address Dask parses
-            msg = " ".join(str(exc).split())[:200]
-            raise TrialError(f"--scheduler {scheduler}", f"cannot reach the Dask scheduler: {msg}") from None
-        try:
-            yield client
-        finally:
-            client.close()
-        return
-    n = workers or os.cpu_count() or 1
-    # dashboard_address=None still binds the scheduler's HTTP routes to 8787 (and warns when another
-    # cluster holds it): ":0" takes any free port
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                      silence_logs=40) as cluster, Client(cluster) as client:
-        yield client
 
 
 def _name(root: Path, trial: Path) -> str:
