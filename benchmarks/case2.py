@@ -36,7 +36,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import coverage, nrmse  # noqa: E402
-from seatforce.readers.trial import load_trial  # noqa: E402
+from seatforce import load_trial  # noqa: E402
 from seatforce.errors import TrialError  # noqa: E402
 from seatforce.model.chain import chain_state, physical_intervals  # noqa: E402
 from seatforce.pipeline import identify  # noqa: E402

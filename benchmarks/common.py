@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from seatforce import QUANTITIES
-from seatforce.readers.trial import load_trial
+from seatforce import load_trial
 
 from seatforce.sim import SimOptions, simulate, write_trial
 

@@ -16,9 +16,9 @@ import numpy as np
 from tqdm import tqdm
 
 from common import coverage, nrmse
-from seatforce.readers.trial import load_trial
+from seatforce import load_trial
 
-from seatforce.pipeline import identify
+from seatforce import identify
 from seatforce.sim import SimOptions, simulate, write_trial
 
 SENSORS = ((), ("F_aT",), ("F_CN",), ("F_aT", "F_CN"))

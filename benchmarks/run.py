@@ -117,7 +117,7 @@ def bench_smoother(trials):
 def _bench_smoother_speed_and_case2():
     """Speed of the smoother (noise tuning included) and the paper's case 2 from one angle."""
     from dataclasses import replace
-    from seatforce.readers.trial import load_trial
+    from seatforce import load_trial
 
     from seatforce.kinematics.channels import smooth_channels
     from seatforce.sim import DEFAULT_BODY
@@ -171,7 +171,7 @@ def _bench_smoother_speed_and_case2():
 def bench_raw():
     """Tracking and decoding on synthetic raw recordings, and identify from them."""
     import tempfile
-    from seatforce.readers.trial import load_trial
+    from seatforce import load_trial
 
     from seatforce.readers.config import load_config
 

@@ -85,10 +85,10 @@ def capture_qp(trial_dir: Path):
     """The whole-trial QP's numbers (D, B, g and the bounds) of ``identify``
     without bands, caught where ForceQP.solve receives them."""
     from seatforce.estimation import qp as qpmod
-    from seatforce.readers.trial import load_trial
+    from seatforce import load_trial
 
-    from seatforce.pipeline import identify
-    from seatforce.windowed import WindowOptions
+    from seatforce import identify
+    from seatforce import Windows
     caught = {}
     original = qpmod.ForceQP.solve
 
@@ -98,7 +98,7 @@ def capture_qp(trial_dir: Path):
 
     qpmod.ForceQP.solve = spy
     try:
-        identify(load_trial(trial_dir), bands=False, windows=WindowOptions(frames=0))
+        identify(load_trial(trial_dir), bands=False, window=Windows(frames=0))
     finally:
         qpmod.ForceQP.solve = original
     return caught

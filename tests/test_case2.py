@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from conftest import ROOT  # noqa: F401
-from seatforce.readers.trial import load_trial
+from seatforce import load_trial
 
 from seatforce.model.chain import chain_state, physical_intervals, valid_closure
-from seatforce.pipeline import identify
+from seatforce import identify
 from seatforce.sim import DEFAULT_BODY, SimOptions, simulate, write_trial
 
 BODY = replace(DEFAULT_BODY, thigh=replace(DEFAULT_BODY.thigh, length_m=0.42))

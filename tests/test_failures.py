@@ -434,11 +434,11 @@ def test_missing_extra_names_the_extra(ctx, monkeypatch):
 
 
 def test_internal_error_is_one_line(ctx, monkeypatch):
-    import seatforce.pipeline as pipeline
+    import seatforce.api as api
 
     def boom(*a, **k):
         raise RuntimeError("a bug\nover two lines")
-    monkeypatch.setattr(pipeline, "identify", boom)
+    monkeypatch.setattr(api, "identify", boom)
     line = _assert_refused(_identify(ctx.t, ctx.tmp / "f.csv"), [ctx.tmp], "internal error", "RuntimeError",
                            status=1)
     assert "over two lines" in line

@@ -15,12 +15,12 @@ from seatforce.cli.main import main
 from seatforce.estimation import friction as fr
 from seatforce.estimation.constrained import EstimationOptions, _tanh_moments, _terms
 from seatforce.estimation.qp import hessian_blocks
-from seatforce.readers.trial import load_trial
+from seatforce import load_trial
 
 from seatforce.kinematics.kalman import smooth_chain
 from seatforce.kinematics.measurement import AngleMeasurement
 from seatforce.model.chain import chain_state
-from seatforce.pipeline import identify
+from seatforce import identify
 from seatforce.sim import DEFAULT_BODY as BODY, DEFAULT_CHAIR as CHAIR, SimOptions, simulate, write_trial
 from test_cli_errors import _edit, _refused
 
@@ -326,15 +326,14 @@ def test_batch_and_sensitivity_report_the_coefficients_and_vary_new_noise_keys(g
 def test_given_coefficients_are_used_as_they_are(tmp_path):
     # live mode's windows take a session's estimate instead of estimating from a few frames
     from seatforce.estimation.problem import ForceProblem, KinematicRows
-    from seatforce.pipeline import measurements, smooth_kinematics
+    from seatforce.estimation.estimator import Estimator
     _, trial = _trial(tmp_path, kind="push", seed=3, mu_offset=(0.12, -0.1), measure=("F_aT",))
     ident = identify(trial)
     est = ident.estimate.friction
-    meas = measurements(trial)
-    rows = np.flatnonzero(meas.t >= 0)
+    meas = trial.measurements
+    rows = meas.output_rows()
     problem = ForceProblem.from_config(trial.config).with_noise_from(meas.forces)
-    *_, kin_est = smooth_kinematics(trial, meas, rows, smoother="kalman", seat_on=True)
-    kin = KinematicRows.from_estimate(kin_est, rows, closed=True)
+    kin = Estimator.for_config(trial.config).motion(meas, rows).kinematic_rows()
     t = meas.t[rows]
     again = problem.estimate(t, kin, problem.bin(t, meas.forces), np.ones(rows.size, bool), friction=est)
     assert again.friction is est

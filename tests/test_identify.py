@@ -7,9 +7,9 @@ import pytest
 
 from seatforce import KINEMATICS, QUANTITIES
 from seatforce.cli.main import main
-from seatforce.readers.trial import load_trial
+from seatforce import load_trial
 
-from seatforce.pipeline import identify
+from seatforce import identify
 from seatforce.sim import SimOptions, simulate, write_trial
 
 from conftest import read_truth, sample

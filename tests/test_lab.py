@@ -11,7 +11,8 @@ from seatforce.readers.config import load_config
 from seatforce.readers.lab import chair_forces, read_c3d, read_storage, read_trc
 from seatforce.writers.lab import write_c3d, write_storage, write_trc
 
-from seatforce.readers.trial import load_trial
+from seatforce import load_trial
+from seatforce.readers.trial import read_folder
 
 from seatforce.sim.lab import LabFrame, c3d_held, footrest_vector, write_lab_trial
 from seatforce.sim.simulate import SimOptions, simulate, write_trial
@@ -51,7 +52,7 @@ def test_identify_from_lab_files_equals_csv(seated_pair, ref, lab):
 
 def test_lab_markers_map_to_the_chair_frame(seated_pair):
     d = seated_pair
-    a, b = load_trial(d / "csv"), load_trial(d / "c3d")
+    a, b = read_folder(d / "csv"), read_folder(d / "c3d")
     for c in ("knee_x", "knee_y", "hip_x", "shoulder_y"):
         np.testing.assert_allclose(b.markers.columns[c], a.markers.columns[c], atol=1e-9)
     np.testing.assert_allclose(b.footrest.columns["F_aN"], a.footrest.columns["F_aN"], atol=1e-6)
@@ -229,7 +230,7 @@ def test_csv_markers_with_a_mot_plate(seated_pair, tmp_path):
     with open(d / "trial.toml", "a") as fh:
         fh.write('\n[data]\nmot = "plate.mot"\n\n[lab]\nforward = "+y"\nup = "+z"\n'
                  'footrest = { F_aN = "footrest_FN" }\n')
-    a, b = load_trial(seated_pair / "csv2"), load_trial(d)
+    a, b = read_folder(seated_pair / "csv2"), read_folder(d)
     assert b.markers.path.endswith("markers.csv") and b.footrest.path.endswith("plate.mot")
     np.testing.assert_allclose(b.footrest.columns["F_aN"], a.footrest.columns["F_aN"], atol=1e-8)
 
@@ -266,7 +267,7 @@ def test_footrest_from_a_c3d_force_platform(tmp_path):
               platforms=[{"channels": list(analog), "corners": corners, "origin": [0, 0, -40]}])
     p = tmp_path / "t" / "trial.toml"
     p.write_text(p.read_text().replace('footrest = { F_aN = "Fz1" }', "footrest = { plate = 1 }"))
-    tab = load_trial(tmp_path / "t").footrest
+    tab = read_folder(tmp_path / "t").footrest
     np.testing.assert_allclose(tab.columns["F_aN"], N, rtol=1e-5)
     np.testing.assert_allclose(tab.columns["F_aT"], T, atol=1e-3)
     p.write_text(p.read_text().replace("plate = 1", "plate = 2"))

@@ -22,7 +22,7 @@ import pytest
 from seatforce import QUANTITIES
 from seatforce.camera.track import MarkerTracker
 from seatforce.cli.main import main
-from seatforce.readers.trial import load_trial
+from seatforce import load_trial
 
 from seatforce.readers.config import load_config
 
@@ -34,7 +34,7 @@ from seatforce.readers.video import track_video
 
 from seatforce.live.core import END, MARKERS, LiveOptions, TrackedFrame, offline_rows
 from seatforce.live.session import LiveSession
-from seatforce.pipeline import identify
+from seatforce import identify
 from seatforce.sim import SimOptions
 from seatforce.sim.raw import RawOptions, write_raw_trial
 

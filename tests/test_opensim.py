@@ -9,7 +9,7 @@ osim = pytest.importorskip("opensim")
 osim.Logger.removeFileSink()      # no opensim.log in whatever folder the tests run from
 
 from seatforce.cli.main import main  # noqa: E402
-from seatforce.readers.trial import load_trial  # noqa: E402
+from seatforce import load_trial  # noqa: E402
 from seatforce.model.chain import chain_state  # noqa: E402
 
 from conftest import ROOT, read_truth, sample  # noqa: E402

@@ -12,9 +12,9 @@ def test_importing_plot_keeps_the_users_backend(tmp_path):
 
 def test_forces_figure_is_written(tmp_path):
     from pathlib import Path
-    from seatforce.readers.trial import load_trial
+    from seatforce import load_trial
 
-    from seatforce.pipeline import identify
+    from seatforce import identify
     from seatforce.plot import plot_forces
     ident = identify(load_trial(Path(__file__).resolve().parents[1] / "examples" / "thrust"))
     out = tmp_path / "f.png"

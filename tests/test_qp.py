@@ -9,11 +9,11 @@ import pytest
 from seatforce import QUANTITIES
 from seatforce.estimation.constrained import EstimationOptions, _terms, estimate_forces
 from seatforce.estimation.qp import ForceQP, hessian_blocks
-from seatforce.readers.trial import load_trial
+from seatforce import load_trial
 
 from seatforce.kinematics.kalman import smooth_chain
 from seatforce.kinematics.measurement import AngleMeasurement
-from seatforce.pipeline import identify
+from seatforce import identify
 from seatforce.sim import DEFAULT_BODY as BODY, DEFAULT_CHAIR as CHAIR, SimOptions, simulate, write_trial
 
 IDX = {q: i for i, q in enumerate(QUANTITIES)}

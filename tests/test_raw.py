@@ -10,7 +10,7 @@ import pytest
 
 from seatforce import QUANTITIES
 from seatforce.cli.main import main
-from seatforce.readers.trial import load_trial
+from seatforce import load_trial
 
 from seatforce.readers.config import load_config
 
@@ -20,7 +20,7 @@ from seatforce.readers.forceplate import decode_forceplate
 
 from seatforce.readers.video import markers_columns, track_video
 
-from seatforce.pipeline import identify
+from seatforce import identify
 from seatforce.sim import SimOptions
 from seatforce.sim.raw import HOMOGRAPHY, RawOptions, write_raw_trial
 

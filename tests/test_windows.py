@@ -12,11 +12,11 @@ from hypothesis import given, settings, strategies as st
 from seatforce.cli.main import main
 from seatforce.estimation.results import SolverReport, SolverStatus
 from seatforce.estimation.windows import merge_solver_reports, plan_windows, stitch, take
-from seatforce.readers.trial import load_trial
+from seatforce import load_trial
 
-from seatforce.pipeline import identify
+from seatforce import identify
 from seatforce.sim import SimOptions, simulate, write_trial
-from seatforce.windowed import WindowOptions, use_windows
+from seatforce import Windows
 
 
 @settings(max_examples=200, deadline=None)
@@ -65,11 +65,11 @@ def test_merged_solver_report_is_the_worst():
 
 
 def test_when_to_window():
-    assert use_windows(None, 20_000) is None
-    assert use_windows(None, 20_001).frames == 5000 and use_windows(None, 20_001).scheduler is None
-    assert use_windows(WindowOptions(frames=0), 10**6) is None
-    assert use_windows(WindowOptions(frames=200), 200) is None
-    assert use_windows(WindowOptions(frames=200), 201).frames == 200
+    assert Windows().resolved(20_000) is None
+    assert Windows().resolved(20_001).frames == 5000 and Windows().resolved(20_001).scheduler is None
+    assert Windows(frames=0).resolved(10**6) is None
+    assert Windows(frames=200).resolved(200) is None
+    assert Windows(frames=200).resolved(201).frames == 200
 
 
 @pytest.fixture(scope="module")
@@ -88,8 +88,7 @@ def _rel(a, b, ref):
 
 def test_seams_are_invisible_with_the_same_noise_levels(long_trial):
     trial, whole = long_trial
-    kin = whole.kinematics
-    win = identify(trial, windows=WindowOptions(frames=200, margin=80, workers=1, kin_noise=(kin.q_c, kin.meas_sd)))
+    win = identify(trial, window=Windows(frames=200, margin=80, workers=1))
     assert win.report.windows["count"] == 3
     np.testing.assert_array_equal(win.time, whole.time)
     assert _rel(win.x, whole.x, whole.x).max() < 1e-3
@@ -110,7 +109,7 @@ def test_default_windows_tune_once_on_the_whole_recording_and_equal_the_whole_so
     """The default: the smoother's noise tuned once on the whole recording, then fixed in every
     window, so the windowed result equals the whole-trial solve within 1e-3 of each range."""
     trial, whole = long_trial
-    win = identify(trial, windows=WindowOptions(frames=200, margin=80, workers=1))
+    win = identify(trial, window=Windows(frames=200, margin=80, workers=1))
     assert win.report.windows["count"] == 3
     assert _rel(win.x, whole.x, whole.x).max() < 1e-3
     assert _rel(win.lo, whole.lo, whole.x).max() < 1e-3 and _rel(win.hi, whole.hi, whole.x).max() < 1e-3
@@ -125,8 +124,7 @@ def test_seat_contact_decided_window_by_window(tmp_path):
     trial = load_trial(d)
     assert trial.config.seat_contact == "auto"
     whole = identify(trial)
-    kin = whole.kinematics
-    win = identify(trial, windows=WindowOptions(frames=50, margin=60, workers=1, kin_noise=(kin.q_c, kin.meas_sd)))
+    win = identify(trial, window=Windows(frames=50, margin=60, workers=1))
     assert win.report.windows["count"] >= 3
     assert np.mean(win.seat_on == whole.seat_on) > 0.97
     assert (~win.seat_on).any() and win.report.seat.startswith("seat contact auto:")
@@ -136,9 +134,8 @@ def test_seat_contact_decided_window_by_window(tmp_path):
 
 def test_windows_on_dask_workers_equal_in_process(long_trial, tmp_path):
     trial, _ = long_trial
-    opts = WindowOptions(frames=200, margin=80, workers=1)
-    here = identify(trial, windows=opts)
-    there = identify(trial, windows=WindowOptions(frames=200, margin=80, workers=2))
+    here = identify(trial, window=Windows(frames=200, margin=80, workers=1))
+    there = identify(trial, window=Windows(frames=200, margin=80, workers=2))
     assert there.report.windows["executor"] == "dask" and here.report.windows["executor"] == "in-process"
     np.testing.assert_array_equal(there.x, here.x)
     np.testing.assert_array_equal(there.hi, here.hi)

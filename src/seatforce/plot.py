@@ -30,6 +30,11 @@ _PANELS = (
 )
 
 
+def save_figure(fig, path, dpi: int = 110) -> None:
+    """Save a figure in the format its name's extension says (.png, .pdf, .svg)."""
+    _save(fig, path, dpi)
+
+
 def _save(fig, path, dpi: int) -> None:
     """Save in the format the output name's extension says (also for a staged
     output path, which has no extension of its own)."""
@@ -39,6 +44,11 @@ def _save(fig, path, dpi: int) -> None:
 
 
 def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = None) -> None:
+    """:func:`forces_figure` saved to ``path`` (.png, .pdf or .svg)."""
+    _save(forces_figure(ident, truth=truth, title=title), path, 110)
+
+
+def forces_figure(ident, *, truth: dict | None = None, title: str | None = None) -> Figure:
     """Forces and torques against time, with their 95 % bands where given,
     the measured footrest force, and optionally the truth (dashed)."""
     fig, axes = _subplots(len(_PANELS) + 1, 1, figsize=(9, 13), sharex=True)
@@ -65,10 +75,10 @@ def plot_forces(ident, path, *, truth: dict | None = None, title: str | None = N
     ax.set_title("Smoothed segment angles", fontsize=10, loc="left")
     ax.legend(fontsize=8, ncol=3, loc="upper right")
     band = " with 95 % bands" if ident.lo is not None else ""
-    fig.suptitle(title or f"{ident.report.trial}: --method {ident.method} "
-                 f"--smoother {ident.smoother}{band}", fontsize=11)
+    fig.suptitle(title or f"{ident.report.trial}: --method {ident.report.method} "
+                 f"--smoother {ident.report.smoother}{band}", fontsize=11)
     fig.tight_layout()
-    _save(fig, path, 110)
+    return fig
 
 
 def plot_overlay(frame_bgr, uv: dict, path, led_roi=None, *, title: str = "") -> None:

@@ -22,9 +22,8 @@ def identify_task(trial_dir: str, out_dir: str, method: str, smoother: str, plot
 
     from ..writers.forces import write_forces
 
-    from ..readers.trial import load_trial
-
-    from ..pipeline import EstimationError, identify
+    from ..api import identify, load_trial
+    from ..estimation.estimator import EstimationError
     t0 = time.perf_counter()
     row = {"trial": Path(trial_dir).name, "path": trial_dir, "status": "ok", "error": "", "frames": 0,
            "lost_samples": 0, "runtime_s": 0.0}
@@ -63,19 +62,17 @@ def identify_task(trial_dir: str, out_dir: str, method: str, smoother: str, plot
 def sensitivity_task(trial_dir: str, raw_config: dict, label: dict, method: str, smoother: str) -> dict:
     """Identify a trial under a modified trial.toml; peak |value| of each
     quantity and the band's width there."""
-    from dataclasses import replace
     from ..readers.config import parse_config
 
     from ..errors import TrialError
 
-    from ..readers.trial import load_trial
-
-    from ..pipeline import EstimationError, identify
+    from ..api import identify, load_trial
+    from ..estimation.estimator import EstimationError
     row = dict(label)
     try:
         trial = load_trial(trial_dir)
         cfg = parse_config(raw_config, str(Path(trial_dir) / "trial.toml"))
-        ident = identify(replace(trial, config=cfg), method=method, smoother=smoother)
+        ident = identify(trial.with_config(cfg), method=method, smoother=smoother)
         for k, q in enumerate(QUANTITIES):
             i = int(np.nanargmax(np.abs(ident.x[:, k])))
             row[f"peak_{q}"] = float(ident.x[i, k])

@@ -75,20 +75,15 @@ def scheduler_address(text: str) -> str:
     return text.strip()
 
 
-def trial_inputs(trial) -> list[Path]:
-    """Every file a seated trial run may read (an output must be none of them)."""
-    from ..readers.trial import VIDEO_NAMES
-
-    d = Path(trial.directory)
-    files = [d / "trial.toml", *(d / v for v in trial.config.files.values() if isinstance(v, str) and v),
-             *(d / nm for nm in VIDEO_NAMES)]
-    for p in (trial.video, trial.forceplate_log):
-        if p:
-            files.append(Path(p))
-    fp = trial.config.forceplate
-    if fp is not None and fp.dbc:
-        files.append(d / fp.dbc)
-    return files
+def window_option(args, *, progress: bool):
+    """identify's --window-frames, --scheduler and --workers as :class:`seatforce.Windows` (None: automatic)."""
+    from ..options import Windows
+    if args.window_frames is not None and args.window_frames < 0:
+        raise TrialError("--window-frames", f"must be 0 (one solve) or a number of frames, not {args.window_frames}")
+    try:
+        return Windows(frames=args.window_frames, scheduler=args.scheduler, workers=args.workers, progress=progress)
+    except ValueError as exc:
+        raise TrialError("--workers" if args.workers is not None else "--window-frames", str(exc)) from None
 
 
 def open_bus(interface, channel):

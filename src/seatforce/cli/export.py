@@ -11,23 +11,20 @@ def _export_opensim(args) -> int:
     from ..writers.opensim import export_seated
     from ..readers.results import read_forces
 
-    from ..readers.trial import load_trial
+    from .. import api
 
     session_folder(args.output)
     if args.forces:
         require_file(args.forces)
-    trial = load_trial(args.trial)
+    trial = api.load_trial(args.trial)
     for w in trial.config.warnings:
         say(f"warning: {w}")
     if args.forces:
         cols = read_forces(args.forces)
         src = args.forces
     else:
-        from ..writers.forces import forces_columns
-
-        from ..pipeline import identify
-        ident = identify(trial, bands=False)
-        cols = forces_columns(ident, bands=False)
+        ident = api.identify(trial, bands=False)
+        cols = ident.columns(bands=False)
         src = f"seatforce identify ({ident.report.solve})"
     files = export_seated(args.output, trial.config, cols)
     say(f"{trial.name}: {len(cols['time'])} frames, loads from {src}")

@@ -5,29 +5,25 @@ import sys
 from pathlib import Path
 
 from ..errors import TrialError
-from .common import (say, trial_inputs)
+from .common import say, window_option
 
 
 def _identify(args) -> int:
+    from .. import api
+    from ..readers.trial import read_folder
+    from ..trial import Trial
     from ..writers.atomic import OutputSet, check_outputs
-
     from ..writers.forces import write_forces
-
-    from ..readers.trial import load_trial
-
-    from ..pipeline import identify
-    from ..windowed import WindowOptions
-    if args.window_frames is not None and args.window_frames < 0:
-        raise TrialError("--window-frames", f"must be 0 (one solve) or a number of frames, not {args.window_frames}")
     outputs = {"-o": args.output, "--diagnostics": args.diagnostics, "--plot": args.plot, "--report": args.report}
     check_outputs(outputs, make_dirs=True, plots=("--plot",))
-    trial = load_trial(args.trial)
-    check_outputs(outputs, trial_inputs(trial), make_dirs=True, plots=("--plot",))
-    for w in trial.config.warnings:
+    folder = read_folder(args.trial)
+    check_outputs(outputs, folder.inputs(), make_dirs=True, plots=("--plot",))
+    for w in folder.config.warnings:
         say(f"warning: {w}")
     tty = sys.stderr.isatty()
-    win = WindowOptions(frames=args.window_frames, scheduler=args.scheduler, workers=args.workers, progress=tty)
-    ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands, windows=win)
+    trial = Trial.from_folder(folder, progress=tty)
+    window = window_option(args, progress=tty)
+    ident = api.identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands, window=window)
     with OutputSet() as out:   # forces.csv, diagnostics, the figure and the report appear together
         write_forces(out.path(args.output), ident, bands=not args.no_bands)
         diagnostics = args.diagnostics if args.diagnostics and ident.estimate.contacts is not None else None

@@ -52,7 +52,7 @@ def _os_error(exc: OSError) -> str:
 def _failure(exc: Exception) -> tuple[int, str]:
     """The exit status and the one line for an exception that ended a command."""
     text = " ".join(str(exc).split())
-    pipeline = sys.modules.get("seatforce.pipeline")
+    estimator = sys.modules.get("seatforce.estimation.estimator")
     if isinstance(exc, TrialError):
         return 2, f"error: {text}"
     if isinstance(exc, ModuleNotFoundError):
@@ -63,7 +63,7 @@ def _failure(exc: Exception) -> tuple[int, str]:
         return 2, "error: input nested too deeply"
     if isinstance(exc, MemoryError):
         return 2, "error: out of memory (an input far larger than a trial?)"
-    if pipeline is not None and isinstance(exc, pipeline.EstimationError):
+    if estimator is not None and isinstance(exc, estimator.EstimationError):
         return 1, f"error: {text}"
     return 1, f"internal error: {type(exc).__name__}: {text} (SEATFORCE_DEBUG=1 shows where)"
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..model.body import Body, Chair
 from ..model.chain import chain_state
-from ..model.dynamics import IDX, V_SLIP, equations_of_motion, friction_ratio_slip
+from ..model.dynamics import IDX, equations_of_motion, friction_ratio_slip
 from ..kinematics.derived import state_jacobian, state_jacobians
 from ..linalg import cholesky, inverse_blocks
 from . import friction as fr
@@ -33,65 +33,7 @@ from .results import ContactDiagnostics, ForceEstimate, FrictionEstimate
 Z95 = 1.959963984540054
 
 
-@dataclass(frozen=True)
-class EstimationOptions:
-    """Modelling choices of the constrained estimate (units in brackets).
-
-    sd_slide : friction ratio's frame-to-frame scatter about Coulomb's law while sliding [-]
-    stick_fraction : sd of the friction ratio while sticking, as a fraction of mu [-]
-        (0.3: static friction within about +-0.6 of its Coulomb limit at 2 sigma)
-    eom_floor_N, eom_floor_Nm : model error of the equations of motion [N], [N m]
-    rate_sd_N, rate_sd_Nm : random-walk prior on the quantities' change [N/sqrt(s)], [N m/sqrt(s)]
-    mass_sd, inertia_sd, com_sd : relative 1-sigma uncertainty of the body parameters [-]
-        (the defaults are for segments given explicitly; :func:`body_uncertainty`
-        gives the larger ones of the de Leva regressions)
-    mu_bound_sds : the Coulomb bound is mu + this many mu_sd [-]
-    """
-
-    sd_slide: float = 0.02
-    stick_fraction: float = 0.3
-    eom_floor_N: float = 0.5
-    eom_floor_Nm: float = 0.05
-    rate_sd_N: float = 3000.0
-    rate_sd_Nm: float = 300.0
-    mass_sd: float = 0.01
-    inertia_sd: float = 0.03
-    com_sd: float = 0.01
-    mu_bound_sds: float = 2.0
-    v_slip: float = V_SLIP
-    normal_scale_floor_N: float = 20.0
-    kin_var_scale: float = 0.35
-    """Variance factor on the smoother's covariance: the white-jerk model treats
-    the acceleration as a random walk and overstates the acceleration
-    uncertainty of smooth human motion (sd x 0.6 here; docs/estimation.md)."""
-    estimate_mu: str = "auto"
-    """Estimate mu_B, mu_C from the data: "auto" (where two or more quantities
-    are measured: from F_aN alone they are not identifiable), "on" or "off"."""
-    mu_model: str = "separate"
-    """"separate": mu_B and mu_C each with its own prior; "offset": one
-    per-session offset added to both (trial.toml's values + delta, delta ~ N(0, mu_sd^2))."""
-    mu_min_information: float = 0.25
-    """A coefficient counts as identified when the data's information about it
-    is at least this fraction of the prior's (posterior sd <= 0.89 prior sd)."""
-    mu_max_iter: int = 12
-    mu_tol: float = 1e-4
-    mu_method: str = "gauss-newton"
-    """"gauss-newton" on the profile posterior (the default), or "alternating"
-    (forces with mu fixed, then mu with the forces fixed; for comparison only)."""
-
-
-def body_perturbations(opts: EstimationOptions):
-    """(name, Body.scaled keyword, relative sd) of each systematic body parameter with sd > 0."""
-    return [(n, k, sd) for n, k, sd in (("masses", "mass", opts.mass_sd), ("inertias", "inertia", opts.inertia_sd),
-                                        ("centres of mass", "com", opts.com_sd)) if sd > 0]
-
-
-def body_uncertainty(body_from: str) -> dict:
-    """Relative 1-sigma body-parameter uncertainties: small for segments given
-    explicitly, those of the de Leva (1996) regressions for [subject]."""
-    if body_from == "segments":
-        return {}
-    return {"mass_sd": 0.05, "inertia_sd": 0.10, "com_sd": 0.03}
+from .options import EstimationOptions, body_perturbations, body_uncertainty  # noqa: F401 (re-exported)
 
 
 def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_on, closed: bool,
@@ -187,39 +129,192 @@ def _slip_labels(ds, on, v):
     return lab
 
 
-def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, seat_on, *,
-                    closed: bool, opts: EstimationOptions = EstimationOptions(),
-                    bands: bool = True, qp: ForceQP | None = None,
-                    friction: FrictionEstimate | None = None, P_exempt=None) -> ForceEstimate:
-    """Constrained estimate of the twelve quantities with bands.
+@dataclass
+class SpanProblem:
+    """The constrained estimate over one span of frames, its numbers built once.
 
-    Parameters
-    ----------
-    t : (n,) frame times (s).
-    q, dq, ddq : (n, d) smoothed independent coordinates; P_state : (n, 3d, 3d)
-        their covariance (order q.., dq.., ddq..).
-    y, y_var : (n, 12) measured quantities (frame means; NaN = not measured)
-        and their variances (inf = none); a (n,) y is the footrest F_aN alone.
-    seat_on : (n,) bool, thigh on B.
-    closed : whether the kinematics close the chain at B (d = 1) or not (d = 2).
-    qp : a ForceQP of matching size to reuse (structure built once).
-    friction : coefficients to use as they are (e.g. a session's estimate in
-        live mode); None: the chair's prior, estimated from the data where
-        ``opts.estimate_mu`` says so (:func:`_friction`).
-    P_exempt : (n, 3d, 3d) the part of P_state that ``opts.kin_var_scale``
-        leaves as it is (the smoother's insensitive-angle frames), or None: the
-        band uses s P_state + (1 - s) P_exempt.
+    The kinematics are linearised about a first estimate (the exact solve
+    with friction opposing slip, :meth:`build`), which fixes the equations'
+    weights, the slip speeds' uncertainty and the QP's structure; the
+    friction coefficients then enter only the friction terms
+    (:meth:`terms_at`), so a search over them (:func:`.friction.estimate_friction`)
+    re-solves without rebuilding anything else.  ``core``: the frames of the
+    span that count towards a recording's friction information (a window's
+    core; None: all).
     """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    P_state: np.ndarray
+    P_exempt: np.ndarray | None
+    y: np.ndarray
+    y_var: np.ndarray
+    body: Body
+    chair: Chair
+    seat_on: np.ndarray
+    closed: bool
+    opts: EstimationOptions
+    bands: bool
+    qp: ForceQP
+    xbar: np.ndarray
+    T: QPTerms
+    st: object
+    ds_var: np.ndarray
+    J_eom: np.ndarray
+    core: slice | None = None
+    _last: tuple | None = None
+
+    @classmethod
+    def build(cls, t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, seat_on, *, closed: bool,
+              opts: EstimationOptions = EstimationOptions(), bands: bool = True, qp: ForceQP | None = None,
+              P_exempt=None, core: slice | None = None) -> "SpanProblem":
+        """Linearise the span's kinematics (see the class docstring); arguments as :func:`estimate_forces`."""
+        t = np.asarray(t, float)
+        n = t.size
+        seat_on = np.asarray(seat_on, bool)
+        y, y_var = _as_measured(y, y_var, n)
+        st0 = chain_state(q, dq, ddq, body, chair, seat_on=closed)
+        M0, rhs0 = equations_of_motion(st0, body, chair)
+        xbar = _first_estimate(t, st0, M0, rhs0, y, seat_on, chair, opts)
+        T, st, ds_var, J_eom = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, np.diff(t),
+                                      opts, base=(st0, M0, rhs0))
+        if qp is None or qp.n != n or not np.array_equal(qp.seat_on, seat_on):
+            qp = ForceQP(seat_on)
+        return cls(t, q, dq, ddq, P_state, P_exempt, y, y_var, body, chair, seat_on, closed, opts, bands, qp,
+                   xbar, T, st, ds_var, J_eom, core)
+
+    @property
+    def measured(self) -> list[str]:
+        """The quantities measured in at least one frame of the span."""
+        return [q for q, j in IDX.items() if np.isfinite(self.y[:, j]).any()]
+
+    def terms_at(self, mu_B: float, mu_C: float) -> QPTerms:
+        """The QP's terms at friction coefficients mu_B, mu_C (the rest unchanged)."""
+        if (mu_B, mu_C) == (self.chair.mu_B, self.chair.mu_C):
+            return self.T
+        return _terms(self.q, self.dq, self.ddq, self.P_state, self.xbar, self.y, self.y_var, self.body,
+                      self.chair, self.seat_on, self.closed, np.diff(self.t), self.opts, mu_B=float(mu_B),
+                      mu_C=float(mu_C), W=self.T.W, ds_var=self.ds_var, base=(self.st, self.T.M, self.T.rhs))[0]
+
+    def _solve(self, mu, T: QPTerms, D, B, g, bound):
+        """The QP at coefficients mu (terms T) with Coulomb bounds ``bound`` (mu_B,max,
+        mu_C,max), reusing the last solve when it had exactly these coefficients and bounds."""
+        key = (float(mu[0]), float(mu[1]), float(bound[0]), float(bound[1]))
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        sol = self.qp.solve(D, B, g, mu_B_max=float(bound[0]), mu_C_max=float(bound[1]), x0=self.xbar)
+        self._last = (key, sol)
+        return sol
+
+    def profile(self, mu, sd, P, *, bounded: bool, schur: bool = True):
+        """Profile derivatives (:func:`.friction.profile_derivatives`, over the core) at
+        coefficients mu (2,): the minimiser of the QP with bounds mu + k max(sd, sd_slide),
+        or of the problem without bounds.  None when the QP fails."""
+        Tm = self.terms_at(mu[0], mu[1])
+        D, B, g = hessian_blocks(Tm)
+        fac = cholesky(_pin(D, self.seat_on), B)
+        if bounded:
+            sol = self._solve(mu, Tm, D, B, g, mu + self.opts.mu_bound_sds * np.maximum(sd, self.opts.sd_slide))
+            if not sol.report.usable:
+                return None
+            x = sol.x
+        else:
+            x = fac.solve(-g)
+        th = np.stack([_tanh_moments(self.st.ds_B, np.sqrt(self.ds_var[:, 0]), self.opts.v_slip)[0],
+                       _tanh_moments(self.st.ds_C, np.sqrt(self.ds_var[:, 1]), self.opts.v_slip)[0]], 1)
+        return fr.profile_derivatives(Tm, x, th, P, fac, schur=schur, rows=self.core)
+
+    def solve(self, friction: FrictionEstimate) -> ForceEstimate:
+        """The estimate (with bands if asked) at the given friction coefficients:
+        the Coulomb bound is mu + k sd (an estimate's sd never below the
+        friction law's own scatter)."""
+        used = replace(self.chair, mu_B=friction.mu_B, mu_C=friction.mu_C)
+        T = self.terms_at(used.mu_B, used.mu_C)
+        D, B, g = hessian_blocks(T)
+        floor = self.opts.sd_slide if friction.source == "estimated" else 0.0
+        k = self.opts.mu_bound_sds
+        sol = self._solve((used.mu_B, used.mu_C), T, D, B, g, (used.mu_B + k * max(friction.sd_B, floor),
+                                       used.mu_C + k * max(friction.sd_C, floor)))
+        x = sol.x.copy()
+        x[~self.seat_on, IDX["F_BN"]] = 0.0
+        x[~self.seat_on, IDX["F_BT"]] = 0.0
+        n = self.t.size
+        contacts = ContactDiagnostics(_slip_labels(self.st.ds_B, self.seat_on, self.opts.v_slip),
+                                      _slip_labels(self.st.ds_C, np.ones(n, bool), self.opts.v_slip), sol.active)
+        if not self.bands:
+            return ForceEstimate(self.t, x, None, None, None, sol.report, contacts, friction)
+        contrib = self._band_variance(T, D, B, x, friction, used)
+        sd = np.sqrt(sum(contrib.values()))
+        lo, hi = x - Z95 * sd, x + Z95 * sd
+        for i in (IDX["F_aN"], IDX["F_BN"], IDX["F_CN"]):
+            lo[:, i] = np.maximum(lo[:, i], 0.0)
+        return ForceEstimate(self.t, x, lo, hi, sd, sol.report, contacts, friction, contrib)
+
+    def _band_variance(self, T: QPTerms, D, B, x, friction: FrictionEstimate, used: Chair) -> dict:
+        """The band's variance by source: the Laplace covariance of the minimiser
+        (F_BN, F_BT pinned where the seat contact is off) and, to first order,
+        the systematic parameters (friction coefficients, body parameters)."""
+        fac = cholesky(_pin(D, self.seat_on), B)
+        contrib = {"kinematics, force plate and friction indeterminacy": self._laplace_variance(T, fac, B, used)}
+        grad = self._gradient_changes(T, x, friction, used)
+        if grad:
+            R = np.stack(list(grad.values()), axis=-1)        # (n, 12, p)
+            R[~self.seat_on, IDX["F_BN"], :] = 0.0
+            R[~self.seat_on, IDX["F_BT"], :] = 0.0
+            dX = -fac.solve(R)
+            for k, name in enumerate(grad):
+                contrib[name] = dX[:, :, k] ** 2
+        return contrib
+
+    def _laplace_variance(self, T: QPTerms, fac, B, used: Chair):
+        """diag(H^-1) with the smoother's covariance calibrated (``kin_var_scale``):
+        the same terms with the kinematic covariance scaled in the equations'
+        weights and the slip moments (the insensitive-angle frames exempt)."""
+        o = self.opts
+        if o.kin_var_scale == 1.0:
+            Sig = fac.inverse_blocks()
+        else:
+            s = o.kin_var_scale
+            P_band = s * self.P_state if self.P_exempt is None else s * self.P_state + (1.0 - s) * self.P_exempt
+            if self.P_exempt is None:
+                ds_band = self.ds_var * s
+            else:
+                Js = state_jacobian(self.q, self.dq, self.ddq, self.body, self.chair, seat_on=self.closed,
+                                    fn=lambda c: np.stack([c.ds_B, c.ds_C], 1))
+                ds_band = np.einsum("nij,njk,nik->ni", Js, P_band, Js)
+            Tb = replace(T, W=_eom_weights(self.J_eom, P_band, o),
+                         **_friction_terms(_friction_moments(self.st, ds_band, o), used.mu_B, used.mu_C, self.xbar,
+                                           self.seat_on, o))
+            Sig = inverse_blocks(_pin(hessian_blocks(Tb)[0], self.seat_on), B)
+        return np.clip(np.diagonal(Sig, axis1=1, axis2=2), 0.0, None)
+
+    def _gradient_changes(self, T: QPTerms, x, friction: FrictionEstimate, used: Chair) -> dict:
+        """The change of the cost's gradient at x per systematic parameter moved by its sd."""
+        o = self.opts
+        grad = {}
+        if friction.sd_B > 0 or friction.sd_C > 0:
+            # the coefficients' (posterior) uncertainty, moved along the columns of its Cholesky factor:
+            # the sum of the two squared changes is the first-order variance, correlation included
+            L = friction.cholesky()
+            moments = _friction_moments(self.st, self.ds_var, o)
+            for name, (dB, dC) in (("mu_B", L[:, 0]), ("mu_C", (0.0, L[1, 1]))):
+                grad[name] = perturb.friction_gradient_change(
+                    T, x, **_friction_terms(moments, used.mu_B + dB, used.mu_C + dC, self.xbar, self.seat_on, o))
+        g0 = perturb.eom_gradient(T.W, T.M, T.rhs, x)
+        for name, key, sd in body_perturbations(o):
+            grad[name] = perturb.body_gradient_change(T, x, self.st, self.body, self.body.scaled(**{key: 1 + sd}),
+                                                      used, g0=g0)
+        return grad
+
+
+def _first_estimate(t, st0, M0, rhs0, y, seat_on, chair: Chair, opts: EstimationOptions):
+    """A first estimate to linearise around: the exact solve with friction
+    opposing slip.  With the seat contact on it needs one known quantity: the
+    footrest force where measured, else another measured one."""
     n = t.size
-    seat_on = np.asarray(seat_on, bool)
-    y, y_var = _as_measured(y, y_var, n)
-    dt = np.diff(t)
-    st0 = chain_state(q, dq, ddq, body, chair, seat_on=closed)
-    # a first estimate to linearise around: the exact solve with friction opposing slip
-    M0, rhs0 = equations_of_motion(st0, body, chair)
     cB0, cC0 = friction_ratio_slip(st0, chair, v_slip=opts.v_slip)
-    # the first guess with the seat contact on needs one known quantity: the footrest force
-    # where measured, else another measured one
     known = next((k for k in ("F_aN", "F_BN", "F_CN", "F_aT") if np.isfinite(y[:, IDX[k]]).any()), None)
     xbar = np.zeros((n, 12))
     if seat_on.any() and known is not None:
@@ -233,213 +328,46 @@ def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, 
         xoff, _ = solve_tied(M0[~seat_on], rhs0[~seat_on], c_B=np.zeros((~seat_on).sum()),
                              c_C=cC0[~seat_on], known={"F_BN": np.zeros((~seat_on).sum())})
         xbar[~seat_on] = xoff
-    xbar = np.nan_to_num(xbar)
-    T, st, ds_var, J_eom = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
-                                  base=(st0, M0, rhs0))
-    if qp is None or qp.n != n or not np.array_equal(qp.seat_on, seat_on):
-        qp = ForceQP(seat_on)
-    base = (st, T.M, T.rhs)
-    last = None
+    return np.nan_to_num(xbar)
+
+
+def span_friction(spans: list["SpanProblem"], chair: Chair, opts: EstimationOptions) -> FrictionEstimate:
+    """The friction coefficients of the spans of one recording (in this process)."""
+    def evaluate(mu, sd, P, *, bounded, schur):
+        return fr.sum_derivatives([sp.profile(mu, sd, P, bounded=bounded, schur=schur) for sp in spans])
+    measured = sorted({q for sp in spans for q in sp.measured})
+    return fr.estimate_friction(evaluate, chair, opts, measured=measured,
+                                seat_any=any(bool(sp.seat_on.any()) for sp in spans))
+
+
+def estimate_forces(t, q, dq, ddq, P_state, y, y_var, body: Body, chair: Chair, seat_on, *,
+                    closed: bool, opts: EstimationOptions = EstimationOptions(),
+                    bands: bool = True, qp: ForceQP | None = None,
+                    friction: FrictionEstimate | None = None, P_exempt=None) -> ForceEstimate:
+    """Constrained estimate of the twelve quantities with bands, over one span.
+
+    Parameters
+    ----------
+    t : (n,) frame times (s).
+    q, dq, ddq : (n, d) smoothed independent coordinates; P_state : (n, 3d, 3d)
+        their covariance (order q.., dq.., ddq..).
+    y, y_var : (n, 12) measured quantities (frame means; NaN = not measured)
+        and their variances (inf = none); a (n,) y is the footrest F_aN alone.
+    seat_on : (n,) bool, thigh on B.
+    closed : whether the kinematics close the chain at B (d = 1) or not (d = 2).
+    qp : a ForceQP of matching size to reuse (structure built once).
+    friction : coefficients to use as they are (e.g. a recording's estimate
+        for one of its windows); None: the chair's prior, estimated from this
+        span's data where ``opts.estimate_mu`` says so (:func:`span_friction`).
+    P_exempt : (n, 3d, 3d) the part of P_state that ``opts.kin_var_scale``
+        leaves as it is (the smoother's insensitive-angle frames), or None: the
+        band uses s P_state + (1 - s) P_exempt.
+    """
+    sp = SpanProblem.build(t, q, dq, ddq, P_state, y, y_var, body, chair, seat_on, closed=closed, opts=opts,
+                           bands=bands, qp=qp, P_exempt=P_exempt)
     if friction is None:
-        friction, T, x_start, last = _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
-                                               dt, opts, T, st, ds_var, qp, base=base)
-    else:
-        # given coefficients: linearised about the same first estimate as an estimating run, so that
-        # a window given a session's estimate reproduces it
-        x_start = xbar
-        if (friction.mu_B, friction.mu_C) != (chair.mu_B, chair.mu_C):
-            T = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
-                       mu_B=friction.mu_B, mu_C=friction.mu_C, W=T.W, ds_var=ds_var, base=base)[0]
-    used = replace(chair, mu_B=friction.mu_B, mu_C=friction.mu_C)
-    D, B, g = hessian_blocks(T)
-    if last is not None:
-        # estimated: the last step's QP at these coefficients, its bounds mu + 2 sd of that step's posterior
-        sol = last[0]
-    else:
-        # the bound: mu + 2 sd (an estimate's sd never below the friction law's own scatter)
-        floor = opts.sd_slide if friction.source == "estimated" else 0.0
-        sol = qp.solve(D, B, g, mu_B_max=used.mu_B + opts.mu_bound_sds * max(friction.sd_B, floor),
-                       mu_C_max=used.mu_C + opts.mu_bound_sds * max(friction.sd_C, floor), x0=x_start)
-    x = sol.x.copy()
-    x[~seat_on, IDX["F_BN"]] = 0.0
-    x[~seat_on, IDX["F_BT"]] = 0.0
-    slip_B = _slip_labels(st.ds_B, seat_on, opts.v_slip)
-    slip_C = _slip_labels(st.ds_C, np.ones(n, bool), opts.v_slip)
-    contacts = ContactDiagnostics(slip_B, slip_C, sol.active)
-    if not bands:
-        return ForceEstimate(np.asarray(t, float), x, None, None, None, sol.report, contacts, friction)
-    # Laplace covariance of the minimiser (F_BN, F_BT pinned where the seat contact is off),
-    # with the smoother's covariance calibrated (kin_var_scale) for the band: the same terms with
-    # the kinematic covariance scaled in the equations' weights and the slip moments
-    fac = cholesky(_pin(D, seat_on), B)
-    if opts.kin_var_scale != 1.0:
-        s = opts.kin_var_scale
-        # frames where the measured angle is insensitive keep their widened covariance uncalibrated
-        P_band = s * P_state if P_exempt is None else s * P_state + (1.0 - s) * P_exempt
-        if P_exempt is None:
-            ds_band = ds_var * s
-        else:
-            Js = state_jacobian(q, dq, ddq, body, chair, seat_on=closed,
-                                fn=lambda c: np.stack([c.ds_B, c.ds_C], 1))
-            ds_band = np.einsum("nij,njk,nik->ni", Js, P_band, Js)
-        Tb = replace(T, W=_eom_weights(J_eom, P_band, opts),
-                     **_friction_terms(_friction_moments(st, ds_band, opts), used.mu_B, used.mu_C, xbar,
-                                       seat_on, opts))
-        Sig = inverse_blocks(_pin(hessian_blocks(Tb)[0], seat_on), B)
-    else:
-        Sig = fac.inverse_blocks()
-    var_lap = np.clip(np.diagonal(Sig, axis1=1, axis2=2), 0.0, None)
-    contrib = {"kinematics, force plate and friction indeterminacy": var_lap}
-    # systematic parameters: first-order change of the minimiser, dx = -H^-1 (change of the gradient at x)
-    grad = {}
-    if friction.sd_B > 0 or friction.sd_C > 0:
-        # the coefficients' (posterior) uncertainty, moved along the columns of its Cholesky factor:
-        # the sum of the two squared changes is the first-order variance, correlation included
-        L = friction.cholesky()
-        moments = _friction_moments(st, ds_var, opts)
-        for name, (dB, dC) in (("mu_B", L[:, 0]), ("mu_C", (0.0, L[1, 1]))):
-            grad[name] = perturb.friction_gradient_change(
-                T, x, **_friction_terms(moments, used.mu_B + dB, used.mu_C + dC, xbar, seat_on, opts))
-    g0 = perturb.eom_gradient(T.W, T.M, T.rhs, x)
-    for name, key, sd in body_perturbations(opts):
-        grad[name] = perturb.body_gradient_change(T, x, st, body, body.scaled(**{key: 1 + sd}), used, g0=g0)
-    if grad:
-        R = np.stack(list(grad.values()), axis=-1)        # (n, 12, p)
-        R[~seat_on, IDX["F_BN"], :] = 0.0
-        R[~seat_on, IDX["F_BT"], :] = 0.0
-        dX = -fac.solve(R)
-        for k, name in enumerate(grad):
-            contrib[name] = dX[:, :, k] ** 2
-    var = sum(contrib.values())
-    sd = np.sqrt(var)
-    lo, hi = x - Z95 * sd, x + Z95 * sd
-    for i in (IDX["F_aN"], IDX["F_BN"], IDX["F_CN"]):
-        lo[:, i] = np.maximum(lo[:, i], 0.0)
-    return ForceEstimate(np.asarray(t, float), x, lo, hi, sd, sol.report, contacts, friction, contrib)
-
-
-PRIOR_NOTE = "trial.toml's mu_B, mu_C and mu_sd"
-
-
-def friction_wanted(opts: EstimationOptions, y) -> tuple[bool, str]:
-    """Whether to estimate the coefficients, and why not.  "auto": only where
-    two or more quantities are measured: with one (F_aN alone, say) each frame
-    has 9 equations + 1 measurement + 2 friction laws for 12 unknowns, no
-    redundancy that could tell mu."""
-    if opts.estimate_mu not in ("auto", "on", "off"):
-        raise ValueError(f"unknown estimate_mu {opts.estimate_mu!r}")
-    if opts.estimate_mu == "off":
-        return False, PRIOR_NOTE + " (estimation off)"
-    measured = [q for q, j in IDX.items() if np.isfinite(y[:, j]).any()]
-    if opts.estimate_mu == "auto" and len(measured) < 2:
-        alone = measured[0] if measured else "no measured force"
-        return False, PRIOR_NOTE + f": not identifiable from {alone} alone (no redundant equation per frame)"
-    return True, ""
-
-
-def _friction(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts, T, st, ds_var, qp, *,
-              base):
-    """The friction coefficients: the prior, or their posterior from the data
-    (Gauss-Newton on the profile posterior, :mod:`.friction`): first on the
-    problem without its bounds (block-tridiagonal solves, O(n) each), then
-    with them (one QP per step) until the step is below ``opts.mu_tol``.
-
-    Returns (FrictionEstimate, QPTerms at the coefficients used, a first
-    estimate of x for the final solve, and (QPSolution, bounds) of the last
-    solve at those coefficients, or None)."""
-    prior = FrictionEstimate(chair.mu_B, chair.mu_C, chair.mu_sd, chair.mu_sd, "prior", PRIOR_NOTE)
-    wanted, why = friction_wanted(opts, y)
-    if not wanted:
-        return replace(prior, note=why), T, xbar, None
-    if chair.mu_sd <= 0:
-        return replace(prior, note=PRIOR_NOTE + ": mu_sd = 0, the coefficients are taken as known"), T, xbar, None
-    if opts.mu_method not in ("gauss-newton", "alternating"):
-        raise ValueError(f"unknown mu_method {opts.mu_method!r}")
-    sd0 = chair.mu_sd
-    mu0 = np.array([chair.mu_B, chair.mu_C])
-    th = np.stack([_tanh_moments(st.ds_B, np.sqrt(ds_var[:, 0]), opts.v_slip)[0],
-                   _tanh_moments(st.ds_C, np.sqrt(ds_var[:, 1]), opts.v_slip)[0]], 1)
-
-    def at(mu, sd, P, *, bounded, schur=True):
-        """The minimiser at coefficients mu (the QP with bounds mu + 2 sd, or the
-        unbounded problem) and the profile's derivatives there."""
-        Tm = T if np.array_equal(mu, mu0) else _terms(
-            q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, dt, opts,
-            mu_B=float(mu[0]), mu_C=float(mu[1]), W=T.W, ds_var=ds_var, base=base)[0]
-        D, B, g = hessian_blocks(Tm)
-        fac = cholesky(_pin(D, seat_on), B)
-        last = None
-        if bounded:
-            bound = mu + opts.mu_bound_sds * np.maximum(sd, opts.sd_slide)
-            sol = qp.solve(D, B, g, mu_B_max=bound[0], mu_C_max=bound[1], x0=xbar)
-            if not sol.report.usable:
-                return Tm, None, None, None
-            x, last = sol.x, (sol, bound)
-        else:
-            x = fac.solve(-g)
-        return Tm, x, fr.profile_derivatives(Tm, x, th, P, fac, schur=schur), last
-
-    # which coefficients the data can tell: the data's information at the prior mean
-    P = fr.parametrisation(opts.mu_model, (bool(seat_on.any()), True))
-    Lam = fr.prior_precision(P, sd0)
-    _, _, d, _ = at(mu0, sd0, P, bounded=False)
-    ratio = np.diag(d.info) / np.diag(Lam) if P.shape[1] else np.zeros(0)
-    keep = ratio >= opts.mu_min_information
-    names = ("mu_B", "mu_C")
-    weak = [names[j] for j in range(2) if not (P[j, keep] != 0).any()]
-    if not keep.any():
-        info = ", ".join(f"{100 * r:.0f} %" for r in ratio)
-        return replace(prior, note=(PRIOR_NOTE + ": the data do not identify them (information "
-                                    f"{info} of the prior's)")), T, xbar, None
-    P = P[:, keep]
-    Lam = fr.prior_precision(P, sd0)
-    schur = opts.mu_method == "gauss-newton"
-
-    def covariance(dd):
-        # (mu_B, mu_C) posterior: Laplace in the free parameters, the prior for the others
-        cov = P @ np.linalg.inv(dd.info + Lam) @ P.T
-        for j in range(2):
-            if not (P[j] != 0).any():
-                cov[j, j] = sd0**2
-        return cov
-
-    theta = np.zeros(P.shape[1])
-    steps = {False: 0, True: 0}
-    converged = False
-    Tm, x, last = T, xbar, None
-    for bounded in (False, True):
-        sd = np.full(2, sd0)
-        for _ in range(opts.mu_max_iter):
-            mu = mu0 + P @ theta
-            T_at, x_at, d_at, last_at = at(mu, sd, P, bounded=bounded, schur=schur)
-            if d_at is None:
-                break
-            Tm, x, d, last = T_at, x_at, d_at, last_at
-            steps[bounded] += 1
-            sd = np.sqrt(np.diag(covariance(d)))
-            step = fr.gauss_newton_step(d, theta, Lam, max_step=sd0)
-            if np.abs(step).max() < opts.mu_tol:
-                converged = bounded
-                break
-            theta = np.linalg.lstsq(P, np.maximum(mu0 + P @ (theta + step), 0.0) - mu0, rcond=None)[0]
-    if last is None:
-        return replace(prior, note=PRIOR_NOTE + ": the constrained estimate failed while estimating them"), \
-            T, xbar, None
-    mu = mu0 + P @ theta
-    if not schur:   # the posterior needs the full curvature, whichever way mu was found
-        d = fr.profile_derivatives(Tm, x, th, P, cholesky(*_pinned_blocks(Tm, seat_on)))
-    cov = covariance(d)
-    sd = np.sqrt(np.diag(cov))
-    corr = float(cov[0, 1] / (sd[0] * sd[1])) if sd.all() else 0.0
-    src = tuple("prior" if names[j] in weak else "estimated" for j in range(2))
-    note = (f"posterior from the data ({opts.mu_model}, {opts.mu_method}: {steps[False]} steps without the bounds, "
-            f"{steps[True]} with them" + ("" if converged else ", not converged") + ")")
-    if weak:
-        note += "; " + " and ".join(weak) + " left at the prior: the data do not identify " + \
-                ("it" if len(weak) == 1 else "them")
-    est = FrictionEstimate(float(mu[0]), float(mu[1]), float(sd[0]), float(sd[1]), "estimated", note,
-                           corr_BC=corr, source_B=src[0], source_C=src[1], iterations=steps[True])
-    return est, Tm, xbar, last
+        friction = span_friction([sp], chair, opts)
+    return sp.solve(friction)
 
 
 def _pin(D, seat_on):

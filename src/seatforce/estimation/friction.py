@@ -22,15 +22,26 @@ prior ("not identifiable").
 The coefficients are parametrised mu = mu_0 + P theta: P = identity (each
 its own), or P = (1, 1)^T (one per-session offset), or a subset of the
 columns (those the data identify).
+
+The search (:func:`estimate_friction`) sees the data only through an
+``evaluate`` function: the profile derivatives at given coefficients, summed
+over the spans of a recording (one span for a whole trial; the cores of the
+windows of a long one, each window's Schur term computed with its margins).
+Information is additive over frames, so a recording's coefficients are the
+same whichever way it is cut.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Callable, Sequence
 
 import numpy as np
 
+from ..model.body import Chair
 from ..model.dynamics import IDX
+from .options import EstimationOptions
 from .qp import QPTerms
+from .results import FrictionEstimate
 
 _CONTACTS = ((IDX["F_BN"], IDX["F_BT"]), (IDX["F_CN"], IDX["F_CT"]))
 
@@ -49,7 +60,8 @@ def _weights(v):
     return np.where(ok, 1.0 / np.where(ok, v, 1.0), 0.0)
 
 
-def profile_derivatives(T: QPTerms, x, th, P, fac, *, schur: bool = True) -> ProfileDerivatives:
+def profile_derivatives(T: QPTerms, x, th, P, fac, *, schur: bool = True, rows: slice | None = None
+                        ) -> ProfileDerivatives:
     """Gradient and Gauss-Newton curvature of the profile cost in theta.
 
     Parameters
@@ -62,9 +74,13 @@ def profile_derivatives(T: QPTerms, x, th, P, fac, *, schur: bool = True) -> Pro
     schur : False leaves out -G^T H^-1 G: the curvature with x held fixed, i.e.
         alternating minimisation (kept to compare; it converges slowly where
         forces and coefficients are correlated, docs/estimation.md).
+    rows : the frames whose terms count (a window's core; None: all): the
+        solve with H^-1 still sees the whole span, so a core's Schur term
+        carries the coupling to the frames beyond it.
     """
     n = x.shape[0]
     p = P.shape[1]
+    keep = slice(None) if rows is None else rows
     grad = np.zeros(p)
     info = np.zeros((p, p))
     G = np.zeros((n, 12, p))
@@ -72,14 +88,21 @@ def profile_derivatives(T: QPTerms, x, th, P, fac, *, schur: bool = True) -> Pro
         w = _weights(v)
         a = th[:, j] * x[:, iN]                  # d r / d mu_j, r = F_T - c F_N
         r = x[:, iT] - c * x[:, iN]
-        grad += np.sum(w * r * a) * P[j]
-        info += np.sum(w * a * a) * np.outer(P[j], P[j])
+        grad += np.sum((w * r * a)[keep]) * P[j]
+        info += np.sum((w * a * a)[keep]) * np.outer(P[j], P[j])
         G[:, iT, :] += (w * a)[:, None] * P[j][None, :]
         G[:, iN, :] += (-w * a * c)[:, None] * P[j][None, :]
     if schur:
         HiG = fac.solve(G)                                   # (n, 12, p)
-        info = info - np.einsum("nip,niq->pq", G, HiG)
+        info = info - np.einsum("nip,niq->pq", G[keep], HiG[keep])
     return ProfileDerivatives(grad, 0.5 * (info + info.T))
+
+
+def sum_derivatives(parts: Sequence[ProfileDerivatives | None]) -> ProfileDerivatives | None:
+    """The derivatives of a recording from those of its spans (None if any span failed)."""
+    if any(d is None for d in parts) or not parts:
+        return None
+    return ProfileDerivatives(sum(d.grad for d in parts), sum(d.info for d in parts))
 
 
 def parametrisation(model: str, free) -> np.ndarray:
@@ -107,3 +130,130 @@ def gauss_newton_step(d: ProfileDerivatives, theta, Lam, *, max_step: float):
     if big > max_step:
         step *= max_step / big
     return step
+
+
+PRIOR_NOTE = "trial.toml's mu_B, mu_C and mu_sd"
+
+Evaluate = Callable[..., "ProfileDerivatives | None"]
+"""``evaluate(mu (2,), sd (2,), P, *, bounded, schur) -> ProfileDerivatives``
+summed over a recording's spans, or None where a constrained solve failed."""
+
+
+def friction_wanted(opts: EstimationOptions, measured: Sequence[str]) -> tuple[bool, str]:
+    """Whether to estimate the coefficients, and why not.  "auto": only where
+    two or more quantities are measured: with one (F_aN alone, say) each frame
+    has 9 equations + 1 measurement + 2 friction laws for 12 unknowns, no
+    redundancy that could tell mu."""
+    if opts.estimate_mu not in ("auto", "on", "off"):
+        raise ValueError(f"unknown estimate_mu {opts.estimate_mu!r}")
+    if opts.estimate_mu == "off":
+        return False, PRIOR_NOTE + " (estimation off)"
+    if opts.estimate_mu == "auto" and len(measured) < 2:
+        alone = measured[0] if measured else "no measured force"
+        return False, PRIOR_NOTE + f": not identifiable from {alone} alone (no redundant equation per frame)"
+    return True, ""
+
+
+def estimate_friction(evaluate: Evaluate, chair: Chair, opts: EstimationOptions, *, measured: Sequence[str],
+                      seat_any: bool) -> FrictionEstimate:
+    """The friction coefficients of a recording: the prior, or their posterior
+    from the data (Gauss-Newton on the profile posterior): first on the
+    problem without its bounds (block-tridiagonal solves, O(n) each), then
+    with them (one QP per step and span) until the step is below ``opts.mu_tol``.
+
+    measured : the quantities measured anywhere in the recording; seat_any :
+    the seat contact is on somewhere (else mu_B has no term).
+    """
+    prior = FrictionEstimate(chair.mu_B, chair.mu_C, chair.mu_sd, chair.mu_sd, "prior", PRIOR_NOTE)
+    wanted, why = friction_wanted(opts, measured)
+    if not wanted:
+        return replace(prior, note=why)
+    if chair.mu_sd <= 0:
+        return replace(prior, note=PRIOR_NOTE + ": mu_sd = 0, the coefficients are taken as known")
+    if opts.mu_method not in ("gauss-newton", "alternating"):
+        raise ValueError(f"unknown mu_method {opts.mu_method!r}")
+    return _Search(evaluate, chair, opts, seat_any).run(prior)
+
+
+class _Search:
+    """The Gauss-Newton search of :func:`estimate_friction`, step by step."""
+
+    NAMES = ("mu_B", "mu_C")
+
+    def __init__(self, evaluate: Evaluate, chair: Chair, opts: EstimationOptions, seat_any: bool):
+        self.evaluate, self.opts = evaluate, opts
+        self.sd0 = chair.mu_sd
+        self.mu0 = np.array([chair.mu_B, chair.mu_C])
+        self.P = parametrisation(opts.mu_model, (seat_any, True))
+        self.schur = opts.mu_method == "gauss-newton"
+        self.steps = {False: 0, True: 0}
+        self.weak: list[str] = []
+
+    def identifiable(self) -> np.ndarray | None:
+        """Which parameters the data's information at the prior mean supports
+        (a boolean per column of P), or None with a note when none."""
+        d = self.evaluate(self.mu0, np.full(2, self.sd0), self.P, bounded=False, schur=True)
+        if d is None:
+            return None
+        Lam = prior_precision(self.P, self.sd0)
+        self.ratio = np.diag(d.info) / np.diag(Lam) if self.P.shape[1] else np.zeros(0)
+        return self.ratio >= self.opts.mu_min_information
+
+    def covariance(self, d: ProfileDerivatives) -> np.ndarray:
+        """(mu_B, mu_C) posterior: Laplace in the free parameters, the prior for the others."""
+        cov = self.P @ np.linalg.inv(d.info + self.Lam) @ self.P.T
+        for j in range(2):
+            if not (self.P[j] != 0).any():
+                cov[j, j] = self.sd0**2
+        return cov
+
+    def iterate(self, theta, bounded: bool):
+        """Gauss-Newton steps with (or without) the bounds: (theta, last derivatives, sd, converged)."""
+        sd, d_last = np.full(2, self.sd0), None
+        for _ in range(self.opts.mu_max_iter):
+            mu = self.mu0 + self.P @ theta
+            d = self.evaluate(mu, sd, self.P, bounded=bounded, schur=self.schur)
+            if d is None:
+                break
+            d_last, self.steps[bounded] = d, self.steps[bounded] + 1
+            sd = np.sqrt(np.diag(self.covariance(d)))
+            step = gauss_newton_step(d, theta, self.Lam, max_step=self.sd0)
+            if np.abs(step).max() < self.opts.mu_tol:
+                return theta, d_last, sd, True
+            theta = np.linalg.lstsq(self.P, np.maximum(self.mu0 + self.P @ (theta + step), 0.0) - self.mu0,
+                                    rcond=None)[0]
+        return theta, d_last, sd, False
+
+    def run(self, prior: FrictionEstimate) -> FrictionEstimate:
+        keep = self.identifiable()
+        if keep is None:
+            return replace(prior, note=PRIOR_NOTE + ": the constrained estimate failed while estimating them")
+        if not keep.any():
+            info = ", ".join(f"{100 * r:.0f} %" for r in self.ratio)
+            return replace(prior, note=PRIOR_NOTE + f": the data do not identify them (information {info} "
+                                                    "of the prior's)")
+        self.P = self.P[:, keep]
+        self.Lam = prior_precision(self.P, self.sd0)
+        self.weak = [self.NAMES[j] for j in range(2) if not (self.P[j] != 0).any()]
+        theta, _, _, _ = self.iterate(np.zeros(self.P.shape[1]), bounded=False)
+        theta, d, sd, converged = self.iterate(theta, bounded=True)
+        if d is None:
+            return replace(prior, note=PRIOR_NOTE + ": the constrained estimate failed while estimating them")
+        mu = self.mu0 + self.P @ theta
+        if not self.schur:   # the posterior needs the full curvature, whichever way mu was found
+            d = self.evaluate(mu, sd, self.P, bounded=True, schur=True) or d
+        return self.posterior(mu, d, converged)
+
+    def posterior(self, mu, d: ProfileDerivatives, converged: bool) -> FrictionEstimate:
+        cov = self.covariance(d)
+        sd = np.sqrt(np.diag(cov))
+        corr = float(cov[0, 1] / (sd[0] * sd[1])) if sd.all() else 0.0
+        src = tuple("prior" if self.NAMES[j] in self.weak else "estimated" for j in range(2))
+        o = self.opts
+        note = (f"posterior from the data ({o.mu_model}, {o.mu_method}: {self.steps[False]} steps without the "
+                f"bounds, {self.steps[True]} with them" + ("" if converged else ", not converged") + ")")
+        if self.weak:
+            note += "; " + " and ".join(self.weak) + " left at the prior: the data do not identify " + \
+                    ("it" if len(self.weak) == 1 else "them")
+        return FrictionEstimate(float(mu[0]), float(mu[1]), float(sd[0]), float(sd[1]), "estimated", note,
+                                corr_BC=corr, source_B=src[0], source_C=src[1], iterations=self.steps[True])

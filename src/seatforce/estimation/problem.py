@@ -21,7 +21,8 @@ from ..quantities import QUANTITIES
 
 from ..model.body import Body, Chair
 from ..model.dynamics import IDX, equations_of_motion, friction_ratio_paper
-from .constrained import EstimationOptions, body_uncertainty, estimate_forces
+from ..readers.measurements import ForceSamples
+from .constrained import EstimationOptions, SpanProblem, body_uncertainty, span_friction
 from .exact import solve_exact
 from .measurements import frame_means
 from .qp import ForceQP
@@ -42,27 +43,6 @@ class QuantityNoise:
     name: str
     sd: float | None
     source: str
-
-
-@dataclass(frozen=True)
-class ForceSamples:
-    """Raw samples of one measured quantity on the trial's clock.
-
-    name : one of seatforce.QUANTITIES; t : (m,) s; values : (m,) N or N m,
-    NaN = lost or invalid (never filled).
-    """
-
-    name: str
-    t: np.ndarray
-    values: np.ndarray
-
-    @property
-    def valid(self) -> int:
-        return int(np.isfinite(self.values).sum())
-
-    @property
-    def missing(self) -> int:
-        return int((~np.isfinite(self.values)).sum())
 
 
 @dataclass(frozen=True)
@@ -167,18 +147,6 @@ class ForceProblem:
             noise.append(QuantityNoise(name, sd, "trial.toml" if sd is not None else "unknown"))
         return cls(cfg.body, cfg.chair, cfg.seat_contact, opts, tuple(noise), bands)
 
-    def seat_lifted(self, est, rows) -> np.ndarray:
-        """The "auto" seat-contact rule, (n,) bool: where the thigh, smoothed
-        without the seat constraint (``est`` of the open chain), clears the
-        seat edge B by more than max(3 mm, 3 sigma of the clearance)."""
-        from ..kinematics.derived import state_jacobian
-        from ..model.chain import chain_state
-        q, dq, ddq = est.q[rows], est.dq[rows], est.ddq[rows]
-        gap = chain_state(q, dq, ddq, self.body, self.chair, seat_on=False).gap_B
-        J = state_jacobian(q, dq, ddq, self.body, self.chair, seat_on=False, fn=lambda st: st.gap_B[:, None])
-        gap_sd = np.sqrt(np.einsum("nij,njk,nik->n", J, est.cov[rows], J))
-        return gap > np.maximum(0.003, 3 * gap_sd)
-
     def noise_of(self, name: str) -> QuantityNoise:
         return next(q for q in self.noise if q.name == name)
 
@@ -205,23 +173,30 @@ class ForceProblem:
         c = self.chair
         return FrictionEstimate(c.mu_B, c.mu_C, c.mu_sd, c.mu_sd, "prior", "trial.toml's mu_B, mu_C and mu_sd")
 
-    def make_qp(self, seat_on) -> ForceQP:
-        """A QP structure for this contact pattern, to reuse across windows of the same size."""
-        return ForceQP(np.asarray(seat_on, bool))
+    def span_problem(self, t, kin: KinematicRows, forces: MeasuredForces, seat_on, *,
+                     qp: ForceQP | None = None, core: slice | None = None) -> SpanProblem:
+        """The constrained estimate's problem over frames t (built once: see
+        :class:`.constrained.SpanProblem`); ``core``: the frames that count
+        towards a recording's friction information."""
+        return SpanProblem.build(np.asarray(t, float), kin.q, kin.dq, kin.ddq, kin.cov, forces.y, forces.var,
+                                 self.body, self.chair, np.asarray(seat_on, bool), closed=kin.closed,
+                                 opts=self.options, bands=self.bands, qp=qp, P_exempt=kin.cov_exempt, core=core)
+
+    def friction(self, spans) -> FrictionEstimate:
+        """The friction coefficients of the given span problems (one recording)."""
+        return span_friction(list(spans), self.chair, self.options)
 
     def estimate(self, t, kin: KinematicRows, forces: MeasuredForces, seat_on, *,
                  qp: ForceQP | None = None, friction: FrictionEstimate | None = None) -> ForceEstimate:
         """The constrained estimate (QP with bands) of frames t from their
         kinematics and measurements; seat_on (n,) bool.
 
-        friction : coefficients to use as given (e.g. a whole session's
-        estimate, for the windows of live mode); None: trial.toml's prior,
-        estimated from the data where ``options.estimate_mu`` says so.
+        friction : coefficients to use as given (a recording's estimate, for
+        its windows or live blocks); None: estimated from these frames where
+        ``options.estimate_mu`` says so, else trial.toml's prior.
         """
-        return estimate_forces(np.asarray(t, float), kin.q, kin.dq, kin.ddq, kin.cov, forces.y, forces.var,
-                               self.body, self.chair, np.asarray(seat_on, bool), closed=kin.closed,
-                               opts=self.options, bands=self.bands, qp=qp, friction=friction,
-                               P_exempt=kin.cov_exempt)
+        sp = self.span_problem(t, kin, forces, seat_on, qp=qp)
+        return sp.solve(self.friction([sp]) if friction is None else friction)
 
     def exact(self, t, state, F_aN, seat_on) -> ForceEstimate:
         """The paper's method: G2 with the measured F_aN (read at each frame's

@@ -69,11 +69,16 @@ def stitch(parts):
 
 
 def take(obj, sl: slice):
-    """The rows ``sl`` of an array, a tuple / named tuple or dict of arrays."""
+    """The rows ``sl`` of an array, a tuple / named tuple or dict of arrays, or
+    of a dataclass's array fields (its other fields kept)."""
+    import dataclasses
     if obj is None:
         return None
     if isinstance(obj, np.ndarray):
         return obj[sl]
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return dataclasses.replace(obj, **{f.name: take(getattr(obj, f.name), sl) for f in dataclasses.fields(obj)
+                                           if isinstance(getattr(obj, f.name), np.ndarray)})
     if isinstance(obj, dict):
         return {k: take(v, sl) for k, v in obj.items()}
     if isinstance(obj, tuple):

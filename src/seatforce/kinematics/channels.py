@@ -42,6 +42,25 @@ class SmoothedChannels:
     rejected: np.ndarray
     q_c: np.ndarray
 
+    def columns(self) -> dict[str, np.ndarray]:
+        """``seatforce smooth``'s OUT columns in FORMATS.md's order: time, and per
+        channel c: c, c_d1, c_d2, then their 95 % bands c_lo, c_hi, c_d1_lo, ..."""
+        cols = {"time": self.t}
+        lo0, hi0 = self.band("value"); lo1, hi1 = self.band("d1"); lo2, hi2 = self.band("d2")
+        for k, c in enumerate(self.names):
+            cols[c] = self.value[:, k]
+            cols[f"{c}_d1"] = self.d1[:, k]
+            cols[f"{c}_d2"] = self.d2[:, k]
+            cols[f"{c}_lo"], cols[f"{c}_hi"] = lo0[:, k], hi0[:, k]
+            cols[f"{c}_d1_lo"], cols[f"{c}_d1_hi"] = lo1[:, k], hi1[:, k]
+            cols[f"{c}_d2_lo"], cols[f"{c}_d2_hi"] = lo2[:, k], hi2[:, k]
+        return cols
+
+    def to_dataframe(self):
+        """:meth:`columns` as a pandas DataFrame (the file ``seatforce smooth`` writes)."""
+        import pandas as pd
+        return pd.DataFrame(self.columns())
+
     def band(self, which: str = "value"):
         """Central 95 % band (lo, hi), each (n, m), of "value", "d1" or "d2"."""
         x = getattr(self, which)

@@ -25,11 +25,9 @@ from typing import Callable
 import numpy as np
 
 from ..camera.track import LedDetector
-from ..estimation.problem import MIN_SAMPLES_FOR_NOISE, ForceProblem, ForceSamples, KinematicRows
+from ..estimation.problem import MIN_SAMPLES_FOR_NOISE, ForceSamples, KinematicRows
 from ..readers.forceplate import PlateDecoder
 
-from ..kinematics.kalman import smooth_chain
-from ..kinematics.measurement import MarkerMeasurement
 from ..model.chain import chain_state
 
 MARKERS = ("knee", "hip", "shoulder")
@@ -125,93 +123,100 @@ class WindowRows:
 
 class WindowEstimator:
     """Kinematics and forces of one block of rows from its window (the same
-    offline and live).
+    offline and live): the live driver of the one
+    :class:`~seatforce.estimation.estimator.Estimator`.
 
-    The smoother (:func:`smooth_chain`: short window, covariance "batch",
-    started from the previous window's trajectory; its process density
-    tuned by maximum likelihood on the first full window, then kept) runs over
-    the window; the shared estimation core (:class:`ForceProblem`, built once;
-    force noise resolved once, on the first window with enough samples) bins
-    the force plate's samples of the block's QP frames and solves the QP
-    (its structure reused per size and contact pattern).  Seat contact "auto"
-    smooths the open chain and takes the contact as lost where
-    :meth:`ForceProblem.seat_lifted` says so.
+    It cuts the window (frames ``window`` back from the block's lag, the
+    force plate's samples of the block's QP frames) and calls the estimator:
+    its live smoother (:meth:`Estimator.window_motion`: process density tuned
+    on the first full window, then kept; warm-started from the previous
+    window), its seat-contact rule, its force noise (resolved once, on the
+    first window with enough samples), the session's friction (decided once:
+    with F_aN alone, trial.toml's prior) and its forces (the QP's structure
+    reused per size and contact pattern).
     """
 
     def __init__(self, cfg, fps: float, opts: LiveOptions):
+        from ..estimation.estimator import Estimator
         self.cfg = cfg
         self.fps = float(fps)
         self.T = 1.0 / self.fps
         self.opts = opts
-        self.problem = ForceProblem.from_config(cfg, bands=opts.bands)
-        self._noise_open = self.problem.noise_of("F_aN").sd is None
-        self.mode = cfg.seat_contact
-        self.closed = self.mode == "on"
-        self.model = MarkerMeasurement(cfg.body, cfg.chair, seat_on=self.closed)
+        self.estimator = Estimator.for_config(cfg, bands=opts.bands)
+        self._noise_open = self.estimator.problem.noise_of("F_aN").sd is None
+        self.friction = self.estimator.friction(None, measured=("F_aN",), seat_any=True)
+        self.closed = cfg.seat_contact == "on"
         self.q_c = None
         self._prev = None
         self._qps = {}
         self.unsolved = 0
 
-    def estimate(self, j0: int, j1: int, hi_k: int, k_led: int, frames: _Store, plate: PlateDecoder) -> WindowRows:
-        o, T = self.opts, self.T
+    def _window(self, j0: int, hi_k: int, k_led: int, frames: _Store):
+        """The window's first frame, its marker samples (n, 6) and times (n,)."""
+        o = self.opts
         lo_k = max(0, min(hi_k - o.window + 1, j0 - o.qp_frames + 1))
-        m = j1 - j0 + 1
-        t_blk = (np.arange(j0, j1 + 1) - k_led) * T
-        nan = np.full((m, 12), np.nan)
-        Y = frames.xy[lo_k:hi_k + 1]
-        if np.isfinite(Y).sum() < 12:
-            return WindowRows(t_blk, nan, nan.copy(), nan.copy(), None, -np.inf, "")
-        tt = (np.arange(lo_k, hi_k + 1) - k_led) * T
-        tune = self.q_c is None and Y.shape[0] >= min(o.window, 30)
+        return lo_k, frames.xy[lo_k:hi_k + 1], (np.arange(lo_k, hi_k + 1) - k_led) * self.T
+
+    def _smooth(self, lo_k: int, hi_k: int, tt, Y):
+        o = self.opts
         init = None
         if self._prev is not None:   # warm start: the previous window's trajectory, shifted
             p_lo, p_q = self._prev
             ks = np.arange(lo_k, hi_k + 1)
             init = np.stack([np.interp(ks, np.arange(p_lo, p_lo + p_q.shape[0]), p_q[:, i])
                              for i in range(p_q.shape[1])], 1)
-        est = smooth_chain(tt, Y, self.model, meas_sd=self.cfg.noise.marker_sd,
-                           q_c=None if tune else (self.q_c or 10.0), tune=tune, max_iter=o.smoother_iterations,
-                           init=init, covariance="batch", tune_tol=0.05, smoothest=False,
-                           reweight_iterations=o.reweight_iterations)
+        tune = self.q_c is None and Y.shape[0] >= min(o.window, 30)
+        est = self.estimator.window_motion(tt, Y, q_c=None if tune else (self.q_c or 10.0), init=init,
+                                           iterations=o.smoother_iterations, reweight=o.reweight_iterations)
         self._prev = (lo_k, est.q)
         if tune:
             self.q_c = float(np.atleast_1d(est.q_c)[0])
-        r1 = j1 - lo_k
-        r0 = max(0, j0 - lo_k - o.qp_frames + 1)
-        rows = np.arange(r0, r1 + 1)
-        t_rows = tt[rows]
-        ts, F, f_arr = plate.span(t_rows[0] - 0.5 * T, t_rows[-1] + 0.5 * T)
+        return est
+
+    def _measured(self, t_rows, plate: PlateDecoder):
+        ts, F, f_arr = plate.span(t_rows[0] - 0.5 * self.T, t_rows[-1] + 0.5 * self.T)
         samples = ForceSamples("F_aN", ts, F)
         if self._noise_open and samples.valid > MIN_SAMPLES_FOR_NOISE:
-            self.problem = self.problem.with_noise_from([samples])
+            self.estimator = self.estimator.with_noise_from([samples])
             self._noise_open = False
-        measured = self.problem.bin(t_rows, [samples])
-        if self.mode == "on":
-            seat_on = np.ones(rows.size, bool)
-        elif self.mode == "off":
-            seat_on = np.zeros(rows.size, bool)
-        else:
-            seat_on = ~self.problem.seat_lifted(est, rows)
-        key = (rows.size, seat_on.tobytes())
+        return self.estimator.measure(t_rows, [samples]), f_arr
+
+    def _qp(self, seat_on):
+        from ..estimation.qp import ForceQP
+        key = (seat_on.size, seat_on.tobytes())
         if key not in self._qps:
             if len(self._qps) > 16:
                 self._qps.clear()
-            self._qps[key] = self.problem.make_qp(seat_on)
-        take = np.arange(rows.size - m, rows.size)
+            self._qps[key] = ForceQP(seat_on)
+        return self._qps[key]
+
+    def estimate(self, j0: int, j1: int, hi_k: int, k_led: int, frames: _Store, plate: PlateDecoder) -> WindowRows:
+        from ..estimation.estimator import Span
+        m = j1 - j0 + 1
+        t_blk = (np.arange(j0, j1 + 1) - k_led) * self.T
+        nan = np.full((m, 12), np.nan)
+        lo_k, Y, tt = self._window(j0, hi_k, k_led, frames)
+        if np.isfinite(Y).sum() < 12:
+            return WindowRows(t_blk, nan, nan.copy(), nan.copy(), None, -np.inf, "")
+        est = self._smooth(lo_k, hi_k, tt, Y)
+        rows = np.arange(max(0, j0 - lo_k - self.opts.qp_frames + 1), j1 - lo_k + 1)
+        measured, f_arr = self._measured(tt[rows], plate)
+        seat_on = self.estimator.seat_on_rows(est, rows)
+        take = slice(rows.size - m, rows.size)
         sel = rows[take]
-        state = chain_state(est.q[sel], est.dq[sel], est.ddq[sel], self.cfg.body, self.cfg.chair,
-                            seat_on=self.closed)
+        state = chain_state(est.q[sel], est.dq[sel], est.ddq[sel], self.cfg.body, self.cfg.chair, seat_on=self.closed)
         if rows.size < 2:
             return WindowRows(t_blk, nan, nan.copy(), nan.copy(), state, f_arr, "")
-        res = self.problem.estimate(t_rows, KinematicRows.from_estimate(est, rows, closed=self.closed), measured,
-                                    seat_on, qp=self._qps[key])
+        span = Span(tt[rows], KinematicRows.from_estimate(est, rows, closed=self.closed), measured, seat_on, state,
+                    take)
+        res = self.estimator.forces(span, self.friction, problem=self.estimator.span_problem(
+            span, qp=self._qp(seat_on)), strict=False).estimate
         if not res.solver.usable:
             self.unsolved += m
             return WindowRows(t_blk, nan, nan.copy(), nan.copy(), state, f_arr, res.solver.status.value)
-        lo = res.lo[take] if res.lo is not None else nan.copy()
-        hi = res.hi[take] if res.hi is not None else nan.copy()
-        return WindowRows(t_blk, res.x[take], lo, hi, state, f_arr, res.solver.status.value)
+        lo = res.lo if res.lo is not None else nan.copy()
+        hi = res.hi if res.hi is not None else nan.copy()
+        return WindowRows(t_blk, res.x, lo, hi, state, f_arr, res.solver.status.value)
 
 
 @dataclass

@@ -93,6 +93,28 @@ def _fast_table(text: str):
     return [header], out
 
 
+def check_time(t, where: str, *, first: int = 2, unit: str = "row") -> None:
+    """A time column: present in every row, plausible, strictly increasing
+    (FORMATS.md).  Rows are named as in a CSV file (``first`` = 2: row 2 is the
+    first data row), or as array indices (``first=0, unit="sample"``)."""
+    t = np.asarray(t, float)
+    if t.ndim != 1:
+        raise TrialError(f"{where}: column time", f"must be one time per row, got shape {t.shape}")
+    bad = np.flatnonzero(np.isnan(t))
+    if bad.size:
+        raise TrialError(f"{where}: {unit} {bad[0] + first}, column time", "missing time")
+    bad = np.flatnonzero(np.abs(t) > MAX_TIME_S)
+    if bad.size:
+        raise TrialError(f"{where}: {unit} {bad[0] + first}, column time",
+                         f"implausible time {t[bad[0]]:g} s: a trial's clock stays within +-{MAX_TIME_S:g} s")
+    dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0)
+    if bad.size:
+        i = bad[0] + 1
+        raise TrialError(f"{where}: {unit} {i + first}, column time",
+                         f"time not strictly increasing ({t[i]:g} after {t[i - 1]:g})")
+
+
 def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] = (),
                what: str = "", timed: bool = True, text: Iterable[str] = ()) -> Table:
     """Read and validate one CSV file.
@@ -172,20 +194,7 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
     cols = {h: out[:, i].copy() for i, h in enumerate(header) if h not in text}
     if not timed:
         return Table(where, cols)
-    t = cols["time"]
-    bad = np.flatnonzero(np.isnan(t))
-    if bad.size:
-        raise TrialError(f"{where}: row {bad[0] + 2}, column time", "missing time")
-    bad = np.flatnonzero(np.abs(t) > MAX_TIME_S)
-    if bad.size:
-        raise TrialError(f"{where}: row {bad[0] + 2}, column time",
-                         f"implausible time {t[bad[0]]:g} s: a trial's clock stays within +-{MAX_TIME_S:g} s")
-    dt = np.diff(t)
-    bad = np.flatnonzero(dt <= 0)
-    if bad.size:
-        i = bad[0] + 1
-        raise TrialError(f"{where}: row {i + 2}, column time",
-                         f"time not strictly increasing ({t[i]:g} after {t[i - 1]:g})")
+    check_time(cols["time"], where)
     return Table(where, cols)
 
 

@@ -292,3 +292,22 @@ def write_trial(sim: SimTrial, directory) -> None:
     for name, cols in files.items():
         write_table(d / name, cols)
     write_table(d / "truth.csv", sim.truth)
+
+
+def sim_to_trial(sim: SimTrial):
+    """The trial a simulation writes (:func:`write_trial`), in memory: the same
+    trial.toml (parsed by the same parser), the measurements at full precision,
+    the truth as ``Trial.truth``."""
+    import tomllib
+    from ..readers.config import parse_config
+    from ..readers.measurements import ForceSamples, from_angles, from_markers
+    from ..trial import Trial
+    cfg = parse_config(tomllib.loads(trial_toml(sim)), f"simulated trial ({sim.options.kind})")
+    forces = [ForceSamples("F_aN", sim.t_force, sim.force)]
+    forces += [ForceSamples(q, sim.t_force, v) for q, v in sim.extra.items()]
+    if sim.options.markers:
+        meas = from_markers(sim.t_frames, sim.markers, cfg.chair, forces)
+    else:
+        keep = (_one_angle_index(sim.options.one_angle),) if sim.options.one_angle else (0, 1, 2)
+        meas = from_angles(sim.t_frames, {f"theta{k + 1}": sim.angles[:, k] for k in keep}, forces)
+    return Trial(cfg, meas, truth=dict(sim.truth))

@@ -3,34 +3,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..quantities import KINEMATICS, QUANTITIES
+from ..identification import forces_table
 
 from .csv import format_rows, write_table
 
 
-
-def forces_table(t, x, lo, hi, state, *, bands: bool = True) -> dict[str, np.ndarray]:
-    """Columns of forces.csv: time, the twelve quantities, their bands (empty
-    where the method gives none) and the smoothed kinematics (a ChainState,
-    or None: empty)."""
-    t = np.asarray(t, float)
-    n = t.size
-    cols = {"time": t}
-    for k, q in enumerate(QUANTITIES):
-        cols[q] = x[:, k] if x is not None else np.full(n, np.nan)
-    if bands:
-        for k, q in enumerate(QUANTITIES):
-            cols[f"{q}_lo"] = lo[:, k] if lo is not None else np.full(n, np.nan)
-            cols[f"{q}_hi"] = hi[:, k] if hi is not None else np.full(n, np.nan)
-    for k, name in enumerate(KINEMATICS):
-        cols[name] = (state.theta, state.dtheta, state.ddtheta)[k // 3][:, k % 3] if state is not None \
-            else np.full(n, np.nan)
-    return cols
-
-
 def forces_columns(ident, *, bands: bool = True) -> dict[str, np.ndarray]:
-    """Columns of forces.csv of an identification (:func:`forces_table`)."""
-    return forces_table(ident.time, ident.x, ident.lo, ident.hi, ident.state, bands=bands)
+    """Columns of forces.csv of an identification (:func:`seatforce.identification.forces_table`)."""
+    return ident.columns(bands=bands)
 
 
 def write_forces(path, ident, *, bands: bool = True) -> None:

@@ -1,9 +1,9 @@
-"""Measured segment angles (FORMATS.md: theta from markers)."""
+"""Segment angles from marker positions (FORMATS.md: theta from markers)."""
 from __future__ import annotations
 
 import numpy as np
 
-from ..model.body import Chair
+from .body import Chair
 
 
 def angles_from_markers(knee, hip, shoulder, chair: Chair) -> np.ndarray:
