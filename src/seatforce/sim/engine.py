@@ -176,17 +176,24 @@ class Controller:
     """The person: feed-forward plus PD at the knee and the hip.
 
     tau_j = tau_ff_j + kp_j (q_ref_j - q_j) + kd_j (dq_ref_j - dq_j), with q the
-    relative joint angles (theta2 - theta1, theta3 - theta2), N m.
+    relative joint angles (theta2 - theta1, theta3 - theta2), N m; q_ref,
+    dq_ref, tau_ff : (n, 2) on the engine's grid; kp, kd : (2,).
     """
 
-    ref: Reference
+    q_ref: np.ndarray
+    dq_ref: np.ndarray
+    tau_ff: np.ndarray
     kp: np.ndarray
     kd: np.ndarray
 
+    @classmethod
+    def tracking(cls, ref: Reference, kp, kd) -> "Controller":
+        """The controller that tracks ``ref`` with gains kp, kd (knee, hip)."""
+        return cls(np.diff(ref.theta, axis=1), np.diff(ref.dtheta, axis=1), ref.tau_ff,
+                   np.asarray(kp, float), np.asarray(kd, float))
+
     def __call__(self, i: int, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-        q_ref = np.diff(self.ref.theta[i])
-        dq_ref = np.diff(self.ref.dtheta[i])
-        return self.ref.tau_ff[i] + self.kp * (q_ref - qpos[1:]) + self.kd * (dq_ref - qvel[1:])
+        return self.tau_ff[i] + self.kp * (self.q_ref[i] - qpos[1:]) + self.kd * (self.dq_ref[i] - qvel[1:])
 
 
 def time_grid(T: float, opts: EngineOptions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -215,7 +222,7 @@ def run_engine(opts: EngineOptions, mu: tuple[float, float]):
     ref, _ = reference(grid, opts, chair_true, np.random.default_rng(o.seed))
     model, data = build_rig(o.body, chair_true, mu, opts.contact)
     q0 = np.array([ref.theta[0, 0], ref.theta[0, 1] - ref.theta[0, 0], ref.theta[0, 2] - ref.theta[0, 1]])
-    ctl = Controller(ref, np.asarray(opts.kp, float), np.asarray(opts.kd, float))
+    ctl = Controller.tracking(ref, opts.kp, opts.kd)
     rec = run_rig(model, data, grid, q0, ctl)
     return ref, rec, i_frames, i_force, T
 

@@ -212,45 +212,52 @@ class RigRecord:
         return np.cumsum(self.qacc, axis=1)
 
 
-_FIELDS = {"qpos": 3, "qvel": 3, "qacc": 3, "F_B": 2, "F_C": 2, "pen_B": 0, "pen_C": 0, "lever_B": 0,
-           "lever_C": 0, "slip_B": 0, "slip_C": 0, "F_a": 2, "F_k": 2, "F_h": 2, "M_joint": 3, "tau": 2,
-           "ncon": 0}
+_RAW = {"qpos": (3,), "qvel": (3,), "qacc": (3,), "tau": (2,), "cfrc": (3, 6), "xpos": (3, 3),
+        "xmat": (2, 3, 3), "com": (3,), "ncon": (), "on": (2,), "frame": (2, 3, 3), "f": (2, 3),
+        "dist": (2,), "pos": (2, 3), "vel": (2, 3)}
+"""Per-step copies of the engine's arrays (slot 0 of the contact fields: B, slot 1: C)."""
 
 
-def _read_contacts(model, data, ids, buf: dict, i: int) -> None:
-    """Contact forces on the segments, penetration, lever and slip at step i."""
+def _copy_contacts(model, data, faces: tuple[int, int], raw: dict, i: int, res: np.ndarray) -> None:
+    """The contacts of step i as MuJoCo has them: frame, force in the contact
+    frame (``mj_contactForce``), distance, point and velocity in the frame
+    (``efc_vel``), in the slot of the segment face they touch.  The force and
+    velocity are geom2's relative to geom1; slots touched on geom1 are negated."""
     import mujoco
-    res = np.zeros(6)
-    buf["slip_B"][i] = buf["slip_C"][i] = np.nan
+    c = data.contact
     for k in range(data.ncon):
-        con = data.contact[k]
-        g1, g2 = int(con.geom1), int(con.geom2)
-        key = "B" if ids["thigh_face"] in (g1, g2) else "C"
-        sign = 1.0 if g2 == ids[f"{'thigh' if key == 'B' else 'torso'}_face"] else -1.0
+        g1, g2 = int(c.geom1[k]), int(c.geom2[k])
+        slot = 0 if faces[0] in (g1, g2) else 1
+        sign = 1.0 if g2 == faces[slot] else -1.0
         mujoco.mj_contactForce(model, data, k, res)
-        frame = con.frame.reshape(3, 3)
-        f = sign * (frame.T @ res[:3])           # force on the segment (geom2's side of the normal)
-        buf[f"F_{key}"][i] += f[:2]
-        buf[f"pen_{key}"][i] = max(buf[f"pen_{key}"][i], -float(con.dist))
-        seg = ids["thigh"] if key == "B" else ids["torso"]
-        R = data.xmat[seg].reshape(3, 3)
-        rel = con.pos - data.xpos[seg]
-        buf[f"lever_{key}"][i] = float(rel @ R[:, 1])
-        adr = int(con.efc_address)
-        v = frame[1] * data.efc_vel[adr + 1] + frame[2] * data.efc_vel[adr + 2]
-        buf[f"slip_{key}"][i] = float(-(sign * v) @ R[:, 0])     # along t = -u of the segment
+        adr = int(c.efc_address[k])
+        raw["on"][i, slot] = 1.0
+        raw["frame"][i, slot] = c.frame[k].reshape(3, 3)
+        raw["f"][i, slot] = sign * res[:3]
+        raw["vel"][i, slot] = sign * data.efc_vel[adr:adr + 3]
+        raw["dist"][i, slot] = c.dist[k]
+        raw["pos"][i, slot] = c.pos[k]
 
 
-def _read_joints(model, data, ids, buf: dict, i: int) -> None:
-    """Joint reactions from cfrc_int (force of the parent on each body, and its
-    z moment carried to the joint), and the motor torques, at step i."""
-    P = data.subtree_com[model.body_rootid[ids["shank"]]]
-    for key, b, col in (("F_a", ids["shank"], 0), ("F_k", ids["thigh"], 1), ("F_h", ids["torso"], 2)):
-        tq, f = data.cfrc_int[b, :3], data.cfrc_int[b, 3:]
-        J = data.xpos[b]
-        buf[key][i] = f[:2]
-        buf["M_joint"][i, col] = tq[2] + (P[0] - J[0]) * f[1] - (P[1] - J[1]) * f[0]
-    buf["tau"][i] = data.actuator_force[:2]
+def _record(raw: dict, times: np.ndarray) -> RigRecord:
+    """RigRecord from the per-step copies (vectorised over the steps)."""
+    on = raw["on"] > 0
+    F = np.einsum("nsji,nsj->nsi", raw["frame"], raw["f"])       # world force on the segment
+    v = np.einsum("nsji,nsj->nsi", raw["frame"][:, :, 1:], raw["vel"][:, :, 1:])   # tangential velocity
+    u = raw["xmat"][:, :, :, 0]                                   # segment axes u2, u3 (world)
+    nrm = raw["xmat"][:, :, :, 1]                                 # n_B, n_C
+    rel = raw["pos"] - raw["xpos"][:, 1:]
+    lever = np.where(on, np.einsum("nsi,nsi->ns", rel, nrm), 0.0)
+    slip = np.where(on, -np.einsum("nsi,nsi->ns", v, u), np.nan)  # along t = -u
+    pen = np.where(on, np.maximum(-raw["dist"], 0.0), 0.0)
+    f_int, t_int = raw["cfrc"][:, :, 3:], raw["cfrc"][:, :, :3]
+    arm = raw["com"][:, None, :] - raw["xpos"]                    # joint -> reference point of cfrc_int
+    M = t_int[:, :, 2] + arm[:, :, 0] * f_int[:, :, 1] - arm[:, :, 1] * f_int[:, :, 0]
+    return RigRecord(t=np.asarray(times, float), qpos=raw["qpos"], qvel=raw["qvel"], qacc=raw["qacc"],
+                     F_B=F[:, 0, :2], F_C=F[:, 1, :2], pen_B=pen[:, 0], pen_C=pen[:, 1],
+                     lever_B=lever[:, 0], lever_C=lever[:, 1], slip_B=slip[:, 0], slip_C=slip[:, 1],
+                     F_a=f_int[:, 0, :2], F_k=f_int[:, 1, :2], F_h=f_int[:, 2, :2], M_joint=M,
+                     tau=raw["tau"], ncon=raw["ncon"])
 
 
 def run_rig(model, data, times: np.ndarray, q0: np.ndarray,
@@ -272,9 +279,11 @@ def run_rig(model, data, times: np.ndarray, q0: np.ndarray,
     """
     import mujoco
     n = times.size
-    ids = {nm: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, nm) for nm in ("thigh_face", "torso_face")}
-    ids.update({nm: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, nm) for nm in ("shank", "thigh", "torso")})
-    buf = {k: np.zeros((n, w) if w else n) for k, w in _FIELDS.items()}
+    body = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, nm) for nm in ("shank", "thigh", "torso")]
+    faces = tuple(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, nm) for nm in ("thigh_face", "torso_face"))
+    root = int(model.body_rootid[body[0]])
+    raw = {k: np.zeros((n, *shape)) for k, shape in _RAW.items()}
+    res = np.zeros(6)
     dts = np.diff(times)
     dts = np.append(dts, dts[-1] if dts.size else model.opt.timestep)
     mujoco.mj_resetData(model, data)
@@ -283,13 +292,14 @@ def run_rig(model, data, times: np.ndarray, q0: np.ndarray,
     for i in range(n):
         model.opt.timestep = float(dts[i])
         mujoco.mj_step1(model, data)          # positions, velocities, contacts of this state
-        buf["qpos"][i], buf["qvel"][i] = data.qpos, data.qvel
-        data.ctrl[:] = control(i, data.qpos.copy(), data.qvel.copy())
+        raw["qpos"][i], raw["qvel"][i] = data.qpos, data.qvel
+        data.ctrl[:] = control(i, raw["qpos"][i], raw["qvel"][i])
         # forces, accelerations and (for the torque sensor) cfrc_int of this state, then the
         # Euler step, which leaves all of them as they were
         mujoco.mj_step2(model, data)
-        buf["qacc"][i] = data.qacc
-        _read_contacts(model, data, ids, buf, i)
-        _read_joints(model, data, ids, buf, i)
-        buf["ncon"][i] = data.ncon
-    return RigRecord(t=np.asarray(times, float), **buf)
+        raw["qacc"][i], raw["tau"][i], raw["ncon"][i] = data.qacc, data.actuator_force[:2], data.ncon
+        raw["cfrc"][i], raw["xpos"][i] = data.cfrc_int[body], data.xpos[body]
+        raw["xmat"][i] = data.xmat[body[1:]].reshape(2, 3, 3)
+        raw["com"][i] = data.subtree_com[root]
+        _copy_contacts(model, data, faces, raw, i, res)
+    return _record(raw, times)
