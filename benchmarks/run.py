@@ -1,7 +1,7 @@
 """seatforce benchmarks: accuracy and speed of every method side by side, on
 simulated trials with known truth.
 
-    python benchmarks/run.py [--only identify|smoother|case2|raw|live|sts|friction|speed]
+    python benchmarks/run.py [--only identify|smoother|case2|raw|live|sts|friction|speed|physics]
 """
 from __future__ import annotations
 
@@ -413,8 +413,8 @@ def bench_sts():
 
 def main(argv=None):
     p = argparse.ArgumentParser()
-    p.add_argument("--only", choices=["identify", "smoother", "case2", "raw", "live", "sts", "friction", "speed"],
-                   default=None)
+    p.add_argument("--only", choices=["identify", "smoother", "case2", "raw", "live", "sts", "friction", "speed",
+                                      "physics"], default=None)
     args = p.parse_args(argv)
     if args.only in (None, "smoother", "identify"):
         print("simulated trials:", ", ".join(SUITE))
@@ -437,6 +437,14 @@ def main(argv=None):
     if args.only in (None, "speed"):
         from speed import bench_speed
         bench_speed()
+    if args.only in (None, "physics"):
+        try:
+            import mujoco  # noqa: F401
+        except ImportError:
+            print("\n== physics: skipped (mujoco is not installed: the [sim] extra) ==")
+        else:
+            from physics import bench_physics   # the MuJoCo bench, beside the calibration family
+            bench_physics()
 
 
 if __name__ == "__main__":

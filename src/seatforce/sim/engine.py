@@ -101,11 +101,12 @@ class Reference:
     tau_ff: np.ndarray
 
 
-def _liftoff_profile(T: float, A: float, lift: float):
-    """theta1 profile, thigh lift profile (rad above the closed chain) and the
-    seat-load profile (1 at rest, 0 before the thigh lifts) of a lift-off."""
+def _liftoff_profile(T: float, rest: float, A: float, lift: float):
+    """theta1 profile (from rest - 6 deg, ``simulate``'s 74 deg at the default
+    rest, extending by 0.6 A), thigh lift profile (rad above the closed chain)
+    and seat-load profile (1 at rest, 0 before the thigh lifts) of a lift-off."""
     s = T / 2.8
-    th1 = Profile(math.radians(74.0)).step(0.5 * s, 1.4 * s, 0.6 * A).step(1.8 * s, 2.6 * s, -0.6 * A)
+    th1 = Profile(rest - math.radians(6.0)).step(0.5 * s, 1.4 * s, 0.6 * A).step(1.8 * s, 2.6 * s, -0.6 * A)
     up = Profile(0.0).step(0.85 * s, 1.5 * s, lift).step(1.8 * s, 2.35 * s, -lift)
     load = Profile(1.0).step(0.45 * s, 0.85 * s, -1.0).step(2.35 * s, 2.65 * s, 1.0)
     return th1, up, load
@@ -124,7 +125,8 @@ def reference(t: np.ndarray, opts: EngineOptions, chair_true: Chair, rng) -> tup
     W = body.m.sum() * G
     if o.kind == "liftoff":
         T = o.duration or 2.8
-        th1, up, load = _liftoff_profile(T, -math.radians(o.amplitude_deg), math.radians(opts.lift_deg))
+        th1, up, load = _liftoff_profile(T, math.radians(o.rest_theta1_deg), -math.radians(o.amplitude_deg),
+                                         math.radians(opts.lift_deg))
         q, dq, ddq = th1(t)
         lq, ldq, lddq = up(t)
         F_BN = 0.57 * W * load(t)[0]
