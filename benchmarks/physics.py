@@ -86,6 +86,7 @@ def _closes(body, chair, rest_deg: float, amp_deg: float, kind: str) -> bool:
 
 
 def _contact(rng) -> ContactParams:
+    """A contact model drawn over the module docstring's ranges (dmin 0: no chatter, docs/physics.md)."""
     return ContactParams(edge_radius_m=rng.uniform(0.5e-3, 2e-3), timeconst_s=rng.uniform(0.004, 0.012),
                          solimp=(0.0, rng.uniform(0.9, 0.99), rng.uniform(0.5e-3, 2e-3), 0.5, 2.0),
                          impratio=float(rng.choice([10.0, 30.0, 100.0])))
@@ -194,6 +195,7 @@ def identify_row(sim, d: Path, method: str, smoother: str) -> Row | str:
 
 
 def _without_aT(sim):
+    """The same trial with F_aN only (F_aT's noise has a stream of its own: F_aN is unchanged)."""
     return replace(sim, extra={}, options=replace(sim.options, measure=()))
 
 
@@ -219,6 +221,7 @@ def _pooled(rows: list[Row], key: str) -> float:
 
 
 def _median(values) -> float:
+    """Median ignoring NaN (NaN when all are)."""
     a = np.array(values, float)
     return float(np.nanmedian(a)) if np.isfinite(a).any() else float("nan")
 
@@ -255,6 +258,7 @@ def contact_summary(sims) -> None:
 
 
 def bench_physics(n: int = 16, *, seed: int = 2020, calibration: int = 12) -> dict:
+    """Simulate, identify and print (module docstring); returns the rows per family and run."""
     from friction import friction_suite
     root = Path(tempfile.mkdtemp(prefix="seatforce-physics-"))
     print(f"\n== physics: {n} MuJoCo trials ({', '.join(KINDS)} in turn; bodies, chairs, mu 0.2..0.45, contact "
@@ -265,10 +269,13 @@ def bench_physics(n: int = 16, *, seed: int = 2020, calibration: int = 12) -> di
     sims = [simulate_mujoco(o) for o in draw_cases(n, seed=seed)]
     t_sim = (time.perf_counter() - t0) / max(n, 1)
     mj = run_family(sims, root, "mujoco")
-    print("  -- calibration family --")
-    cal = run_family([simulate(replace(o, measure=("F_aT",))) for o in friction_suite(calibration)], root, "cal")
+    cal = {}
+    if calibration > 0:
+        print("  -- calibration family --")
+        cal = run_family([simulate(replace(o, measure=("F_aT",))) for o in friction_suite(calibration)], root, "cal")
     summarise(mj, "MuJoCo")
-    summarise(cal, "calibration family")
+    if cal:
+        summarise(cal, "calibration family")
     contact_summary(sims)
     print(f"MuJoCo: {t_sim:.2f} s per trial to simulate; issue 20 quotes 0.109 / 0.139 / coverage 0.985 with "
           "F_aN only, 0.019 with F_aT, calibration family 0.082")

@@ -26,7 +26,7 @@ force-plate rate with noise, the extra sensors of ``measure``.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -294,7 +294,9 @@ def _measure_kinematics(st: ChainState, body: Body, o: SimOptions, rng):
         raise ValueError(f"--outliers {o.outliers} / --gaps {o.gaps} for {n} frames: at most {n // 4} "
                          f"glitches and {n // 16} gaps")
     for _ in range(o.outliers):
-        i = int(rng.integers(5, n - 8)); w = int(rng.integers(1, 4)); j = int(rng.integers(0, 3))
+        i = int(rng.integers(5, n - 8))
+        w = int(rng.integers(1, 4))
+        j = int(rng.integers(0, 3))
         mag = math.radians(rng.uniform(*o.outlier_deg)) * rng.choice([-1, 1])
         angles[i:i + w, j] += mag
         markers[("knee", "hip", "shoulder")[j]][i:i + w] += rng.choice([-1, 1], 2) * 0.3 * abs(mag)
@@ -373,8 +375,8 @@ def contact_facts(rec: RigRecord, keep, mu: tuple[float, float], stick_tol: floa
 
     Per contact (B, C): the share of samples in contact and sticking, the
     largest penetration (mm), the largest lever of the contact point off the
-    segment line (mm), the engine's slip speed while sticking (RMS and
-    largest, mm/s), the number of contact losses and stick/slip switches, and
+    segment line (mm), the engine's slip speed while sticking (RMS, 95th
+    percentile and largest, mm/s), the number of contact losses and stick/slip switches, and
     the chatter index: the RMS of the normal force's second difference over
     the grid (N), which stays small when the normal force is smooth.
     """
@@ -397,6 +399,7 @@ def contact_facts(rec: RigRecord, keep, mu: tuple[float, float], stick_tol: floa
             "lever_max_mm": float(1e3 * np.nanmax(np.where(on, getattr(rec, f"lever_{key}")[keep], np.nan)))
             if on.any() else float("nan"),
             "stick_slip_rms_mm_s": float(1e3 * np.sqrt(np.mean(slip[stick] ** 2))) if stick.any() else float("nan"),
+            "stick_slip_p95_mm_s": float(1e3 * np.percentile(np.abs(slip[stick]), 95)) if stick.any() else float("nan"),
             "stick_slip_max_mm_s": float(1e3 * np.abs(slip[stick]).max()) if stick.any() else float("nan"),
             "contact_losses": int(np.sum(on[:-1] & ~on[1:])),
             "stick_slip_switches": int(np.sum(stick[:-1] != stick[1:])),

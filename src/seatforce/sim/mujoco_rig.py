@@ -83,6 +83,7 @@ class ContactParams:
 
 
 def _inertial(seg) -> str:
+    """MJCF inertial of a segment: mass, CoM on the segment line from its lower joint, inertia."""
     I = seg.inertia_kgm2  # noqa: E741 - the paper's symbol; only Izz acts in the plane
     return f'<inertial pos="{seg.com_m!r} 0 0" mass="{seg.mass_kg!r}" diaginertia="{I!r} {I!r} {I!r}"/>'
 
@@ -205,10 +206,12 @@ class RigRecord:
 
     @property
     def dtheta(self) -> np.ndarray:
+        """(n, 3) absolute angular rates (rad/s)."""
         return np.cumsum(self.qvel, axis=1)
 
     @property
     def ddtheta(self) -> np.ndarray:
+        """(n, 3) absolute angular accelerations (rad/s^2), the engine's."""
         return np.cumsum(self.qacc, axis=1)
 
 
