@@ -14,7 +14,7 @@ from seatforce.estimation.exact import solve_tied  # noqa: E402
 from seatforce.io import load_trial  # noqa: E402
 from seatforce.model import chain_state, equations_of_motion  # noqa: E402
 from seatforce.pipeline import identify  # noqa: E402
-from seatforce.sim import EngineOptions, SimOptions, simulate_mujoco, write_trial  # noqa: E402
+from seatforce.sim import ContactParams, EngineOptions, SimOptions, simulate_mujoco, write_trial  # noqa: E402
 from seatforce.sim.engine import run_engine  # noqa: E402
 
 THRUST = EngineOptions(sim=SimOptions(kind="thrust", seed=7, mu_offset=(0.12, -0.08), measure=("F_aT",)),
@@ -155,6 +155,17 @@ def test_written_folder_loads_and_identifies(thrust, liftoff, tmp_path):
         assert np.mean(err) < (0.05 if name == "thrust" else 0.1), (name, np.mean(err))
     assert thrust.mu_true != (0.3, 0.3)
     assert "F_aT" in (tmp_path / "thrust" / "footrest.csv").read_text().splitlines()[0]
+
+
+@pytest.mark.parametrize("change, words", [
+    (dict(sim=SimOptions(kind="walk")), "unknown kind"),
+    (dict(sim=SimOptions(measure=("F_kx",))), "cannot measure F_kx"),
+    (dict(shear=1.2), "shear"),
+    (dict(contact=ContactParams(timestep_s=0.004)), "timestep_s"),
+])
+def test_bad_options_are_refused_by_name(change, words):
+    with pytest.raises(ValueError, match=words):
+        simulate_mujoco(replace(EngineOptions(), **change))
 
 
 def test_importing_seatforce_sim_does_not_import_mujoco():

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -214,9 +215,40 @@ def time_grid(T: float, opts: EngineOptions) -> tuple[np.ndarray, np.ndarray, np
     return grid, np.searchsorted(grid, np.round(frames, 10)), np.searchsorted(grid, np.round(force, 10))
 
 
-def run_engine(opts: EngineOptions, mu: tuple[float, float]):
-    """Reference, engine record, grid indices of the frames and of the force
-    samples, and the duration (s) of a trial with true coefficients mu."""
+class EngineRun(NamedTuple):
+    """One run of the rig: the intended motion and the engine's record on the
+    grid, the grid indices of the camera frames and of the force-plate
+    samples, and the trial's duration T (s)."""
+
+    ref: Reference
+    rec: RigRecord
+    i_frames: np.ndarray
+    i_force: np.ndarray
+    T: float
+
+
+def check_options(opts: EngineOptions) -> None:
+    """ValueError naming the first option out of range."""
+    o, c = opts.sim, opts.contact
+    if o.kind not in ENGINE_KINDS:
+        raise ValueError(f"unknown kind {o.kind!r}; one of {ENGINE_KINDS}")
+    bad_q = [q for q in o.measure if q not in MEASURABLE]
+    if bad_q:
+        raise ValueError(f"cannot measure {', '.join(bad_q)}: one of {', '.join(MEASURABLE)}")
+    checks = (("shear", 0.0 <= opts.shear <= 0.95, "within 0..0.95"),
+              ("settle_s", opts.settle_s >= 0.0, ">= 0"),
+              ("timestep_s", 0.0 < c.timestep_s <= 0.5 * c.timeconst_s, "positive and <= timeconst_s / 2"),
+              ("edge_radius_m", c.edge_radius_m > 0.0, "positive"),
+              ("impratio", c.impratio >= 1.0, ">= 1"),
+              ("kp, kd", min(opts.kp + opts.kd) >= 0.0, "non-negative"))
+    for name, ok, what in checks:
+        if not ok:
+            raise ValueError(f"{name} must be {what}")
+
+
+def run_engine(opts: EngineOptions, mu: tuple[float, float]) -> EngineRun:
+    """Run the rig for a trial with true coefficients mu = (mu_B, mu_C)."""
+    check_options(opts)
     o = opts.sim
     chair_true = replace(o.chair, mu_B=mu[0], mu_C=mu[1])
     T = _duration(opts)
@@ -226,7 +258,7 @@ def run_engine(opts: EngineOptions, mu: tuple[float, float]):
     q0 = np.array([ref.theta[0, 0], ref.theta[0, 1] - ref.theta[0, 0], ref.theta[0, 2] - ref.theta[0, 1]])
     ctl = Controller.tracking(ref, opts.kp, opts.kd)
     rec = run_rig(model, data, grid, q0, ctl)
-    return ref, rec, i_frames, i_force, T
+    return EngineRun(ref, rec, i_frames, i_force, T)
 
 
 def _duration(opts: EngineOptions) -> float:
@@ -234,8 +266,6 @@ def _duration(opts: EngineOptions) -> float:
     o = opts.sim
     if o.kind == "liftoff":
         return o.duration or 2.8
-    if o.kind not in ENGINE_KINDS:
-        raise ValueError(f"unknown kind {o.kind!r}; one of {ENGINE_KINDS}")
     return _profile(o, np.random.default_rng(o.seed))[2]
 
 
@@ -346,9 +376,7 @@ def simulate_mujoco(opts: EngineOptions = EngineOptions()) -> SimTrial:
     measured over the trial (:func:`contact_facts`).
     """
     o = opts.sim
-    bad_q = [q for q in o.measure if q not in MEASURABLE]
-    if bad_q:
-        raise ValueError(f"cannot measure {', '.join(bad_q)}: one of {', '.join(MEASURABLE)}")
+    check_options(opts)
     mu = true_friction(o)
     rng = np.random.default_rng(o.seed)
     ref, rec, i_frames, i_force, T = run_engine(opts, mu)
