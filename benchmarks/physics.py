@@ -44,8 +44,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import coverage, negative_normals, nrmse  # noqa: E402
 from seatforce import QUANTITIES  # noqa: E402
-from seatforce.io import load_trial  # noqa: E402
-from seatforce.io.errors import TrialError  # noqa: E402
+from seatforce.readers.trial import load_trial  # noqa: E402
+from seatforce.errors import TrialError  # noqa: E402
 from seatforce.model.anthropometry import body_from_subject  # noqa: E402
 from seatforce.model.body import Chair  # noqa: E402
 from seatforce.model.chain import chain_state, valid_closure  # noqa: E402

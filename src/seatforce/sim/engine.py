@@ -31,7 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import QUANTITIES
+from ..quantities import QUANTITIES
 from ..model.body import Body, Chair
 from ..model.chain import ChainState, chain_state
 from ..model.dynamics import G, V_SLIP, equations_of_motion
