@@ -35,7 +35,7 @@ from .motion import Profile
 DEFAULT_BODY = Body(Segment(6.2, 0.43, 0.24, 0.09), Segment(17.5, 0.40, 0.22, 0.27),
                     Segment(38.9, 0.50, 0.29, 1.70))
 DEFAULT_CHAIR = Chair(0.34, 0.03, 0.46, 0.40, 0.44, math.radians(85.0), math.radians(20.0), 0.3, 0.3, 0.1)
-KINDS = ("push", "thrust", "rocking", "liftoff", "long")
+KINDS = ("push", "thrust", "rocking", "liftoff", "long", "quiet", "sway")
 MEASURABLE = ("F_aT", "F_CN", "F_BN")
 """Extra sensors ``simulate`` can add (beside F_aN), and the files that carry them."""
 SENSOR_FILES = {"F_aT": "footrest.csv", "F_CN": "seatback.csv", "F_BN": "seat.csv"}
@@ -47,7 +47,10 @@ class SimOptions:
 
     kind : "push" (one extension, sliding throughout, the paper's setting),
         "thrust" (extension, hold, return), "rocking" (extension with rocking),
-        "liftoff" (seat contact off), "long" (a sequence of thrusts and rocking).
+        "liftoff" (seat contact off), "long" (a sequence of thrusts and rocking);
+        thrust-free: "quiet" (sitting still at the rest posture, only sensor
+        noise) and "sway" (slow rocking about the rest posture: a sine of a
+        quarter of ``amplitude_deg`` at 0.4 Hz, faded in and out).
     """
 
     kind: str = "thrust"
@@ -132,6 +135,12 @@ def _profile(opts: SimOptions, rng):
                 hold += 1.0
             p.step(t + up + hold, t + up + hold + down, -amp)
             t += up + hold + down + rng.uniform(0.5, 2.5)
+    elif k == "quiet":
+        T = opts.duration or 10.0
+        p = Profile(th1_0)
+    elif k == "sway":
+        T = opts.duration or 12.0
+        p = Profile(th1_0).sine(0.5, T - 0.5, 0.25 * A, 0.4)
     else:
         raise ValueError(f"unknown kind {k!r}; one of {KINDS}")
     return p, A if k != "liftoff" else 0.6 * A, T
