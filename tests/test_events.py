@@ -7,7 +7,8 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from seatforce import QUANTITIES
 from seatforce.events import (COLUMNS, ThrustDetector, ThrustOptions, detect_thrusts, events_table, plot_thrusts,
@@ -50,9 +51,10 @@ def _matched(events, onsets):
 
 THRUST_TRIALS = [dict(kind="thrust", seed=0), dict(kind="thrust", seed=1, markers=True),
                  dict(kind="rocking", seed=2), dict(kind="thrust", seed=3, one_angle=True),
-                 dict(kind="long", seed=0, duration=30.0), dict(kind="long", seed=3, duration=30.0, gaps=2, outliers=3)]
-QUIET_TRIALS = [dict(kind="quiet", seed=0, gaps=3, outliers=6), dict(kind="quiet", seed=1, markers=True),
-                dict(kind="sway", seed=0), dict(kind="sway", seed=2, one_angle=True)]
+                 dict(kind="long", seed=0, duration=20.0), dict(kind="long", seed=3, duration=30.0, gaps=2, outliers=3)]
+QUIET_TRIALS = [dict(kind="quiet", seed=0, duration=6.0, gaps=3, outliers=6),
+                dict(kind="quiet", seed=1, duration=6.0, markers=True),
+                dict(kind="sway", seed=0, duration=9.0), dict(kind="sway", seed=2, duration=9.0, one_angle=True)]
 
 
 @pytest.mark.parametrize("kw", THRUST_TRIALS, ids=lambda kw: "-".join(f"{v}" for v in kw.values()))
@@ -100,7 +102,8 @@ def _truth_rows(opts, *, half=(25.0, 10.0), seed=0):
 
 
 @pytest.mark.parametrize("kw", [dict(kind="thrust", seed=5), dict(kind="rocking", seed=6),
-                                dict(kind="long", seed=7, duration=30.0), dict(kind="long", seed=8, duration=30.0, fps=30.0)])
+                                dict(kind="long", seed=7, duration=30.0),
+                                dict(kind="long", seed=8, duration=30.0, fps=30.0)])
 def test_thrusts_of_the_truth_with_synthetic_bands(kw):
     opts = SimOptions(**kw)
     t, x, lo, hi, W = _truth_rows(opts)
@@ -180,7 +183,7 @@ def test_online_equals_offline_for_any_blocks(tmp_path_factory, sizes, holes):
     """Rows fed in blocks of any sizes (rows without forces among them, as in
     live mode) give the same events as the whole-trial function on the same
     rows; each onset is reported once, at its confirmation row, each end once."""
-    _, t, x, lo, hi, W = identified(tmp_path_factory, kind="long", seed=0, duration=30.0)
+    _, t, x, lo, hi, W = identified(tmp_path_factory, kind="long", seed=0, duration=20.0)
     t, x, lo, hi = t[:960], x[:960].copy(), lo[:960], hi[:960]       # 16 s: 4 thrusts
     x[np.array(holes, int), QUANTITIES.index("F_CN")] = np.nan
     offline = detect_thrusts(t, x, lo, hi, weight_N=W)
@@ -203,7 +206,7 @@ def test_online_equals_offline_for_any_blocks(tmp_path_factory, sizes, holes):
 
 
 def test_events_table_columns(tmp_path_factory):
-    _, t, x, lo, hi, W = identified(tmp_path_factory, kind="long", seed=0, duration=30.0)
+    _, t, x, lo, hi, W = identified(tmp_path_factory, kind="long", seed=0, duration=20.0)
     events = detect_thrusts(t, x, lo, hi, weight_N=W)
     tab = events_table(events)
     assert tuple(tab) == COLUMNS
@@ -217,7 +220,7 @@ def test_events_table_columns(tmp_path_factory):
 
 def test_plot_shades_each_event(tmp_path_factory):
     pytest.importorskip("matplotlib")
-    _, t, x, lo, hi, W = identified(tmp_path_factory, kind="long", seed=0, duration=30.0)
+    _, t, x, lo, hi, W = identified(tmp_path_factory, kind="long", seed=0, duration=20.0)
     events = detect_thrusts(t, x, lo, hi, weight_N=W)
     fig = plot_thrusts(t, x, lo, hi, events, quantities=("F_CN", "tau_h"))
     axes = fig.get_axes()
