@@ -57,16 +57,17 @@ class ThrustOptions:
     Parameters
     ----------
     enter_F_CN : float
-        Confirmation: the lower band edge of ``F_CN`` above its baseline by
-        this fraction of the body weight W (default 0.065 W, 40 N at 62.6 kg).
+        Level of the seat-back load's rise in the confirmation: its band's
+        lower edge above the baseline, as a fraction of the body weight W
+        (default 0.065 W, 40 N at 62.6 kg).
     enter_hip : float
-        Confirmation: the hip extension torque's band edge (``-tau_h_hi``)
-        above its baseline by this many N m per newton of body weight times
-        1 m (default 0.03, 18 N m at 62.6 kg).
+        Level of the hip extension torque's rise (its band edge ``-tau_h_hi``
+        above the baseline) in N m per newton of body weight times 1 m
+        (default 0.03, 18 N m at 62.6 kg).
     enter_each : float
-        Confirmation pools the two cues: their band-edge excesses, each over
-        its enter level, must average at least 1, and each be at least this
-        (both must rise; a biased baseline of one is made up by the other).
+        The confirmation pools the two: their rises, each over its level,
+        must average at least 1, and each be at least this (both must rise;
+        a biased baseline of one is made up by the other).
     exit_F_CN, exit_hip : float
         End: both point estimates back below these fractions (same units).
     min_duration_s : float
