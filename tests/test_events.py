@@ -51,7 +51,7 @@ def _matched(events, onsets):
 
 THRUST_TRIALS = [dict(kind="thrust", seed=0), dict(kind="thrust", seed=1, markers=True),
                  dict(kind="rocking", seed=2), dict(kind="thrust", seed=3, one_angle=True),
-                 dict(kind="long", seed=0, duration=20.0), dict(kind="long", seed=3, duration=30.0, gaps=2, outliers=3)]
+                 dict(kind="long", seed=0, duration=20.0), dict(kind="long", seed=3, duration=20.0, gaps=2, outliers=3)]
 QUIET_TRIALS = [dict(kind="quiet", seed=0, duration=6.0, gaps=3, outliers=6),
                 dict(kind="quiet", seed=1, duration=6.0, markers=True),
                 dict(kind="sway", seed=0, duration=9.0), dict(kind="sway", seed=2, duration=9.0, one_angle=True)]

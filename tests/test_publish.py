@@ -231,6 +231,8 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="RowState"):
         pub.publish(np.zeros(2), np.zeros((2, 12)), status=np.array([0, 7]))
     assert full_time_ms(5, 8190) == 8197 and full_time_ms(4095, 0) == 4095
+    with pytest.raises(ValueError, match="no message SeatForceBands, SeatForces, SeatStatus"):
+        SeatPublisher(_FlakyBus(), dbc=SHARED / "spec" / "forceplate.dbc")
 
 
 # -- separate processes on udp_multicast ---------------------------------------------

@@ -44,8 +44,8 @@ def full_time_ms(low: int, reference_ms: int, *, modulus: int = 4096) -> int:
 
     Examples
     --------
-    >>> full_time_ms(904, 12_000)          # 12 s + 904 ms - 12 000 mod 4096
-    12192
+    >>> full_time_ms(904, 12_000)          # 12 000 ms is 3808 mod 4096: the next 904 is at 3 x 4096 + 904
+    13192
     """
     return reference_ms + (int(low) - reference_ms) % modulus
 
@@ -97,11 +97,17 @@ class SeatPublisher:
     def __init__(self, bus, *, dbc=None, status_every_s: float = 1.0, send_timeout_s: float = 0.005,
                  say=None):
         import cantools
-        db = cantools.database.load_file(str(dbc or default_dbc()), strict=True)
+        path = str(dbc or default_dbc())
+        db = cantools.database.load_file(path, strict=True)
+        names = {m.name for m in db.messages}
+        if not set(MESSAGES) <= names:
+            raise ValueError(f"{path}: no message {', '.join(sorted(set(MESSAGES) - names))}")
         self._msgs = {m: db.get_message_by_name(m) for m in MESSAGES}
         for m in self._msgs.values():
             if m.length != 8 or m.is_extended_frame:
-                raise ValueError(f"{dbc}: {m.name} must be a standard frame of 8 bytes")
+                raise ValueError(f"{path}: {m.name} must be a standard frame of 8 bytes")
+        if not status_every_s > 0:
+            raise ValueError(f"status_every_s must be positive, not {status_every_s!r}")
         self._modulus = {m: 1 << self._msgs[m].get_signal_by_name("Counter").length for m in MESSAGES}
         self._bus, self._every, self._timeout = bus, float(status_every_s), float(send_timeout_s)
         self._say = say if say is not None else (lambda line: None)
@@ -142,7 +148,10 @@ class SeatPublisher:
         vals = x[:, _COLS]
         hw = None
         if lo is not None and hi is not None:
-            hw = (np.asarray(hi, float)[:, _COLS] - np.asarray(lo, float)[:, _COLS]) / 2
+            lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+            if lo.shape != x.shape or hi.shape != x.shape:
+                raise ValueError(f"lo and hi must have x's shape {x.shape}, not {lo.shape} and {hi.shape}")
+            hw = (hi[:, _COLS] - lo[:, _COLS]) / 2
         state = self._states(vals, status, n)
         flags = _flags(events, t, n)
         sent = 0
