@@ -11,9 +11,9 @@ pytest.importorskip("mujoco", reason="mujoco is not installed (the [sim] extra)"
 
 from seatforce import QUANTITIES  # noqa: E402
 from seatforce.estimation.exact import solve_tied  # noqa: E402
-from seatforce.readers.trial import load_trial  # noqa: E402
+from seatforce import load_trial  # noqa: E402
 from seatforce.model import chain_state, equations_of_motion  # noqa: E402
-from seatforce.pipeline import identify  # noqa: E402
+from seatforce import identify  # noqa: E402
 from seatforce.sim import ContactParams, EngineOptions, SimOptions, simulate_mujoco, write_trial  # noqa: E402
 from seatforce.sim.engine import run_engine  # noqa: E402
 

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from seatforce import QUANTITIES
 from seatforce.events import (COLUMNS, ThrustDetector, ThrustOptions, detect_thrusts, events_table, plot_thrusts,
                               weight_of)
-from seatforce.io.trial import load_trial
-from seatforce.pipeline import identify
+from seatforce import load_trial
+from seatforce import identify
 from seatforce.sim import SimOptions, simulate, write_trial
 from seatforce.sim.simulate import _profile
 
