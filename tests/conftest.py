@@ -30,3 +30,24 @@ def sample(name: str) -> Path:
 def read_truth(path) -> dict:
     r = np.genfromtxt(path, delimiter=",", names=True)
     return {k: r[k] for k in r.dtype.names}
+
+
+@pytest.fixture(scope="session")
+def raw_trial_dir(tmp_path_factory):
+    """A raw trial (video.avi, forceplate.log, trial.toml, truth files) made by the project's
+    renderer with sample_raw's settings: 81 frames at 30 fps (LED lit from frame 9), 2400 CAN
+    slots with 3 lost and 1 invalid.  Read-only use: copy it to change it."""
+    from seatforce.sim import SimOptions
+    from seatforce.sim.raw import RawOptions, write_raw_trial
+    d = tmp_path_factory.mktemp("raw") / "raw"
+    write_raw_trial(SimOptions(kind="thrust", duration=2.4, markers=True), RawOptions(blur_substeps=1), d)
+    return d
+
+
+@pytest.fixture(scope="session")
+def sts_trial_dir(tmp_path_factory):
+    """A sit-to-stand folder (trial.toml with [segments], angles.csv, truth.csv) made by the project's simulator."""
+    from seatforce.sim.sts import write_sts_trial
+    d = tmp_path_factory.mktemp("sts") / "sts"
+    write_sts_trial(d)
+    return d

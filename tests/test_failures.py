@@ -39,13 +39,13 @@ def good_markers(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def raw_src():
-    return sample("sample_raw")
+def raw_src(raw_trial_dir):
+    return raw_trial_dir
 
 
 @pytest.fixture(scope="module")
-def sts_src():
-    return sample("sample_sts")
+def sts_src(sts_trial_dir):
+    return sts_trial_dir
 
 
 def _snapshot(*roots):
@@ -507,8 +507,9 @@ def test_truncated_video_reports_the_missing_frames(ctx):
     assert f"{81 - n} missing" in err
 
 
-def test_sample_raw_through_track_and_identify(tmp_path, raw_src):
+def test_sample_raw_through_track_and_identify(tmp_path):
     """The one recording not made by this project's renderer."""
+    raw_src = sample("sample_raw")
     rc, err, _ = _run(["track", raw_src / "video.avi", "--config", raw_src / "trial.toml", "-o", tmp_path / "m.csv"])
     assert rc == 0, err
     assert "81 frames at 30 fps, sync LED first lit in frame 9" in err

@@ -92,8 +92,8 @@ def test_exported_model_geometry_and_mot_files_read_by_opensim(seated):
         np.testing.assert_allclose([loc.get(0), loc.get(1), loc.get(2)], [p[0], p[1], 0.0], atol=1e-9)
 
 
-def test_opensim_inverse_dynamics_gives_the_sit_to_stand_torques_back(tmp_path, monkeypatch):
-    d = sample("sample_sts")
+def test_opensim_inverse_dynamics_gives_the_sit_to_stand_torques_back(tmp_path, monkeypatch, sts_trial_dir):
+    d = sts_trial_dir
     assert main(["sts", "torques", str(d), "-o", str(tmp_path / "t.csv")]) == 0
     assert main(["sts", "export-opensim", str(d), "-o", str(tmp_path / "s")]) == 0
     f = read_truth(tmp_path / "t.csv")

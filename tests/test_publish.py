@@ -28,7 +28,7 @@ from seatforce.sim import SimOptions, simulate
 can = pytest.importorskip("can")
 cantools = pytest.importorskip("cantools")
 HELPERS = Path(__file__).parent / "helpers"
-SHARED = Path(__file__).resolve().parents[2] / "shared"
+FORCEPLATE_DBC = Path(__file__).resolve().parents[1] / "src" / "seatforce" / "data" / "forceplate.dbc"
 SCALE = {"F_BN": 0.5, "F_CN": 0.5, "tau_k": 0.1, "tau_h": 0.1}
 
 
@@ -97,7 +97,7 @@ def check_session(dec, t, x, lo, hi, status, *, complete=True):
 
 def test_the_shipped_dbc():
     db = cantools.database.load_file(str(default_dbc()), strict=True)
-    plate = cantools.database.load_file(str(SHARED / "spec" / "forceplate.dbc"))
+    plate = cantools.database.load_file(str(FORCEPLATE_DBC))
     ids = {m.frame_id for m in db.messages}
     assert ids == {0x300, 0x301, 0x302} and not ids & {m.frame_id for m in plate.messages}
     assert min(ids) > 0x120                       # the force plate's frames keep the bus's priority
@@ -232,7 +232,7 @@ def test_bad_inputs():
         pub.publish(np.zeros(2), np.zeros((2, 12)), status=np.array([0, 7]))
     assert full_time_ms(5, 8190) == 8197 and full_time_ms(4095, 0) == 4095
     with pytest.raises(ValueError, match="no message SeatForceBands, SeatForces, SeatStatus"):
-        SeatPublisher(_FlakyBus(), dbc=SHARED / "spec" / "forceplate.dbc")
+        SeatPublisher(_FlakyBus(), dbc=FORCEPLATE_DBC)
 
 
 # -- separate processes on udp_multicast ---------------------------------------------

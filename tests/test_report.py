@@ -101,16 +101,15 @@ def test_a_failed_first_solve_falls_back_and_says_so():
     np.testing.assert_allclose(sol.x, good.x, atol=0.5)
 
 
-def test_frames_missing_from_a_truncated_video_are_counted(tmp_path):
+def test_frames_missing_from_a_truncated_video_are_counted(tmp_path, raw_trial_dir):
     """A video cut short (its header declares more frames than can be read):
     identify says so on stderr and in the report, never silently short."""
     import shutil
     import subprocess
     import sys
-    from conftest import sample
     pytest.importorskip("cv2")
     d = tmp_path / "t"
-    shutil.copytree(sample("sample_raw"), d)
+    shutil.copytree(raw_trial_dir, d)
     for p in d.iterdir():
         p.chmod(0o644)
     video = d / "video.avi"
@@ -125,10 +124,9 @@ def test_frames_missing_from_a_truncated_video_are_counted(tmp_path):
     assert f"({missing} video frames unreadable)" in r.stderr
 
 
-def test_sts_torques_report(tmp_path):
-    from conftest import sample
+def test_sts_torques_report(tmp_path, sts_trial_dir):
     out, rep = tmp_path / "t.csv", tmp_path / "r.json"
-    assert main(["sts", "torques", str(sample("sample_sts")), "-o", str(out), "--report", str(rep)]) == 0
+    assert main(["sts", "torques", str(sts_trial_dir), "-o", str(out), "--report", str(rep)]) == 0
     d = json.loads(rep.read_text())
     keys = {"trial", "frames", "phase_frames", "whole_trial", "seat_off_s", "seat_off_from", "kinematics", "cost_J",
             "mean_abs_torque_Nm", "feet_plate_residual", "plates", "band_share", "warnings", "version"}

@@ -111,8 +111,8 @@ def test_support_jacobian_and_minimum_torque_pull():
 
 
 @pytest.fixture(scope="module")
-def sts():
-    return load_sts_trial(sample("sample_sts"))
+def sts(sts_trial_dir):
+    return load_sts_trial(sts_trial_dir)
 
 
 @pytest.fixture(scope="module")
@@ -128,14 +128,32 @@ def learned(sts, motion):
     return learn(phi0, target, t_f, sts.body, sts.r, opts=QLearningOptions(seed=3))
 
 
-def test_torques_with_bands_on_the_sample(sts, motion):
-    tq, meas, _, _, _ = motion
-    tr = read_truth(SHARED / "samples" / "sample_sts" / "truth.csv")
+def _torque_errors(d):
+    tq, meas, _, _, _ = measured_motion(load_sts_trial(d))
+    tr = read_truth(d / "truth.csv")
     T = np.stack([tr[f"T{k}"] for k in (1, 2, 3)], 1)
-    nrmse = np.mean(np.sqrt(np.mean((tq.T - T) ** 2, 0)) / np.ptp(T, 0))
-    cover = np.mean((T >= tq.lo) & (T <= tq.hi))
+    return np.mean(np.sqrt(np.mean((tq.T - T) ** 2, 0)) / np.ptp(T, 0)), (T >= tq.lo) & (T <= tq.hi)
+
+
+def test_torques_with_bands_on_the_sample():
+    """On the public sample (an independent implementation)."""
+    nrmse, inside = _torque_errors(sample("sample_sts"))
     assert nrmse < 0.05
-    assert 0.9 <= cover <= 0.99
+    assert 0.9 <= inside.mean() <= 0.99
+
+
+def test_torques_with_bands_on_simulated_trials(tmp_path):
+    """On four of the project's simulated sit-to-stands (30 fps, 0.5 deg): each within 5 % of the torques'
+    range, the bands' coverage pooled over them nominal (one trial alone ranges 0.88 to 0.97)."""
+    from seatforce.sim.lab import StsLabOptions
+    from seatforce.sim.sts import write_sts_trial
+    inside = []
+    for seed in range(4):
+        write_sts_trial(tmp_path / str(seed), StsLabOptions(fps=30.0, seed=seed))
+        nrmse, ok = _torque_errors(tmp_path / str(seed))
+        assert nrmse < 0.05
+        inside.append(ok)
+    assert 0.9 <= np.mean(inside) <= 0.99
 
 
 def test_qlearning_is_seeded(sts, motion):

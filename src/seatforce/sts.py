@@ -25,7 +25,7 @@ from .report import StsTorquesReport
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["load_trial", "torques", "learn", "optimal", "StsTorquesResult", "ControlResult"]
+__all__ = ["load_trial", "simulate", "torques", "learn", "optimal", "StsTorquesResult", "ControlResult"]
 
 
 def load_trial(path: str | Path) -> StsTrial:
@@ -33,6 +33,26 @@ def load_trial(path: str | Path) -> StsTrial:
     angles.csv, or a C3D with [lab]); raises :class:`seatforce.TrialError`."""
     from .readers.sts import load_sts_trial
     return load_sts_trial(path)
+
+
+def simulate(*, seed: int = 0, fps: float = 30.0, angle_sd_deg: float = 0.5, mass_kg: float = 72.0,
+             height_m: float = 1.76, sex: str = "male") -> StsTrial:
+    """A simulated sit-to-stand in memory (a seated lean, seat-off, the rise
+    and a short stand; de Leva segments of the subject; angles with
+    ``angle_sd_deg`` noise), its truth (time, phi1..3, T1..3, ...) as
+    ``trial.truth``."""
+    from dataclasses import replace
+    from .readers.csv import Table
+    from .sim.lab import StsLabOptions, simulate_sts_lab
+    from .sim.sts import sts_angles
+    from .model.anthropometry import body_from_subject
+    from .model.sts import StsBody
+    opts = StsLabOptions(fps=fps, seed=seed, mass_kg=mass_kg, height_m=height_m, sex=sex)
+    t, _, _, truth = simulate_sts_lab(replace(opts, marker_sd_m=0.0))
+    b = body_from_subject(mass_kg, height_m, sex)
+    cols = {"time": t, **sts_angles(truth, angle_sd_deg=angle_sd_deg, seed=seed)}
+    return StsTrial("", "(simulated)", "sim_sts", StsBody(b.shank, b.thigh, b.torso), None, (1e-5, 1e-5, 1e-5),
+                    float(np.radians(angle_sd_deg)), Table("(simulated) angles", cols), truth=truth)
 
 
 @dataclass(frozen=True)

@@ -56,6 +56,7 @@ class StsTrial:
     lab: StsLab | None = None
     feet_mass: float = 0.0              # kg, both feet (from [subject]; 0 with [segments] only)
     body_from: str = "segments"         # "segments" | "subject" | "subject+segments"
+    truth: dict | None = None           # known true values by column (simulated trials only)
 
 
 def load_sts_trial(directory) -> StsTrial:
