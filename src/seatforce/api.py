@@ -113,4 +113,5 @@ def simulate(options: Any = None, /, **fields: Any) -> Trial:
     from .sim import SimOptions
     from .sim.simulate import simulate as _simulate, sim_to_trial
     opts = replace(options or SimOptions(), **fields)
-    return sim_to_trial(_simulate(opts))
+    trial: Trial = sim_to_trial(_simulate(opts))
+    return trial

@@ -34,7 +34,9 @@ UNITS = {**{q: ("N m" if q.startswith("tau") else "N") for q in QUANTITIES},
 """The unit of every column of forces.csv."""
 
 
-def forces_table(t, x, lo, hi, state, *, bands: bool = True) -> dict[str, NDArray[np.float64]]:
+def forces_table(t: NDArray[np.float64], x: NDArray[np.float64] | None, lo: NDArray[np.float64] | None,
+                 hi: NDArray[np.float64] | None, state: ChainState | None, *,
+                 bands: bool = True) -> dict[str, NDArray[np.float64]]:
     """Columns of forces.csv: time, the twelve quantities, their bands (empty
     where the method gives none) and the smoothed kinematics (a ChainState,
     or None: empty)."""
@@ -65,7 +67,8 @@ class Identification:
     contacts, friction, band contributions); report : the run's facts
     (:class:`seatforce.report.IdentifyReport`); smoothed : the Kalman
     smoother's estimate over every kinematic sample (None for the per-angle
-    smoothers and for a windowed run).
+    smoothers and for a windowed run); weight_N : the body's weight (N) the
+    thrust rule scales with.
     """
 
     time: NDArray[np.float64]
@@ -80,6 +83,15 @@ class Identification:
     estimate: ForceEstimate
     report: IdentifyReport
     smoothed: KinematicEstimate | None = None
+    weight_N: float = float("nan")
+
+    def events(self, options: Any = None) -> tuple[Any, ...]:
+        """The extensor thrusts of the identification (:mod:`seatforce.events`:
+        onset, peak and end; peak F_BN, F_CN and tau_h with their bands),
+        by the documented rule (``docs/events.md``; ``options``: a ThrustOptions)."""
+        from .events import ThrustOptions, detect_thrusts
+        return detect_thrusts(self.time, self.x, self.lo, self.hi, weight_N=self.weight_N,
+                              options=options or ThrustOptions())
 
     @property
     def F_aN_measured(self) -> NDArray[np.float64]:

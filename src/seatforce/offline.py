@@ -202,8 +202,9 @@ def _assemble(trial, est: Estimator, mot: RecordingMotion, parts: list[SpanResul
     report = _report(trial, est, mot, estimate, measured, seat_on, windows)
     lo, hi = (estimate.lo, estimate.hi) if est.problem.bands else (None, None)
     smoothed = mot.motion.smoothed if windows is None else None
+    from .events import weight_of
     return Identification(mot.t, estimate.x, lo, hi, mot.state, measured, seat_on, est.method, est.smoother,
-                          estimate, report, smoothed)
+                          estimate, report, smoothed, weight_of(trial.config.body))
 
 
 def _report(trial, est: Estimator, mot: RecordingMotion, estimate, measured: MeasuredForces, seat_on,

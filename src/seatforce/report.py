@@ -15,10 +15,9 @@ import numpy as np
 from .estimation.results import FrictionEstimate, SolverReport
 
 
-dataclass_frozen = dataclasses.dataclass(frozen=True)
 
 
-@dataclass_frozen
+@dataclasses.dataclass(frozen=True)
 class ChannelNoise:
     """Noise level of one measured kinematic channel (an angle or a marker
     coordinate): sd in ``unit`` and where it came from."""
@@ -29,7 +28,7 @@ class ChannelNoise:
     source: str
 
 
-@dataclass_frozen
+@dataclasses.dataclass(frozen=True)
 class KinematicsReport:
     """What the smoother used and counted.
 
@@ -54,7 +53,7 @@ class KinematicsReport:
     notes: tuple[str, ...] = ()
 
 
-@dataclass_frozen
+@dataclasses.dataclass(frozen=True)
 class ForceDataReport:
     """One measured quantity: samples in the file or log, missing (lost or
     invalid) among them, frames with no valid sample, its noise sd and source."""
@@ -67,7 +66,7 @@ class ForceDataReport:
     sd_source: str
 
 
-@dataclass_frozen
+@dataclasses.dataclass(frozen=True)
 class IdentifyReport:
     """The facts of one ``identify`` run."""
 
@@ -89,12 +88,14 @@ class IdentifyReport:
     timings_s: dict | None = None
     version: str = ""
     windows: dict | None = None
+    events: tuple | None = None
+    """The extensor thrusts (seatforce.events.ThrustEvent), when asked for (``identify --report``)."""
 
     def force(self, name: str) -> ForceDataReport | None:
         return next((f for f in self.forces if f.quantity == name), None)
 
 
-@dataclass_frozen
+@dataclasses.dataclass(frozen=True)
 class StsTorquesReport:
     """The facts of one ``sts torques`` run: frames, the analysed phase
     (seat-off and where it came from), the smoother's noise per channel, the
@@ -117,7 +118,7 @@ class StsTorquesReport:
     version: str = ""
 
 
-@dataclass_frozen
+@dataclasses.dataclass(frozen=True)
 class LiveReport:
     """The facts of one ``live`` session, written at its end (also after Ctrl-C).
 

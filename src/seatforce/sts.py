@@ -82,7 +82,8 @@ class StsTorquesResult:
     @property
     def report(self) -> StsTorquesReport:
         from .writers.sts import torques_report
-        return torques_report(self.trial, self.torques, self.analysis, whole_trial=self.whole_trial)
+        rep: StsTorquesReport = torques_report(self.trial, self.torques, self.analysis, whole_trial=self.whole_trial)
+        return rep
 
 
 def torques(trial: StsTrial, *, whole_trial: bool = False) -> StsTorquesResult:

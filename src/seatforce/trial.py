@@ -11,7 +11,7 @@ degrees, metres not millimetres, plausible newtons).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,7 +24,7 @@ from .options import SeatContact
 from .readers.config import TrialConfig, parse_config
 from .readers.csv import Table, check_time
 from .readers.measurements import ANGLE_COLUMNS, BODY_MARKERS, ForceSamples, Measurements, from_angles, from_markers
-from .readers.trial import check_angles, check_markers, read_folder
+from .readers.trial import TrialFolder, check_angles, check_markers, read_folder
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -88,7 +88,7 @@ class Trial:
         return self.with_config(replace(self.config, chair=chair))
 
     @classmethod
-    def from_folder(cls, folder, *, progress: bool = False) -> "Trial":
+    def from_folder(cls, folder: TrialFolder, *, progress: bool = False) -> "Trial":
         """The trial of a folder already read (:func:`seatforce.readers.trial.read_folder`):
         its video tracked and its CAN log decoded here."""
         import time
@@ -125,6 +125,20 @@ class Trial:
         ------
         seatforce.TrialError
             one line naming the argument, the row or key and the problem.
+
+        Examples
+        --------
+        From numpy arrays to forces with 95 % bands (3 s of a measured thigh
+        angle at 60 Hz and the footrest force at 1 kHz):
+
+        >>> import numpy as np, seatforce
+        >>> t, tf = np.arange(180) / 60, np.arange(3000) / 1000
+        >>> chair = seatforce.Chair(D1=0.34, D2=0.03, L_alpha=0.46, L_beta=0.40, L_gamma=0.44, seat_back=np.radians(85),
+        ...                         footrest=np.radians(20), mu_B=0.3, mu_C=0.3, mu_sd=0.1)
+        >>> trial = seatforce.Trial.from_arrays(t, angles={"theta2": np.radians(2 + 1.5 * np.sin(np.pi * t))},
+        ...     forces={"F_aN": (tf, 210 + 20 * np.sin(np.pi * tf))}, body=seatforce.Subject(70, 1.75, "male"), chair=chair)
+        >>> seatforce.identify(trial).to_dataframe()[["time", "F_BN", "F_BN_lo", "F_BN_hi"]].shape
+        (180, 4)
         """
         cfg = parse_config(_raw_config(body, chair, seat_contact, noise, name), "Trial.from_arrays")
         t = np.asarray(time, float)
@@ -195,10 +209,11 @@ def _error(where: str, problem: str) -> Exception:
     return TrialError(f"Trial.from_arrays: {where}", problem)
 
 
-def _raw_config(body, chair: Chair, seat_contact, noise, name: str) -> dict[str, Any]:
+def _raw_config(body: Body | Subject, chair: Chair, seat_contact: SeatContact | str,
+                noise: Mapping[str, float] | None, name: str) -> dict[str, Any]:
     """trial.toml's table for these objects, so that trial.toml's parser validates them."""
     raw: dict[str, Any] = {"format": "seatforce-trial/1", "name": str(name),
-                           "seat_contact": {"mode": SeatContact(seat_contact).value}}
+                           "seat_contact": {"mode": getattr(seat_contact, "value", seat_contact)}}
     if isinstance(body, Subject):
         raw["subject"] = {"mass_kg": body.mass_kg, "height_m": body.height_m, "sex": body.sex}
     elif isinstance(body, Body):
@@ -218,14 +233,14 @@ def _raw_config(body, chair: Chair, seat_contact, noise, name: str) -> dict[str,
     return raw
 
 
-def _column(v, n: int, what: str) -> NDArray[np.float64]:
+def _column(v: ArrayLike, n: int, what: str) -> NDArray[np.float64]:
     a = np.asarray(v, float)
     if a.shape != (n,):
         raise _error(what, f"must have one value per time ({n}), got shape {a.shape}")
     return a
 
 
-def _angle_columns(angles, n: int) -> dict[str, NDArray[np.float64]]:
+def _angle_columns(angles: ArrayLike | Mapping[str, ArrayLike], n: int) -> dict[str, NDArray[np.float64]]:
     if isinstance(angles, Mapping):
         unknown = [k for k in angles if k not in ANGLE_COLUMNS]
         if unknown:
@@ -237,7 +252,7 @@ def _angle_columns(angles, n: int) -> dict[str, NDArray[np.float64]]:
     return {c: a[:, k].copy() for k, c in enumerate(ANGLE_COLUMNS) if np.isfinite(a[:, k]).any()}
 
 
-def _marker_columns(markers, n: int) -> dict[str, NDArray[np.float64]]:
+def _marker_columns(markers: Mapping[str, ArrayLike], n: int) -> dict[str, NDArray[np.float64]]:
     out = {}
     for nm in BODY_MARKERS:
         if nm not in markers:
@@ -249,7 +264,7 @@ def _marker_columns(markers, n: int) -> dict[str, NDArray[np.float64]]:
     return out
 
 
-def _force_samples(forces):
+def _force_samples(forces: Mapping[str, tuple[ArrayLike, ArrayLike]]) -> Iterator[ForceSamples]:
     from .quantities import QUANTITIES
     from .readers.csv import check_newtons
     for q, pair in forces.items():
@@ -266,7 +281,7 @@ def _force_samples(forces):
         yield ForceSamples(q, tq, v)
 
 
-def _with_time(df, what: str) -> dict[str, NDArray[np.float64]]:
+def _with_time(df: "pd.DataFrame", what: str) -> dict[str, NDArray[np.float64]]:
     cols = {str(c): np.asarray(df[c], float) for c in df.columns}
     if "time" not in cols:
         if df.index.name != "time":

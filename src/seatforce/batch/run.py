@@ -20,7 +20,7 @@ from ..cluster import dask_client
 from .tasks import FRICTION_COLUMNS, PEAKS, identify_task, sensitivity_task
 
 SUMMARY_COLUMNS = ("trial", "status", "error", "frames", "lost_samples", "runtime_s", "solver_status",
-                   "mu_B", "mu_C", "mu_source", *[f"peak_{q}" for q in PEAKS])
+                   "mu_B", "mu_C", "mu_source", *[f"peak_{q}" for q in PEAKS], "thrusts")
 
 
 def find_trials(root) -> list[Path]:

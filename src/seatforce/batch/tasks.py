@@ -50,6 +50,7 @@ def identify_task(trial_dir: str, out_dir: str, method: str, smoother: str, plot
         row["mu_B"], row["mu_C"], row["mu_source"] = rep.friction.mu_B, rep.friction.mu_C, rep.friction.source
         for q in PEAKS:
             row[f"peak_{q}"] = float(np.nanmax(np.abs(ident.x[:, QUANTITIES.index(q)])))
+        row["thrusts"] = len(ident.events())
     except (TrialError, EstimationError) as exc:
         row["status"], row["error"] = "failed", str(exc)
     except Exception as exc:   # a bug must not stop the batch: reported with its type

@@ -1,6 +1,8 @@
 """``seatforce identify`` and ``seatforce smooth``: offline estimation."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import sys
 from pathlib import Path
 
@@ -37,7 +39,7 @@ def _identify(args) -> int:
         if args.report:
             from ..writers.forces import write_report
 
-            write_report(out.path(args.report), ident.report)
+            write_report(out.path(args.report), replace(ident.report, events=ident.events()))
     for line in report_lines(ident.report):
         say(line)
     for w in ident.report.warnings:

@@ -21,7 +21,7 @@ EXTRAS = {"cv2": "camera", "can": "can", "cantools": "can", "msgpack": "can", "d
 """Optional imports -> the pyproject extra that installs them."""
 
 
-GROUPS = ("identify", "raw", "live", "batch", "sts", "export", "simulate")
+GROUPS = ("identify", "events", "raw", "live", "batch", "sts", "export", "simulate")
 """The command modules (one per group), each with ``register(sub)``."""
 
 

@@ -10,10 +10,10 @@ from ..writers.csv import write_table
 
 from .optimal import Motion, optimal_motion, score
 from .qlearning import QLearningOptions, learn
-from .torques import torques_with_bands
+from .torques import StsTorques, torques_with_bands
 
 
-def measured_motion(trial):
+def measured_motion(trial) -> tuple[StsTorques, Motion, np.ndarray, np.ndarray, float]:
     """Smoothed measured motion with its torques (and bands), and its boundary conditions."""
     tab = trial.angles
     t = tab.time - tab.time[0]
@@ -54,7 +54,8 @@ def write_result(path, motion: Motion, meas: Motion, target, extra: dict) -> Non
             fh.write(text)
 
 
-def learned(trial, *, episodes=None, seed=0, progress=None):
+def learned(trial, *, episodes: int | None = None, seed: int = 0,
+            progress=None) -> tuple[Motion, Motion, np.ndarray, dict]:
     """The Q-learning controller's motion: (motion, measured, target, report)."""
     _, meas, phi0, target, t_f = measured_motion(trial)
     opts = QLearningOptions(seed=seed, **({"episodes": episodes} if episodes else {}))
@@ -62,7 +63,7 @@ def learned(trial, *, episodes=None, seed=0, progress=None):
     return motion, meas, target, rep
 
 
-def optimised(trial, *, progress=None):
+def optimised(trial, *, progress=None) -> tuple[Motion, Motion, np.ndarray, dict]:
     """The minimum-J motion: (motion, measured, target, report)."""
     tq, meas, phi0, target, t_f = measured_motion(trial)
     motion, rep = optimal_motion(phi0, target, t_f, trial.body, trial.r, support=trial.support,

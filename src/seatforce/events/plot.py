@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import QUANTITIES
+from ..quantities import QUANTITIES
 from .rule import ThrustEvent
 
 UNITS = {q: ("N m" if q.startswith("tau") else "N") for q in QUANTITIES}

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import QUANTITIES
+from ..quantities import QUANTITIES
 
 CUES = (("F_aN", 1.0), ("F_CN", 1.0), ("tau_h", -1.0))
 """Straightening cues and their direction: (quantity, sign); ``sign * value``

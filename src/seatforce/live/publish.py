@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import QUANTITIES
+from ..quantities import QUANTITIES
 
 ROW_FORCES, ROW_SKIPPED, ROW_UNSOLVED, ROW_MISSING = 0, 1, 2, 3
 """SeatStatus.RowState: forces published; estimation skipped (the machine
