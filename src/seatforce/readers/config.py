@@ -298,25 +298,37 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
     name = raw.get("name", Path(where).parent.name)
     if not isinstance(name, str):
         r.fail("name", "must be a string")
+    body, body_from = _body(r, raw)
+    chair = _chair(r, raw)
+    mode = _seat_mode(r, raw)
+    noise = _noise(r, raw)
+    fp = _forceplate(r, raw)
+    cam = _camera(r, raw)
+    files = _files(r, raw)
+    markers = _marker_specs(r, raw)
+    lab = lab_section(r, raw, files, roles=SEATED_ROLES, forces=("footrest",))
+    return TrialConfig(where, name, body, chair, mode, noise, fp, cam, files, markers,
+                       body_from, tuple(r.warnings), lab)
 
-    # body
+
+def _body(r: _Reader, raw) -> tuple[Body, str]:
+    """The body from [subject] (de Leva's regressions) and/or [segments], and which gave it."""
     subject = r.table(raw, "subject", required=False)
     segments = r.table(raw, "segments", required=False)
     if subject is None and segments is None:
-        raise TrialError(where, "missing section [segments] (or [subject] to derive it)")
+        raise TrialError(r.where, "missing section [segments] (or [subject] to derive it)")
     base = None
     if subject is not None:
         mass, height, sex = subject_keys(r, subject)
         base = body_from_subject(mass, height, sex)
     segs = segment_tables(r, segments, _SECTIONS["segments"], have_subject=base is not None)
     if base is None:
-        body, body_from = Body(segs["shank"], segs["thigh"], segs["torso"]), "segments"
-    else:
-        body = Body(segs.get("shank", base.shank), segs.get("thigh", base.thigh),
-                    segs.get("torso", base.torso))
-        body_from = "subject+segments" if segs else "subject"
+        return Body(segs["shank"], segs["thigh"], segs["torso"]), "segments"
+    body = Body(segs.get("shank", base.shank), segs.get("thigh", base.thigh), segs.get("torso", base.torso))
+    return body, "subject+segments" if segs else "subject"
 
-    # chair
+
+def _chair(r: _Reader, raw) -> Chair:
     ch = r.table(raw, "chair", required=True)
     r.unknown(ch, "chair", _SECTIONS["chair"])
     L5 = PLAUSIBLE["length_m"]
@@ -332,96 +344,105 @@ def parse_config(raw: dict[str, Any], where: str = "trial.toml") -> TrialConfig:
     mu_sd = r.number(ch, "chair", "mu_sd", required=False, nonneg=True, default=0.0, plausible=PLAUSIBLE["mu"])
     if D2 >= La:
         r.fail("[chair] D2_m", f"must be smaller than L_alpha_m ({La:g} m): the ankle would sit above the seat edge")
-    chair = Chair(D1, D2, La, Lb, Lg, math.radians(back), math.radians(foot), mu_B, mu_C, mu_sd)
+    return Chair(D1, D2, La, Lb, Lg, math.radians(back), math.radians(foot), mu_B, mu_C, mu_sd)
 
+
+def _seat_mode(r: _Reader, raw) -> str:
     sc = r.table(raw, "seat_contact", required=True)
     r.unknown(sc, "seat_contact", ("mode",))
     if "mode" not in sc:
-        raise TrialError(where, "missing key mode in [seat_contact]")
+        raise TrialError(r.where, "missing key mode in [seat_contact]")
     mode = sc["mode"]
     if mode not in ("on", "off", "auto"):
         r.fail("[seat_contact] mode", f'must be "on", "off" or "auto", got {mode!r}')
+    return mode
 
-    noise_t = r.table(raw, "noise", required=False) or {}
-    r.unknown(noise_t, "noise", _SECTIONS["noise"])
-    asd = r.number(noise_t, "noise", "angle_sd_deg", required=False, positive=True,
-                   plausible=PLAUSIBLE["angle_sd_deg"])
-    quantity_sd = tuple((q, r.number(noise_t, "noise", key, positive=True, plausible=PLAUSIBLE["force_sd_N"]))
-                        for q, key in QUANTITY_SD_KEYS.items() if key in noise_t)
-    noise = Noise(None if asd is None else math.radians(asd),
-                  r.number(noise_t, "noise", "marker_sd_m", required=False, positive=True,
-                           plausible=PLAUSIBLE["marker_sd_m"]),
-                  r.number(noise_t, "noise", "force_sd_N", required=False, positive=True,
-                           plausible=PLAUSIBLE["force_sd_N"]),
-                  quantity_sd)
 
-    fp = None
-    fp_t = r.table(raw, "forceplate", required=False)
-    if fp_t is not None:
-        r.unknown(fp_t, "forceplate", _SECTIONS["forceplate"])
-        dbc = fp_t.get("dbc")
-        if dbc is not None and not isinstance(dbc, str):
-            r.fail("[forceplate] dbc", "must be a file name")
-        fp = ForcePlate(r.number(fp_t, "forceplate", "rate_hz", positive=True, plausible=PLAUSIBLE["rate_hz"]),
-                        r.number(fp_t, "forceplate", "gain_N_per_count", plausible=PLAUSIBLE["gain_N_per_count"]),
-                        r.number(fp_t, "forceplate", "offset_counts", plausible=PLAUSIBLE["offset_counts"]), dbc)
-        if fp.gain_N_per_count == 0:
-            r.fail("[forceplate] gain_N_per_count", "must not be zero")
-        if "signals" in fp_t:
-            fp = ForcePlate(fp.rate_hz, fp.gain_N_per_count, fp.offset_counts, fp.dbc,
-                            _signal_maps(r, fp_t["signals"], fp))
+def _noise(r: _Reader, raw) -> Noise:
+    t = r.table(raw, "noise", required=False) or {}
+    r.unknown(t, "noise", _SECTIONS["noise"])
+    asd = r.number(t, "noise", "angle_sd_deg", required=False, positive=True, plausible=PLAUSIBLE["angle_sd_deg"])
+    quantity_sd = tuple((q, r.number(t, "noise", key, positive=True, plausible=PLAUSIBLE["force_sd_N"]))
+                        for q, key in QUANTITY_SD_KEYS.items() if key in t)
+    return Noise(None if asd is None else math.radians(asd),
+                 r.number(t, "noise", "marker_sd_m", required=False, positive=True, plausible=PLAUSIBLE["marker_sd_m"]),
+                 r.number(t, "noise", "force_sd_N", required=False, positive=True, plausible=PLAUSIBLE["force_sd_N"]),
+                 quantity_sd)
 
-    cam = None
-    cam_t = r.table(raw, "camera", required=False)
-    if cam_t is not None:
-        r.unknown(cam_t, "camera", _SECTIONS["camera"])
-        Hm = cam_t.get("homography")
-        if Hm is None:
-            raise TrialError(where, "missing key homography in [camera]")
-        if (not isinstance(Hm, list) or len(Hm) != 3
-                or any(not isinstance(row, list) or len(row) != 3 for row in Hm)
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
-                       for row in Hm for x in row)):
-            r.fail("[camera] homography", "must be a 3 x 3 array of numbers")
-        import numpy as np
-        sv = np.linalg.svd(np.array(Hm, float), compute_uv=False) if np.isfinite(np.array(Hm, float)).all() else None
-        if sv is None or not np.isfinite(sv).all() or sv[-1] <= 1e-12 * sv[0]:
-            r.fail("[camera] homography", "is singular (or overflows): it cannot map pixels to the chair")
-        roi = cam_t.get("led_roi")
-        if roi is None:
-            raise TrialError(where, "missing key led_roi in [camera]")
-        if (not isinstance(roi, list) or len(roi) != 4
-                or any(isinstance(x, bool) or not isinstance(x, int) for x in roi)
-                or roi[0] < 0 or roi[1] < 0 or roi[2] <= 0 or roi[3] <= 0):
-            r.fail("[camera] led_roi", f"must be [x, y, width, height] in whole pixels, got {roi!r}")
-        cam = Camera(tuple(tuple(float(x) for x in row) for row in Hm), tuple(roi))
 
-    data_t = r.table(raw, "data", required=False) or {}
-    r.unknown(data_t, "data", _SECTIONS["data"])
+def _forceplate(r: _Reader, raw) -> ForcePlate | None:
+    t = r.table(raw, "forceplate", required=False)
+    if t is None:
+        return None
+    r.unknown(t, "forceplate", _SECTIONS["forceplate"])
+    dbc = t.get("dbc")
+    if dbc is not None and not isinstance(dbc, str):
+        r.fail("[forceplate] dbc", "must be a file name")
+    fp = ForcePlate(r.number(t, "forceplate", "rate_hz", positive=True, plausible=PLAUSIBLE["rate_hz"]),
+                    r.number(t, "forceplate", "gain_N_per_count", plausible=PLAUSIBLE["gain_N_per_count"]),
+                    r.number(t, "forceplate", "offset_counts", plausible=PLAUSIBLE["offset_counts"]), dbc)
+    if fp.gain_N_per_count == 0:
+        r.fail("[forceplate] gain_N_per_count", "must not be zero")
+    if "signals" in t:
+        fp = ForcePlate(fp.rate_hz, fp.gain_N_per_count, fp.offset_counts, fp.dbc, _signal_maps(r, t["signals"], fp))
+    return fp
+
+
+def _camera(r: _Reader, raw) -> Camera | None:
+    t = r.table(raw, "camera", required=False)
+    if t is None:
+        return None
+    r.unknown(t, "camera", _SECTIONS["camera"])
+    Hm = t.get("homography")
+    if Hm is None:
+        raise TrialError(r.where, "missing key homography in [camera]")
+    if (not isinstance(Hm, list) or len(Hm) != 3
+            or any(not isinstance(row, list) or len(row) != 3 for row in Hm)
+            or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x)
+                   for row in Hm for x in row)):
+        r.fail("[camera] homography", "must be a 3 x 3 array of numbers")
+    import numpy as np
+    sv = np.linalg.svd(np.array(Hm, float), compute_uv=False) if np.isfinite(np.array(Hm, float)).all() else None
+    if sv is None or not np.isfinite(sv).all() or sv[-1] <= 1e-12 * sv[0]:
+        r.fail("[camera] homography", "is singular (or overflows): it cannot map pixels to the chair")
+    roi = t.get("led_roi")
+    if roi is None:
+        raise TrialError(r.where, "missing key led_roi in [camera]")
+    if (not isinstance(roi, list) or len(roi) != 4
+            or any(isinstance(x, bool) or not isinstance(x, int) for x in roi)
+            or roi[0] < 0 or roi[1] < 0 or roi[2] <= 0 or roi[3] <= 0):
+        r.fail("[camera] led_roi", f"must be [x, y, width, height] in whole pixels, got {roi!r}")
+    return Camera(tuple(tuple(float(x) for x in row) for row in Hm), tuple(roi))
+
+
+def _files(r: _Reader, raw) -> dict[str, str | None]:
+    """[data]: the data files' names (the defaults of FORMATS.md where not given)."""
+    t = r.table(raw, "data", required=False) or {}
+    r.unknown(t, "data", _SECTIONS["data"])
     files = {"angles": "angles.csv", "markers": "markers.csv", "footrest": "footrest.csv",
              "forceplate": "forceplate.log", "video": None, "seatback": "seatback.csv", "seat": "seat.csv",
              "c3d": None, "trc": None, "mot": None}
-    for k, v in data_t.items():
+    for k, v in t.items():
         if k in files:
             if not isinstance(v, str) or not v:
                 r.fail(f"[data] {k}", "must be a file name")
             files[k] = v
+    return files
 
+
+def _marker_specs(r: _Reader, raw) -> tuple[MarkerSpec, ...]:
+    """[markers]: each marker's HSV range (OpenCV's scale)."""
     markers = []
-    mk_t = r.table(raw, "markers", required=False) or {}
-    for mname, spec in mk_t.items():
+    for mname, spec in (r.table(raw, "markers", required=False) or {}).items():
         if not isinstance(spec, dict):
             r.fail(f"[markers] {mname}", "must be a table {hsv_lo, hsv_hi}")
         for key in ("hsv_lo", "hsv_hi"):
             if key not in spec:
-                raise TrialError(where, f"missing key {key} in [markers.{mname}]")
+                raise TrialError(r.where, f"missing key {key} in [markers.{mname}]")
         lo = _int_triplet(r, spec["hsv_lo"], f"[markers.{mname}] hsv_lo", 179)
         hi = _int_triplet(r, spec["hsv_hi"], f"[markers.{mname}] hsv_hi", 179)
         markers.append(MarkerSpec(mname, lo, hi))
-
-    lab = lab_section(r, raw, files, roles=SEATED_ROLES, forces=("footrest",))
-    return TrialConfig(where, name, body, chair, mode, noise, fp, cam, files, tuple(markers),
-                       body_from, tuple(r.warnings), lab)
+    return tuple(markers)
 
 
 # ---------------------------------------------------------------- [lab]

@@ -127,38 +127,52 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
     timed : the file is a time series with a strictly increasing ``time`` column.
     text : columns of free text (labels), checked for presence only and left out of ``columns``.
     """
-    from .files import require_file
-
-    path = Path(path)
     where = str(path)
-    require_file(path)
-    try:
-        content = path.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError:
-        raise TrialError(where, "not a UTF-8 text file") from None
-    if "\0" in content:
-        raise TrialError(where, "not a text file (it holds NUL bytes)")
+    content = _text_of(Path(path))
     text = set(text)
     fast = None if text else _fast_table(content)
-    if fast is not None:
-        rows, out = fast
-    else:
-        out = None
-        rows = []
-        reader = csv.reader(content.splitlines())
-        while True:
-            try:
-                row = next(reader)
-            except StopIteration:
-                break
-            except csv.Error as exc:   # e.g. a field over csv.field_size_limit() characters
-                raise TrialError(f"{where}: row {reader.line_num}", f"unreadable CSV: {exc}") from None
-            rows.append(row)
+    rows, out = fast if fast is not None else (_csv_rows(content, where), None)
     while rows and not any(f.strip() for f in rows[-1]):
         rows.pop()
     if not rows:
         raise TrialError(where, "empty file (expected a header row and data rows)")
     header = [h.strip() for h in rows[0]]
+    _check_header(header, where, allowed=allowed, required=required, what=what, timed=timed)
+    if out is None:
+        out = _numbers(rows[1:], header, where, text)
+    cols = {h: out[:, i].copy() for i, h in enumerate(header) if h not in text}
+    if timed:
+        check_time(cols["time"], where)
+    return Table(where, cols)
+
+
+def _text_of(path: Path) -> str:
+    """A CSV file's text (a regular, UTF-8 text file)."""
+    from .files import require_file
+    require_file(path)
+    try:
+        content = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError:
+        raise TrialError(str(path), "not a UTF-8 text file") from None
+    if "\0" in content:
+        raise TrialError(str(path), "not a text file (it holds NUL bytes)")
+    return content
+
+
+def _csv_rows(content: str, where: str) -> list[list[str]]:
+    rows = []
+    reader = csv.reader(content.splitlines())
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return rows
+        except csv.Error as exc:   # e.g. a field over csv.field_size_limit() characters
+            raise TrialError(f"{where}: row {reader.line_num}", f"unreadable CSV: {exc}") from None
+        rows.append(row)
+
+
+def _check_header(header, where: str, *, allowed, required, what: str, timed: bool) -> None:
     if timed and "time" not in header:
         raise TrialError(f"{where}: row 1", f"header has no 'time' column: {','.join(header)}")
     seen = set()
@@ -171,31 +185,28 @@ def read_table(path, *, allowed: Callable[[str], bool], required: Iterable[str] 
     for need in required:
         if need not in header:
             raise TrialError(f"{where}: row 1", f"missing column {need!r}")
-    data = rows[1:]
-    if out is None and not data:
+
+
+def _numbers(data, header, where: str, text) -> np.ndarray:
+    """The data rows as numbers (text columns NaN), each row checked for its field count."""
+    if not data:
         raise TrialError(where, "no data rows after the header")
-    if out is None:
-        out = np.empty((len(data), len(header)))
-        for r, row in enumerate(data):
-            line = r + 2
-            if len(row) != len(header):
-                if not any(f.strip() for f in row):
-                    raise TrialError(f"{where}: row {line}", "empty row")
-                raise TrialError(f"{where}: row {line}", f"has {len(row)} fields, the header has {len(header)}")
-            for c, field in enumerate(row):
-                if header[c] in text:
-                    out[r, c] = math.nan
-                    continue
-                try:
-                    out[r, c] = _number(field)
-                except ValueError:
-                    raise TrialError(f"{where}: row {line}, column {header[c]}",
-                                     f"not a number: {field.strip()!r}") from None
-    cols = {h: out[:, i].copy() for i, h in enumerate(header) if h not in text}
-    if not timed:
-        return Table(where, cols)
-    check_time(cols["time"], where)
-    return Table(where, cols)
+    out = np.empty((len(data), len(header)))
+    for r, row in enumerate(data):
+        line = r + 2
+        if len(row) != len(header):
+            if not any(f.strip() for f in row):
+                raise TrialError(f"{where}: row {line}", "empty row")
+            raise TrialError(f"{where}: row {line}", f"has {len(row)} fields, the header has {len(header)}")
+        for c, field in enumerate(row):
+            if header[c] in text:
+                out[r, c] = math.nan
+                continue
+            try:
+                out[r, c] = _number(field)
+            except ValueError:
+                raise TrialError(f"{where}: row {line}, column {header[c]}", f"not a number: {field.strip()!r}") from None
+    return out
 
 
 def _first_beyond(table: Table, cols, limit: float):
