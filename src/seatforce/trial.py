@@ -145,19 +145,7 @@ class Trial:
         if t.ndim != 1 or t.size == 0:
             raise _error("time", f"must be a non-empty 1-D array of times (s), got shape {t.shape}")
         check_time(t, "Trial.from_arrays: time", first=0, unit="sample")
-        samples = tuple(_force_samples(forces or {}))
-        if (angles is None) == (markers is None):
-            raise _error("angles / markers", "give the kinematics as angles or as markers (one of them)")
-        if angles is not None:
-            cols = _angle_columns(angles, t.size)
-            check_angles(Table("angles", {"time": t, **cols}))
-            meas = from_angles(t, cols, samples)
-        else:
-            pts = _marker_columns(markers or {}, t.size)
-            check_markers(Table("markers", {"time": t, **{f"{nm}_{a}": v[:, k] for nm, v in pts.items()
-                                                           for k, a in enumerate("xy")}}))
-            meas = from_markers(t, pts, cfg.chair, samples)
-        return cls(cfg, meas)
+        return cls(cfg, _measurements(t, angles, markers, tuple(_force_samples(forces or {})), cfg.chair))
 
     @classmethod
     def from_dataframes(cls, kinematics: "pd.DataFrame", forces: "pd.DataFrame | None" = None, *,
@@ -231,6 +219,22 @@ def _raw_config(body: Body | Subject, chair: Chair, seat_contact: SeatContact | 
     if noise:
         raw["noise"] = dict(noise)
     return raw
+
+
+def _measurements(t: NDArray[np.float64], angles: ArrayLike | Mapping[str, ArrayLike] | None,
+                  markers: Mapping[str, ArrayLike] | None, samples: tuple[ForceSamples, ...],
+                  chair: Chair) -> Measurements:
+    """The kinematics (angles or markers) checked as the CSV readers check them, with the forces."""
+    if (angles is None) == (markers is None):
+        raise _error("angles / markers", "give the kinematics as angles or as markers (one of them)")
+    if angles is not None:
+        cols = _angle_columns(angles, t.size)
+        check_angles(Table("angles", {"time": t, **cols}))
+        return from_angles(t, cols, samples)
+    pts = _marker_columns(markers or {}, t.size)
+    check_markers(Table("markers", {"time": t, **{f"{nm}_{a}": v[:, k] for nm, v in pts.items()
+                                                   for k, a in enumerate("xy")}}))
+    return from_markers(t, pts, chair, samples)
 
 
 def _column(v: ArrayLike, n: int, what: str) -> NDArray[np.float64]:

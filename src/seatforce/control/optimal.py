@@ -54,6 +54,17 @@ def spline_motion(t_nodes, values, t_eval):
     return cs(t_eval), cs(t_eval, 1), cs(t_eval, 2)
 
 
+def _starts(tn, t_f, phi0, target, measured) -> list[np.ndarray]:
+    """The optimiser's starts: a minimum-jerk motion to the target, and the measured motion when given."""
+    s = tn / t_f
+    smooth = 10 * s**3 - 15 * s**4 + 6 * s**5
+    starts = [(phi0 + np.outer(smooth, target - phi0))[1:].ravel()]
+    if measured is not None:
+        tm, pm = measured
+        starts.append(np.stack([np.interp(tn, tm, pm[:, i]) for i in range(3)], 1)[1:].ravel())
+    return starts
+
+
 def optimal_motion(phi0, target, t_f, body: StsBody, r, *, support=None, nodes: int = 20, fine: int = 161,
                    measured=None, progress=None) -> tuple[Motion, dict]:
     """Minimise J from the posture phi0 towards target over [0, t_f].
@@ -95,13 +106,7 @@ def optimal_motion(phi0, target, t_f, body: StsBody, r, *, support=None, nodes: 
         """scipy's finite-difference points, evaluated together (the same points scipy would take)."""
         return J_batch(np.stack(list(xs)))
 
-    starts = []
-    s = tn / t_f
-    smooth = 10 * s**3 - 15 * s**4 + 6 * s**5
-    starts.append((phi0 + np.outer(smooth, target - phi0))[1:].ravel())
-    if measured is not None:
-        tm, pm = measured
-        starts.append(np.stack([np.interp(tn, tm, pm[:, i]) for i in range(3)], 1)[1:].ravel())
+    starts = _starts(tn, t_f, phi0, target, measured)
     best, runs = None, []
     for z0 in starts:
         # L-BFGS-B's own small vector operations: threads only cost synchronisation

@@ -107,9 +107,26 @@ def step_costs(grid: Grid, dt, body: StsBody, r, support=None):
     return c, nxt_flat
 
 
-def learn(phi0, target, t_f, body: StsBody, r, *, support=None, opts: QLearningOptions = QLearningOptions(),
-          progress=None):
-    """Q-learning; returns (Motion re-scored, report, (Q, cost, next, final, grid, K))."""
+@dataclass(frozen=True)
+class Discrete:
+    """The discrete problem Q-learning solves: the grid, its K steps of dt,
+    the step costs and next states (state, action), the final cost per state,
+    the goal and start states, the moves allowed from each state and the
+    longest episode."""
+
+    grid: Grid
+    K: int
+    dt: float
+    cost: np.ndarray
+    nxt: np.ndarray
+    final: np.ndarray
+    goal: int
+    start: int
+    valid: list
+    max_steps: int
+
+
+def discrete_problem(phi0, target, t_f, body: StsBody, r, support, opts: "QLearningOptions") -> Discrete:
     grid = Grid(phi0, target, np.radians(opts.step_deg), opts.margin)
     K = int(np.ceil(opts.slack * grid.n_path.max()))
     dt = t_f / K
@@ -117,86 +134,98 @@ def learn(phi0, target, t_f, body: StsBody, r, *, support=None, opts: QLearningO
     S = cost.shape[0]
     final = 0.5 * np.sum((grid.angles(np.stack(np.unravel_index(np.arange(S), tuple(grid.size)), 1))
                           - np.asarray(target)) ** 2, 1)
-    goal = int(grid.flat(grid.target))
+    valid = [np.flatnonzero(np.isfinite(cost[s_])) for s_ in range(S)]
+    return Discrete(grid, K, dt, cost, nxt, final, int(grid.flat(grid.target)), int(grid.flat(grid.start)), valid,
+                    int(np.ceil(opts.max_steps_factor * K)))
+
+
+def _batch(Q, d: Discrete, B: int, eps: float, alpha: float, rng) -> tuple[float, float]:
+    """One batch of B episodes from the start, Q updated in place (Watkins: Q(s,a) <- Q(s,a) +
+    alpha (r + max_a' Q(s',a') - Q(s,a)), duplicates averaged); (mean return, share that reached the goal)."""
+    S = d.cost.shape[0]
+    s = np.full(B, d.start)
+    alive = np.ones(B, bool)
+    ret = np.zeros(B)
+    for k in range(d.max_steps):
+        idx = np.flatnonzero(alive)
+        if idx.size == 0:
+            break
+        ss = s[idx]
+        q = Q[ss]
+        a = np.argmax(q + 1e-12 * rng.random(q.shape), axis=1)       # greedy, random tie-break
+        for j in np.flatnonzero(rng.random(idx.size) < eps):
+            v = d.valid[ss[j]]
+            a[j] = v[rng.integers(v.size)]
+        s2 = d.nxt[ss, a]
+        rwd = -d.cost[ss, a]
+        at_goal = s2 == d.goal
+        boot = np.where(at_goal, 0.0, np.max(Q[s2], axis=1))
+        if k == d.max_steps - 1:
+            rwd = np.where(at_goal, rwd, rwd - d.final[s2])
+            boot = np.zeros_like(boot)
+        flat = ss * 27 + a
+        cnt = np.bincount(flat, minlength=S * 27)[flat]
+        np.add.at(Q, (ss, a), alpha * (rwd + boot - Q[ss, a]) / cnt)
+        ret[idx] += rwd
+        s[idx] = s2
+        alive[idx] = ~at_goal
+    return float(ret.mean()), float(np.mean(~alive))
+
+
+def _greedy(Q, d: Discrete):
+    """The greedy path from the start (held at its end until K steps): (path, its discrete cost, steps, last state)."""
+    s = d.start
+    path = [np.array(d.grid.start)]
+    greedy_cost = 0.0
+    for _ in range(d.max_steps):
+        if s == d.goal:
+            break
+        a = int(np.argmax(Q[s]))
+        greedy_cost += float(d.cost[s, a])
+        s = int(d.nxt[s, a])
+        path.append(np.array(np.unravel_index(s, tuple(d.grid.size))))
+    if s != d.goal:
+        greedy_cost += float(d.final[s])
+    steps = len(path) - 1
+    while len(path) < d.K + 1:
+        path.append(path[-1])
+    return np.array(path), greedy_cost, steps, s
+
+
+def learn(phi0, target, t_f, body: StsBody, r, *, support=None, opts: QLearningOptions = QLearningOptions(),
+          progress=None):
+    """Q-learning; returns (Motion re-scored, report, (Q, cost, next, final, grid, K))."""
+    d = discrete_problem(phi0, target, t_f, body, r, support, opts)
     rng = np.random.default_rng(opts.seed)
-    Q = np.zeros((S, 27))
-    Q[~np.isfinite(cost)] = -np.inf           # moves off the grid are never taken
-    Q[goal] = 0.0
-    valid_lists = [np.flatnonzero(np.isfinite(cost[s_])) for s_ in range(S)]
-    s_start = int(grid.flat(grid.start))
-    max_steps = int(np.ceil(opts.max_steps_factor * K))
+    Q = np.zeros((d.cost.shape[0], 27))
+    Q[~np.isfinite(d.cost)] = -np.inf           # moves off the grid are never taken
+    Q[d.goal] = 0.0
     B = opts.batch
     n_iter = max(1, opts.episodes // B)
     returns, reached = [], []
     for it in range(n_iter):
         frac = it / max(n_iter - 1, 1)
-        eps = opts.epsilon * (opts.epsilon_final / opts.epsilon) ** frac
-        alpha = opts.alpha * (opts.alpha_final / opts.alpha) ** frac
-        s = np.full(B, s_start)
-        alive = np.ones(B, bool)
-        ret = np.zeros(B)
-        for k in range(max_steps):
-            idx = np.flatnonzero(alive)
-            if idx.size == 0:
-                break
-            ss = s[idx]
-            q = Q[ss]
-            greedy = np.argmax(q + 1e-12 * rng.random(q.shape), axis=1)       # random tie-break
-            explore = rng.random(idx.size) < eps
-            a = greedy.copy()
-            for j in np.flatnonzero(explore):
-                v = valid_lists[ss[j]]
-                a[j] = v[rng.integers(v.size)]
-            s2 = nxt[ss, a]
-            rwd = -cost[ss, a]
-            at_goal = s2 == goal
-            last = k == max_steps - 1
-            boot = np.where(at_goal, 0.0, np.max(Q[s2], axis=1))
-            if last:
-                rwd = np.where(at_goal, rwd, rwd - final[s2])
-                boot = np.zeros_like(boot)
-            target_q = rwd + boot
-            # Watkins: Q(s,a) <- Q(s,a) + alpha (r + max_a' Q(s',a') - Q(s,a)), duplicates averaged
-            flat = ss * 27 + a
-            cnt = np.bincount(flat, minlength=S * 27)[flat]
-            np.add.at(Q, (ss, a), alpha * (target_q - Q[ss, a]) / cnt)
-            ret[idx] += rwd
-            s[idx] = s2
-            alive[idx] = ~at_goal
-        returns.append(float(ret.mean()))
-        reached.append(float(np.mean(~alive)))
+        ret, got = _batch(Q, d, B, opts.epsilon * (opts.epsilon_final / opts.epsilon) ** frac,
+                          opts.alpha * (opts.alpha_final / opts.alpha) ** frac, rng)
+        returns.append(ret)
+        reached.append(got)
         if progress is not None:
             progress(B)
-    # the greedy motion, held at its end until t_f
-    s = s_start
-    path = [np.array(grid.start)]
-    greedy_cost = 0.0
-    for k in range(max_steps):
-        if s == goal:
-            break
-        a = int(np.argmax(Q[s]))
-        greedy_cost += float(cost[s, a])
-        s = int(nxt[s, a])
-        path.append(np.array(np.unravel_index(s, tuple(grid.size))))
-    if s != goal:
-        greedy_cost += float(final[s])
-    steps = len(path) - 1
-    while len(path) < K + 1:
-        path.append(path[-1])
-    postures = grid.angles(np.array(path))
-    tk = np.arange(len(path)) * dt
+    path, greedy_cost, steps, s = _greedy(Q, d)
+    postures = d.grid.angles(path)
+    tk = np.arange(len(path)) * d.dt
     tf_ = np.linspace(0.0, tk[-1], 241)
     p, v, a_ = smooth_path(tk, postures, tf_, nodes=opts.smooth_nodes)
     motion = score(tf_, p, v, a_, body, target, r, support)
-    report = {"grid_steps_deg": [float(np.degrees(d)) for d in grid.delta], "grid_size": [int(x) for x in grid.size],
-              "time_step_s": dt, "greedy_steps": steps, "reached_goal": bool(s == goal),
-              "episodes": n_iter * B, "alpha": [opts.alpha, opts.alpha_final],
+    report = {"grid_steps_deg": [float(np.degrees(x)) for x in d.grid.delta],
+              "grid_size": [int(x) for x in d.grid.size], "time_step_s": d.dt, "greedy_steps": steps,
+              "reached_goal": bool(s == d.goal), "episodes": n_iter * B, "alpha": [opts.alpha, opts.alpha_final],
               "epsilon": [opts.epsilon, opts.epsilon_final], "seed": opts.seed,
               "learning_curve_mean_return": returns[:: max(1, len(returns) // 50)],
               "learning_curve_goal_rate": reached[:: max(1, len(reached) // 50)],
-              "greedy_postures_rad": postures.tolist(), "greedy_value": float(Q[s_start].max()),
+              "greedy_postures_rad": postures.tolist(), "greedy_value": float(Q[d.start].max()),
               "greedy_cost_discrete": greedy_cost}
-    return motion, report, (Q, cost, nxt, final, grid, K)
+    return motion, report, (Q, d.cost, d.nxt, d.final, d.grid, d.K)
 
 
 def dynamic_programming(cost, nxt, final, goal, max_steps):

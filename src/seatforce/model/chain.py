@@ -213,11 +213,20 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
     theta_meas = np.asarray(theta_meas, float)
     if index == 0:
         return theta_meas.copy()
+    out = _least_cost_path(*_branch_candidates(theta_meas, index, body, chair, grid=grid, tol=tol, sd=sd))
+    good = np.isfinite(out)
+    if good.any():
+        out[good] = _polish(out[good], theta_meas[good], index, body, chair, iters=iters, tol=tol)
+    return out
+
+
+def _branch_candidates(theta_meas, index: int, body: Body, chair: Chair, *, grid: int, tol: float, sd: float):
+    """Per sample, the shank angles whose theta_j is the measured one (bracketed on a grid of the
+    physical postures) and the extrema and physical ends as candidates beyond them, with their misfits."""
     g = np.linspace(0.05, np.pi - 0.05, grid)
     st = chain_state(g[:, None], np.ones((grid, 1)), np.zeros((grid, 1)), body, chair)
     ok = valid_closure(st, body)
     gt = np.where(ok, st.theta[:, index], np.nan)
-    out = np.full(theta_meas.shape, np.nan)
     pair = ok[:-1] & ok[1:]
     # local extrema of theta_j(theta1) on the valid grid: candidates when the
     # measured angle lies (by noise) just beyond what the chain reaches
@@ -237,12 +246,12 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
         near = special[np.abs(f[special]) < tol] if np.isfinite(tol) else special
         cands.append(np.concatenate([roots, g[near]]))
         costs.append(np.concatenate([np.zeros(roots.size), (f[near] / sd) ** 2]))
-    out[:] = _least_cost_path(cands, costs)
-    good = np.isfinite(out)
-    if not good.any():
-        return out
-    x, tm = out[good], theta_meas[good]
-    # each root stays inside the physical interval it was found in (B on the thigh, C on the torso)
+    return cands, costs
+
+
+def _polish(x, tm, index: int, body: Body, chair: Chair, *, iters: int, tol: float):
+    """Each root polished by Gauss-Newton inside the physical interval it was found in
+    (B on the thigh, C on the torso); NaN where it ends farther than tol from the measured angle."""
     iv = physical_intervals(body, chair)
     which = np.argmax((iv[:, :1] <= x[None, :] + 1e-9) & (x[None, :] - 1e-9 <= iv[:, 1:]), axis=0)
     lo, hi = iv[which, 0] + 1e-6, iv[which, 1] - 1e-6
@@ -258,8 +267,7 @@ def independent_from_angle(theta_meas, index: int, body: Body, chair: Chair, *,
             break
     th, _ = dependent_angles(x[:, None], body, chair)
     x[~(np.abs(th[:, index] - tm) <= tol)] = np.nan
-    out[good] = x
-    return out
+    return x
 
 
 def _least_cost_path(cands, costs) -> np.ndarray:

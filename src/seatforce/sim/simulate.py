@@ -223,13 +223,18 @@ def simulate(opts: SimOptions = SimOptions()) -> SimTrial:
         keep = _one_angle_index(opts.one_angle)
         angles[:, [k for k in range(3) if k != keep]] = np.nan
 
+    truth = _truth_columns(t, st, x, true_pts, opts, (mu_B, mu_C))
+    return SimTrial(opts, t, angles, markers, tf, force, truth, extra=extra, mu_true=(mu_B, mu_C))
+
+
+def _truth_columns(t, st, x, true_pts, opts: SimOptions, mu) -> dict:
+    """truth.csv's columns: the chain's kinematics, the slip speeds, the twelve
+    quantities, the true marker positions (and mu where it differs from trial.toml's)."""
+    n = t.size
     truth = {"time": t}
-    for k in range(3):
-        truth[f"theta{k + 1}"] = st.theta[:, k]
-    for k in range(3):
-        truth[f"dtheta{k + 1}"] = st.dtheta[:, k]
-    for k in range(3):
-        truth[f"ddtheta{k + 1}"] = st.ddtheta[:, k]
+    for name, arr in (("theta", st.theta), ("dtheta", st.dtheta), ("ddtheta", st.ddtheta)):
+        for k in range(3):
+            truth[f"{name}{k + 1}"] = arr[:, k]
     truth["dsB"] = st.ds_B if opts.kind != "liftoff" else np.zeros(n)
     truth["dsC"] = st.ds_C
     for k, q in enumerate(QUANTITIES):
@@ -237,8 +242,8 @@ def simulate(opts: SimOptions = SimOptions()) -> SimTrial:
     for nm, v in true_pts.items():
         truth[f"{nm}_x"], truth[f"{nm}_y"] = v[:, 0], v[:, 1]
     if opts.measure or opts.mu_from_prior is not None:
-        truth["mu_B"], truth["mu_C"] = np.full(n, mu_B), np.full(n, mu_C)
-    return SimTrial(opts, t, angles, markers, tf, force, truth, extra=extra, mu_true=(mu_B, mu_C))
+        truth["mu_B"], truth["mu_C"] = np.full(n, mu[0]), np.full(n, mu[1])
+    return truth
 
 
 def _one_angle_index(one_angle) -> int:
