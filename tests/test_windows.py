@@ -16,6 +16,7 @@ from seatforce import load_trial
 
 from seatforce import identify
 from seatforce.sim import SimOptions, simulate, write_trial
+import seatforce
 from seatforce import Windows
 
 
@@ -156,3 +157,26 @@ def test_cli_windows_and_refuses_a_negative_size(long_trial, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--window-frames" in err[0]
     assert not (tmp_path / "x.csv").exists()
+
+
+@pytest.fixture(scope="module")
+def friction_trial():
+    """20 s with F_aT measured and true coefficients off the prior: friction is estimated."""
+    return seatforce.simulate(kind="long", duration=20.0, seed=3, measure=("F_aT",), mu_from_prior=5)
+
+
+@pytest.mark.parametrize("rebuild", [False, True])
+def test_windowed_friction_equals_the_whole_trials(friction_trial, monkeypatch, rebuild):
+    """Friction is estimated once per recording, from the windows' summed profile derivatives: the
+    same coefficients and sd as the whole-trial solve (issue 21: mu within 0.002, sd within 10 %),
+    whether the windows' problems are kept (in this process) or rebuilt where they run (Dask, long)."""
+    import seatforce.offline as offline
+    whole = identify(friction_trial)
+    if rebuild:
+        monkeypatch.setattr(offline._InProcess, "local", False)
+    win = identify(friction_trial, window=Windows(frames=300, margin=150))
+    fw, fv = whole.report.friction, win.report.friction
+    assert fw.source == "estimated" and win.report.windows["count"] == 4
+    assert abs(fv.mu_B - fw.mu_B) < 0.002 and abs(fv.mu_C - fw.mu_C) < 0.002
+    assert fv.sd_B == pytest.approx(fw.sd_B, rel=0.1) and fv.sd_C == pytest.approx(fw.sd_C, rel=0.1)
+    assert _rel(win.x, whole.x, whole.x).max() < 1e-3

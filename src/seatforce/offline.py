@@ -19,14 +19,15 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from ._version import __version__
 from .errors import TrialError
 from .estimation import friction as fr
-from .estimation.estimator import Estimator, RecordingMotion, SpanResult, span_forces, span_profile
+from .estimation.estimator import (Estimator, ProfileQuery, RecordingMotion, SpanResult, span_forces,
+                                   span_profile)
 from .estimation.constrained import EstimationOptions
 from .estimation.problem import MeasuredForces
 from .estimation.results import ContactDiagnostics, FrictionEstimate
@@ -178,7 +179,8 @@ def _solve(est: Estimator, spans, runner, measured: MeasuredForces, mot: Recordi
 
     def evaluate(mu, sd, P, *, bounded, schur):
         with _bar(len(spans), "friction", progress) as bar:
-            return fr.sum_derivatives(runner.map(span_profile, spans, est, mu, sd, P, bounded, schur, bar=bar))
+            return fr.sum_derivatives(runner.map(span_profile, spans, est, ProfileQuery(mu, sd, P, bounded, schur),
+                                                 bar=bar))
     friction = est.friction(evaluate, measured=names, seat_any=seat_any)
     with _bar(len(spans), "windows", progress) as bar:
         return friction, runner.map(span_forces, spans, est, friction, bar=bar)
@@ -199,7 +201,7 @@ def _assemble(trial, est: Estimator, mot: RecordingMotion, parts: list[SpanResul
                        friction=friction)
     measured = MeasuredForces(*(np.concatenate([getattr(p.measured, f) for p in parts]) for f in ("y", "var", "count")))
     seat_on = np.concatenate([p.seat_on for p in parts])
-    report = _report(trial, est, mot, estimate, measured, seat_on, windows)
+    report = _report(trial, est, mot, estimate, MeasuredCore(measured, seat_on), windows)
     lo, hi = (estimate.lo, estimate.hi) if est.problem.bands else (None, None)
     smoothed = mot.motion.smoothed if windows is None else None
     from .events import weight_of
@@ -207,10 +209,19 @@ def _assemble(trial, est: Estimator, mot: RecordingMotion, parts: list[SpanResul
                           estimate, report, smoothed, weight_of(trial.config.body))
 
 
-def _report(trial, est: Estimator, mot: RecordingMotion, estimate, measured: MeasuredForces, seat_on,
+@dataclass(frozen=True)
+class MeasuredCore:
+    """The recording's measured forces per output row and its seat contact (the spans' cores joined)."""
+
+    measured: MeasuredForces
+    seat_on: np.ndarray
+
+
+def _report(trial, est: Estimator, mot: RecordingMotion, estimate, core: MeasuredCore,
             windows: dict | None) -> IdentifyReport:
     """The run's facts (:class:`seatforce.report.IdentifyReport`)."""
     meas = trial.measurements
+    measured, seat_on = core.measured, core.seat_on
     x, solver = estimate.x, estimate.solver
     if est.method is Method.EXACT:
         solve = "G2" if seat_on.all() else "G1" if not seat_on.any() else "G2/G1"

@@ -262,9 +262,23 @@ class Estimator:
                           take(span.state, c), span.seat_on[c])
 
 
-def span_profile(span: Span, estimator: Estimator, mu, sd, P, bounded: bool, schur: bool):
+@dataclass(frozen=True)
+class ProfileQuery:
+    """Where the friction search asks for the profile derivatives: coefficients
+    mu (2,), their current sd (2,), the parametrisation P (2, p), with or
+    without the Coulomb bounds, with or without the Schur term."""
+
+    mu: np.ndarray
+    sd: np.ndarray
+    P: np.ndarray
+    bounded: bool
+    schur: bool = True
+
+
+def span_profile(span: Span, estimator: Estimator, query: ProfileQuery):
     """One span's profile derivatives (a task: the span's problem built where it runs)."""
-    return estimator.span_problem(span).profile(mu, sd, P, bounded=bounded, schur=schur)
+    return estimator.span_problem(span).profile(query.mu, query.sd, query.P, bounded=query.bounded,
+                                                schur=query.schur)
 
 
 def span_forces(span: Span, estimator: Estimator, friction: FrictionEstimate) -> SpanResult:
@@ -281,5 +295,5 @@ def core_of(e: ForceEstimate, core: slice) -> ForceEstimate:
                    contacts=contacts, contributions=take(e.contributions, core))
 
 
-__all__ = ["Estimator", "EstimationError", "RecordingMotion", "Span", "SpanResult", "span_profile", "span_forces",
+__all__ = ["Estimator", "EstimationError", "ProfileQuery", "RecordingMotion", "Span", "SpanResult", "span_profile", "span_forces",
            "KinematicsReport"]
