@@ -65,7 +65,7 @@ def run_batch(root, out, *, scheduler=None, method="qp", smoother="kalman", redo
     trials = find_trials(root)
     if not trials:
         raise TrialError(root, "no trial directory (with a trial.toml) under it")
-    out.mkdir(parents=True, exist_ok=True)
+    # OUT is made by the first output written (no empty OUT when the cluster cannot be reached)
     prev = _previous(out / "summary.csv")
     rows, todo = {}, []
     for t in trials:
@@ -103,16 +103,29 @@ def run_batch(root, out, *, scheduler=None, method="qp", smoother="kalman", redo
 
 
 def parse_vary(spec: str):
-    """'mu_C=0.2:0.4:5' -> ('mu_C', array of 5 values from 0.2 to 0.4)."""
+    """'mu_C=0.2:0.4:5' -> ('mu_C', array of 5 values from 0.2 to 0.4); the
+    numbers written plainly (no '1_0'), COUNT a whole number 1 to 10000."""
+    import math
+    import re
+    from ..readers.csv import parse_number
+
+    form = f"--vary {spec}", "expected KEY=START:STOP:COUNT, e.g. mu_C=0.2:0.4:5"
+    key, sep, rng = str(spec).partition("=")
+    parts = rng.split(":")
+    if not sep or not key.strip() or len(parts) != 3:
+        raise TrialError(*form)
     try:
-        key, rng = spec.split("=", 1)
-        lo, hi, n = rng.split(":")
-        vals = np.linspace(float(lo), float(hi), int(n))
+        lo, hi = parse_number(parts[0]), parse_number(parts[1])
     except ValueError:
-        raise TrialError(f"--vary {spec}", "expected KEY=START:STOP:COUNT, e.g. mu_C=0.2:0.4:5") from None
-    if int(n) < 1:
-        raise TrialError(f"--vary {spec}", "COUNT must be at least 1")
-    return key.strip(), vals
+        raise TrialError(*form) from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise TrialError(f"--vary {spec}", "START and STOP must be finite numbers")
+    if not re.fullmatch(r"\s*[+-]?[0-9]{1,6}\s*", parts[2]):
+        raise TrialError(f"--vary {spec}", f"COUNT must be a whole number, got {parts[2].strip()!r}")
+    n = int(parts[2])
+    if not 1 <= n <= 10_000:
+        raise TrialError(f"--vary {spec}", f"COUNT must be 1 to 10000, got {n}")
+    return key.strip(), np.linspace(lo, hi, n)
 
 
 def _optional_noise_key(raw: dict, key: str, create: bool):
