@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 from ..errors import TrialError
-from .common import (ranged, say, scheduler_address)
+from .common import (capped_workers, say, scheduler_address, workers_option)
 
 
 def _batch(args) -> int:
@@ -19,7 +19,7 @@ def _batch(args) -> int:
     check_outputs({"-o": out / "summary.csv"}, [p for p in (root / "trial.toml",)], make_dirs=True)
     rows, skipped = run_batch(args.directory, args.output, scheduler=args.scheduler, method=args.method,
                               smoother=args.smoother, redo=args.redo, progress=sys.stderr.isatty(),
-                              workers=args.workers)
+                              workers=capped_workers(args.workers))
     failed = [r for r in rows if r.get("status") != "ok"]
     say(f"{len(rows)} trials: {len(rows) - len(failed)} ok, {len(failed)} failed"
          + (f", {skipped} already done (skipped; --redo to rerun)" if skipped else "")
@@ -45,7 +45,7 @@ def _sensitivity(args) -> int:
     inputs = [p for p in d.iterdir() if p.is_file()] if d.is_dir() else []
     check_outputs({"-o": csv_path, "sensitivity.png": png_path}, inputs, make_dirs=True)
     keys, rows = run_sensitivity(args.trial, varies, args.output, scheduler=args.scheduler, method=args.method,
-                                 smoother=args.smoother, workers=args.workers, progress=sys.stderr.isatty())
+                                 smoother=args.smoother, workers=capped_workers(args.workers), progress=sys.stderr.isatty())
     bad = [r for r in rows if r.get("status") != "ok"]
     if len(bad) == len(rows):
         reasons = sorted({str(r.get("error", "unknown")) for r in bad})
@@ -68,7 +68,7 @@ def register(sub) -> None:
     b.add_argument("-o", "--output", required=True, help="OUT: OUT/<trial>/forces.csv and OUT/summary.csv")
     b.add_argument("--scheduler", type=scheduler_address,
                    help="tcp://host:port of a running Dask scheduler (default: a local cluster)")
-    b.add_argument("--workers", type=ranged(int, lo=1, hi=1024),
+    b.add_argument("--workers", type=workers_option,
                    help="local worker processes, >= 1 (default: one per core)")
     b.add_argument("--method", choices=("qp", "exact"), default="qp", help="as for identify")
     b.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman", help="as for identify")
@@ -81,7 +81,7 @@ def register(sub) -> None:
                     help="e.g. mu_C=0.2:0.4:5 or chair.footrest_deg=15:45:4 (repeatable: a grid)")
     se.add_argument("-o", "--output", required=True, help="OUT: OUT/sensitivity.csv and OUT/sensitivity.png")
     se.add_argument("--scheduler", type=scheduler_address, help="as for batch")
-    se.add_argument("--workers", type=ranged(int, lo=1, hi=1024), help="as for batch")
+    se.add_argument("--workers", type=workers_option, help="as for batch")
     se.add_argument("--method", choices=("qp", "exact"), default="qp", help="as for identify")
     se.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman", help="as for identify")
     se.set_defaults(func=_sensitivity)

@@ -37,15 +37,25 @@ def number(text: str) -> float:
     return v
 
 
+def integer(text: str) -> int:
+    """A whole number written plainly: ASCII digits with an optional sign (no
+    '1_0', '1e3', '1.0' or '١٢'): argparse type helper."""
+    import re
+    s = str(text).strip()
+    if not re.fullmatch(r"[+-]?[0-9]{1,30}", s):
+        try:
+            number(s)
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}")
+    return int(s)
+
+
 def ranged(kind, *, lo=None, hi=None, lo_open=False, what=""):
-    """An argparse type: a number of ``kind`` (int or float) within [lo, hi]
-    (``lo_open``: > lo)."""
+    """An argparse type: a number of ``kind`` (int or float, each parsed
+    strictly: :func:`integer`, :func:`number`) within [lo, hi] (``lo_open``: > lo)."""
     def parse(text: str):
-        v = number(text)
-        if kind is int:
-            if v != int(v) or any(c in text for c in ".eE"):
-                raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}")
-            v = int(v)
+        v = integer(text) if kind is int else number(text)
         if lo is not None and (v <= lo if lo_open else v < lo):
             raise argparse.ArgumentTypeError(f"must be {'>' if lo_open else '>='} {lo:g}{what}, got {text!r}")
         if hi is not None and v > hi:
@@ -55,11 +65,34 @@ def ranged(kind, *, lo=None, hi=None, lo_open=False, what=""):
     return parse
 
 
+MAX_WORKERS = 1024
+"""--workers above this is refused outright; below it, more than the machine
+takes is capped (:func:`seatforce.cluster.worker_cap`) and said."""
+
+workers_option = ranged(int, lo=1, hi=MAX_WORKERS)
+"""--workers N: a count of local Dask worker processes, 1 to MAX_WORKERS."""
+
+
+def capped_workers(n: int | None) -> int | None:
+    """--workers as the local cluster will have it: at most what the machine
+    takes (:func:`seatforce.cluster.worker_cap`), said on stderr when capped."""
+    from ..cluster import worker_cap
+
+    if n is None:
+        return None
+    cap = worker_cap()
+    if n > cap:
+        say(f"warning: --workers {n}: this machine takes {cap} worker processes (one per core available, "
+            f"at least 2); using {cap}")
+        return cap
+    return n
+
+
 def led_roi(text: str) -> str:
     """--led-roi: four whole numbers x, y, width, height (brackets and commas optional)."""
     import re
     parts = [p for p in re.split(r"[\s,]+", text.strip().strip("[]").strip()) if p]
-    if len(parts) != 4 or not all(re.fullmatch(r"\d+", p) for p in parts):
+    if len(parts) != 4 or not all(re.fullmatch(r"[0-9]+", p) for p in parts):
         raise argparse.ArgumentTypeError(f"expected four whole pixel numbers x, y, width, height, got {text!r}")
     x, y, w, h = (int(p) for p in parts)
     if w <= 0 or h <= 0:
@@ -68,11 +101,14 @@ def led_roi(text: str) -> str:
 
 
 def scheduler_address(text: str) -> str:
-    """--scheduler: a Dask address protocol://host:port."""
+    """--scheduler: a Dask address protocol://host:port (port 1 to 65535;
+    an IPv6 host in brackets)."""
     import re
-    if not re.fullmatch(r"(tcp|tls|ucx|inproc|ws|wss)://[A-Za-z0-9_.\-\[\]:]+(:\d+)?/?", text.strip()):
+    s = str(text).strip()
+    m = re.fullmatch(r"(tcp|tls|ucx|ws|wss)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):([0-9]{1,5})/?", s)
+    if not m or not 1 <= int(m[3]) <= 65535:
         raise argparse.ArgumentTypeError(f"expected a Dask scheduler address like tcp://host:8786, got {text!r}")
-    return text.strip()
+    return s.rstrip("/")
 
 
 def trial_inputs(trial) -> list[Path]:

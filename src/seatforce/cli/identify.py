@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 from ..errors import TrialError
-from .common import (say, trial_inputs)
+from .common import (capped_workers, ranged, say, scheduler_address, trial_inputs, workers_option)
 
 
 def _identify(args) -> int:
@@ -17,8 +17,6 @@ def _identify(args) -> int:
 
     from ..pipeline import identify
     from ..windowed import WindowOptions
-    if args.window_frames is not None and args.window_frames < 0:
-        raise TrialError("--window-frames", f"must be 0 (one solve) or a number of frames, not {args.window_frames}")
     outputs = {"-o": args.output, "--diagnostics": args.diagnostics, "--plot": args.plot, "--report": args.report}
     check_outputs(outputs, make_dirs=True, plots=("--plot",))
     trial = load_trial(args.trial)
@@ -26,7 +24,8 @@ def _identify(args) -> int:
     for w in trial.config.warnings:
         say(f"warning: {w}")
     tty = sys.stderr.isatty()
-    win = WindowOptions(frames=args.window_frames, scheduler=args.scheduler, workers=args.workers, progress=tty)
+    win = WindowOptions(frames=args.window_frames, scheduler=args.scheduler, workers=capped_workers(args.workers),
+                        progress=tty)
     ident = identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands, windows=win)
     with OutputSet() as out:   # forces.csv, diagnostics, the figure and the report appear together
         write_forces(out.path(args.output), ident, bands=not args.no_bands)
@@ -47,6 +46,9 @@ def _identify(args) -> int:
     for w in ident.report.warnings:
         if w not in trial.config.warnings:
             say(f"warning: {w}")
+    if (args.scheduler or args.workers) and ident.report.windows is None:
+        say(f"note: {'--scheduler' if args.scheduler else '--workers'} not used: {ident.report.frames} frames are "
+            "solved at once (windows above 20000 frames, or with --window-frames N)")
     if args.diagnostics and not diagnostics:
         say("warning: --diagnostics needs --method qp; none written")
     say("wrote " + ", ".join(str(p) for p in out.committed))
@@ -136,12 +138,12 @@ def register(sub) -> None:
     q.add_argument("--report", metavar="FILE.json",
                    help="the run's facts as one JSON object (solver status, friction used, noise levels, "
                         "missing samples, timings; docs/report.md)")
-    q.add_argument("--window-frames", type=int, metavar="N",
+    q.add_argument("--window-frames", type=ranged(int, lo=0, hi=10**9), metavar="N",
                    help="identify in overlapping windows of N frames (bounded memory; docs/long-recordings.md); "
                         "default: windows of 5000 above 20000 frames; 0: always one solve")
-    q.add_argument("--scheduler", help="tcp://host:port of a running Dask scheduler for the windows "
+    q.add_argument("--scheduler", type=scheduler_address, help="tcp://host:port of a running Dask scheduler for the windows "
                                        "(default: this process, one window after another)")
-    q.add_argument("--workers", type=int, help="solve the windows on a local Dask cluster of N worker processes "
+    q.add_argument("--workers", type=workers_option, help="solve the windows on a local Dask cluster of N worker processes "
                                                "(default: this process, one window after another)")
     q.set_defaults(func=_identify)
     sm = sub.add_parser("smooth", help="smooth the channels of a CSV (value, rates, accelerations, 95 %% bands)")

@@ -90,7 +90,7 @@ def register(sub) -> None:
     s.add_argument("--markers", action="store_true", help="write markers.csv instead of angles.csv")
     s.add_argument("--measure", metavar="Q[,Q]", help="extra sensors: F_aT (footrest.csv), F_CN (seatback.csv), "
                                                        "F_BN (seat.csv), e.g. F_aT,F_CN")
-    s.add_argument("--mu-from-prior", type=int, metavar="SEED", default=None,
+    s.add_argument("--mu-from-prior", type=ranged(int, lo=0, hi=2**63 - 1), metavar="SEED", default=None,
                    help="draw the true mu_B, mu_C from trial.toml's prior (0.3 +- 0.1) with this seed")
     s.set_defaults(func=_simulate)
 

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from .csv import read_table
+from .csv import parse_number, read_table
 
 from ..errors import TrialError
 
@@ -39,7 +39,7 @@ def parse_sd(items, names, *, where: str = "--sd") -> np.ndarray:
         if col not in names:
             raise TrialError(f"{where} {item}", f"no column {col!r} in the input (channels: {', '.join(names)})")
         try:
-            v = float(val)
+            v = parse_number(val)
         except ValueError:
             raise TrialError(f"{where} {item}", f"not a number: {val.strip()!r}") from None
         if not math.isfinite(v) or v <= 0:

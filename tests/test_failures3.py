@@ -1,0 +1,191 @@
+"""Robustness round 3 (issue 23): nothing lost, nothing invented from data
+that do not fit, nothing hangs.
+
+The discipline of tests/test_failures.py: each refused case exits 2 with one
+line on stderr, leaves every input byte-for-byte untouched and no output or
+temporary file behind; a case that could hang is run as a subprocess that
+must end within 30 s.
+"""
+import http.server
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_failures import Ctx, _assert_refused, _run, _snapshot, good, good_markers, raw_src, sts_src  # noqa: F401
+
+ROOT = Path(__file__).resolve().parents[1]
+HANG_S = 30
+
+
+@pytest.fixture
+def ctx(tmp_path, good, good_markers, raw_src, sts_src):  # noqa: F811
+    return Ctx(tmp_path, good, good_markers, raw_src, sts_src)
+
+
+def _cli(argv, *, cwd, timeout=HANG_S, env=None):
+    """Run ``seatforce argv`` as a process that must end within ``timeout`` s:
+    (status, stderr)."""
+    full = dict(os.environ, PYTHONPATH=str(ROOT / "src"), **(env or {}))
+    p = subprocess.run([sys.executable, "-m", "seatforce", *map(str, argv)], cwd=cwd, env=full,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, timeout=timeout)
+    return p.returncode, p.stderr
+
+
+def _one_line(rc, err, *needles):
+    lines = err.strip().splitlines()
+    assert rc == 2, err
+    assert len(lines) == 1 and "Traceback" not in err, err
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+# --- options: one strict parser for every number ---------------------------------------------------
+
+OPTION_CASES = {
+    "identify --window-frames 1_0": (lambda c: ["identify", c.t, "-o", c.tmp / "f.csv", "--window-frames", "1_0"],
+                                     ("--window-frames", "not a number")),
+    "identify --window-frames -1": (lambda c: ["identify", c.t, "-o", c.tmp / "f.csv", "--window-frames", "-1"],
+                                    ("--window-frames",)),
+    "identify --workers 0": (lambda c: ["identify", c.t, "-o", c.tmp / "f.csv", "--workers", "0"], ("--workers",)),
+    "identify --workers -1": (lambda c: ["identify", c.t, "-o", c.tmp / "f.csv", "--workers", "-1"], ("--workers",)),
+    "identify --workers 1_0": (lambda c: ["identify", c.t, "-o", c.tmp / "f.csv", "--workers", "1_0"],
+                               ("--workers", "not a number")),
+    "identify --workers 2.0": (lambda c: ["identify", c.t, "-o", c.tmp / "f.csv", "--workers", "2.0"],
+                               ("--workers", "whole number")),
+    "batch --workers 1_0": (lambda c: ["batch", c.tmp, "-o", c.tmp / "b", "--workers", "1_0"], ("--workers",)),
+    "batch --workers -1": (lambda c: ["batch", c.tmp, "-o", c.tmp / "b", "--workers", "-1"], ("--workers",)),
+    "identify --scheduler malformed": (lambda c: ["identify", c.t, "-o", c.tmp / "f.csv", "--scheduler", "nonsense"],
+                                       ("--scheduler", "tcp://host:8786")),
+    "identify --scheduler port 99999": (lambda c: ["identify", c.t, "-o", c.tmp / "f.csv", "--scheduler",
+                                                   "tcp://127.0.0.1:99999"], ("--scheduler",)),
+    "smooth --sd 1_0": (lambda c: ["smooth", c.t / "angles.csv", "-o", c.tmp / "s.csv", "--sd", "theta1=1_0"],
+                        ("--sd", "not a number")),
+    "smooth --sd 0": (lambda c: ["smooth", c.t / "angles.csv", "-o", c.tmp / "s.csv", "--sd", "theta1=0"],
+                      ("--sd", "positive")),
+    "smooth --sd -1": (lambda c: ["smooth", c.t / "angles.csv", "-o", c.tmp / "s.csv", "--sd", "theta1=-1"],
+                       ("--sd", "positive")),
+    "simulate --mu-from-prior 1_0": (lambda c: ["simulate", c.tmp / "s", "--mu-from-prior", "1_0"],
+                                     ("--mu-from-prior",)),
+    "simulate --mu-from-prior -1": (lambda c: ["simulate", c.tmp / "s", "--mu-from-prior", "-1"],
+                                    ("--mu-from-prior",)),
+    "simulate --seed 1_0": (lambda c: ["simulate", c.tmp / "s", "--seed", "1_0"], ("--seed",)),
+    "sensitivity --vary COUNT 1_0": (lambda c: ["sensitivity", c.t, "--vary", "mu_C=0.2:0.4:1_0", "-o", c.tmp / "s"],
+                                     ("--vary", "COUNT")),
+    "sensitivity --vary COUNT 0": (lambda c: ["sensitivity", c.t, "--vary", "mu_C=0.2:0.4:0", "-o", c.tmp / "s"],
+                                   ("--vary", "COUNT")),
+    "sensitivity --vary START 1_0": (lambda c: ["sensitivity", c.t, "--vary", "mu_C=1_0:0.4:2", "-o", c.tmp / "s"],
+                                     ("--vary",)),
+    "calibrate --led-roi arabic digits": (lambda c: ["calibrate-camera", c.tmp / "p.csv", "--led-roi",
+                                                     "\u0661, 2, 3, 4"], ("--led-roi",)),
+}
+
+
+@pytest.mark.parametrize("case", list(OPTION_CASES))
+def test_option_refused(case, ctx):
+    setup, needles = OPTION_CASES[case]
+    _assert_refused(setup(ctx), [ctx.tmp], *needles)
+
+
+def test_workers_beyond_the_machine_are_capped_and_said(monkeypatch):
+    from seatforce.cli import common
+    import seatforce.cluster as cluster
+
+    monkeypatch.setattr(cluster.os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    assert cluster.worker_cap() == 3
+    import contextlib
+    import io
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        assert common.capped_workers(1000) == 3
+        assert common.capped_workers(2) == 2
+    assert err.getvalue().count("\n") == 1 and "--workers 1000" in err.getvalue() and "using 3" in err.getvalue()
+
+
+def test_the_whole_numbers_parser_takes_big_seeds_exactly():
+    from seatforce.cli.common import ranged
+
+    assert ranged(int, lo=0, hi=2**63 - 1)(str(2**63 - 1)) == 2**63 - 1
+
+
+# --- no hangs: Dask addresses that are no scheduler ----------------------------------------------
+
+class _Silent:
+    """A TCP port that accepts connections and never says a word."""
+
+    def __init__(self):
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(16)
+        self.port = self.sock.getsockname()[1]
+        self.held = []
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self):
+        while True:
+            try:
+                self.held.append(self.sock.accept()[0])
+            except OSError:
+                return
+
+    def close(self):
+        for c in self.held:
+            c.close()
+        self.sock.close()
+
+
+@pytest.fixture(params=["silent", "http"])
+def not_a_scheduler(request):
+    if request.param == "silent":
+        srv = _Silent()
+        yield f"tcp://127.0.0.1:{srv.port}"
+        srv.close()
+    else:
+        httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+        threading.Thread(target=httpd.serve_forever, daemon=True).start()
+        yield f"tcp://127.0.0.1:{httpd.server_address[1]}"
+        httpd.shutdown()
+        httpd.server_close()
+
+
+def test_probe_refuses_a_port_that_is_no_scheduler(not_a_scheduler):
+    from seatforce.cluster import probe_scheduler
+    from seatforce.errors import TrialError
+
+    with pytest.raises(TrialError, match="is not a Dask scheduler"):
+        probe_scheduler(not_a_scheduler, handshake_s=1.0)
+
+
+def test_batch_on_a_port_that_is_no_scheduler_is_refused_within_seconds(ctx, not_a_scheduler):
+    pytest.importorskip("distributed")
+    before = _snapshot(ctx.tmp)
+    rc, err = _cli(["batch", ctx.tmp, "-o", ctx.tmp / "out", "--scheduler", not_a_scheduler], cwd=ctx.tmp)
+    _one_line(rc, err, "--scheduler", "not a Dask scheduler")
+    assert _snapshot(ctx.tmp) == before
+
+
+def test_identify_windowed_on_a_silent_port_is_refused_within_seconds(ctx):
+    pytest.importorskip("distributed")
+    srv = _Silent()
+    try:
+        before = _snapshot(ctx.tmp)
+        rc, err = _cli(["identify", ctx.t, "-o", ctx.tmp / "f.csv", "--window-frames", "50",
+                        "--scheduler", f"tcp://127.0.0.1:{srv.port}"], cwd=ctx.tmp)
+        _one_line(rc, err, "not a Dask scheduler")
+        assert _snapshot(ctx.tmp) == before
+    finally:
+        srv.close()
+
+
+def test_batch_on_a_closed_port_leaves_no_empty_out_folder(ctx):
+    pytest.importorskip("distributed")
+    _assert_refused(["batch", ctx.tmp, "-o", ctx.tmp / "out", "--scheduler", "tcp://127.0.0.1:1"], [ctx.tmp],
+                    "--scheduler", "cannot reach")
