@@ -189,3 +189,94 @@ def test_batch_on_a_closed_port_leaves_no_empty_out_folder(ctx):
     pytest.importorskip("distributed")
     _assert_refused(["batch", ctx.tmp, "-o", ctx.tmp / "out", "--scheduler", "tcp://127.0.0.1:1"], [ctx.tmp],
                     "--scheduler", "cannot reach")
+
+
+# --- forces never written from data that do not fit the chair ------------------------------------
+
+def _edit(path, old, new):
+    s = path.read_text()
+    assert old in s, old
+    path.write_text(s.replace(old, new, 1))
+
+
+def _markers_csv(d, change):
+    """Rewrite markers.csv: change(header fields, rows of fields) in place."""
+    p = d / "markers.csv"
+    lines = p.read_text().splitlines()
+    head, rows = lines[0].split(","), [r.split(",") for r in lines[1:]]
+    change(head, rows)
+    p.write_text("\n".join([",".join(head)] + [",".join(r) for r in rows]) + "\n")
+
+
+def _swap_knee_hip(head, rows):
+    for ax in "xy":
+        i, j = head.index(f"knee_{ax}"), head.index(f"hip_{ax}")
+        head[i], head[j] = head[j], head[i]
+
+
+def _shift(axis, dv):
+    def change(head, rows):
+        for r in rows:
+            for c in (f"{m}_{axis}" for m in ("knee", "hip", "shoulder")):
+                j = head.index(c)
+                r[j] = repr(float(r[j]) + dv) if r[j] else ""
+    return change
+
+
+def _negate_angles(d):
+    p = d / "angles.csv"
+    lines = p.read_text().splitlines()
+    rows = [r.split(",") for r in lines[1:]]
+    p.write_text("\n".join([lines[0]] + [",".join([r[0]] + [repr(-float(v)) if v else "" for v in r[1:]])
+                                          for r in rows]) + "\n")
+
+
+@pytest.fixture(scope="module")
+def lab_src(tmp_path_factory):
+    """A TRC + MOT lab trial (no extra needed)."""
+    d = tmp_path_factory.mktemp("lab") / "lab"
+    rc, err, _ = _run(["simulate-lab", d, "--format", "trc"])
+    assert rc == 0, err
+    return d
+
+
+def _lab(c, lab_src, old, new):
+    d = c.tmp / "lab"
+    shutil.copytree(lab_src, d)
+    _edit(d / "trial.toml", old, new)
+    return d
+
+
+FIT_CASES = {
+    "origin_m 10 cm off": (lambda c, s: _lab(c, s, "origin_m = [0.25, 1.1, 0.48]", "origin_m = [0.25, 1.1, 0.58]"),
+                           ("do not fit the chair", "B 0.099 m from the thigh's line", "origin_m")),
+    "origin_m 10 cm off forward": (lambda c, s: _lab(c, s, "origin_m = [0.25, 1.1, 0.48]",
+                                                     "origin_m = [0.25, 1.2, 0.48]"), ("do not fit", "origin_m")),
+    "knee, hip, shoulder one marker": (lambda c, s: _lab(c, s, 'knee = "RKNE", hip = "RGTR", shoulder = "RSHO"',
+                                                         'knee = "RKNE", hip = "RKNE", shoulder = "RKNE"'),
+                                       ("knee-hip distance 0.00 m, thigh 0.40 m", "mapped to one marker")),
+    "forward reversed": (lambda c, s: _lab(c, s, 'forward = "+y"', 'forward = "-y"'), ("forward reversed",)),
+    "lateral axis for forward": (lambda c, s: _lab(c, s, 'forward = "+y"', 'forward = "+x"'),
+                                 ("is forward a lateral axis",)),
+    "knee and hip columns swapped": (lambda c, s: (d := c.markers_trial(), _markers_csv(d, _swap_knee_hip))[0],
+                                     ("ankle pin A-knee distance", "knee and hip swapped")),
+    "markers shifted 10 cm": (lambda c, s: (d := c.markers_trial(), _markers_csv(d, _shift("x", 0.1)))[0],
+                              ("do not fit the chair", "chair frame")),
+    "markers shifted 3 cm": (lambda c, s: (d := c.markers_trial(), _markers_csv(d, _shift("y", 0.03)))[0],
+                             ("do not fit the chair",)),
+    "angles negated": (lambda c, s: (_negate_angles(c.t), c.t)[1], ("fit negated", "clockwise")),
+    "angles of another chair": (lambda c, s: (_edit(c.t / "trial.toml", "D1_m = 0.34", "D1_m = 0.24"), c.t)[1],
+                                ("do not fit the chair",)),
+}
+
+
+@pytest.mark.parametrize("case", list(FIT_CASES))
+def test_no_forces_from_data_that_do_not_fit(case, ctx, lab_src):
+    make, needles = FIT_CASES[case]
+    d = make(ctx, lab_src)
+    _assert_refused(["identify", d, "-o", ctx.tmp / "out" / "forces.csv"], [ctx.tmp], *needles)
+
+
+def test_export_without_forces_refuses_data_that_do_not_fit(ctx, lab_src):
+    d = FIT_CASES["origin_m 10 cm off"][0](ctx, lab_src)
+    _assert_refused(["export-opensim", d, "-o", ctx.tmp / "session"], [ctx.tmp], "do not fit the chair")

@@ -22,6 +22,7 @@ from .kinematics.kalman import smooth_chain
 from .kinematics.measurement import AngleMeasurement, MarkerMeasurement
 from .kinematics.measure import angles_from_markers
 from .kinematics.poly import poly_derivatives
+from .estimation.fit import check_fit, smoother_counts
 from .estimation.measurements import interpolate_at
 from .estimation.problem import ForceProblem, ForceSamples, KinematicRows, MeasuredForces
 from .estimation.results import ForceEstimate
@@ -405,6 +406,8 @@ def identify_measured(trial: Trial, meas: Measurements, rows, *, method: str, sm
         trial, meas, rows, smoother=smoother, seat_on=closed, use_all_angles=use_all_angles,
         kin_noise=fixed.kin_noise if fixed is not None else None)
     _check_closure(state, trial, t, seat_mask)
+    check_fit(meas.t, cfg.body, cfg.chair, markers=meas.markers, angles=meas.angles, seat_on=closed,
+              lab=cfg.lab is not None, where=trial.directory, **smoother_counts(est))
     timings["kinematics"] = clock() - t0
 
     # measured forces: every quantity's samples, binned per frame

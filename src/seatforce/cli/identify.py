@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 from ..errors import TrialError
-from .common import (capped_workers, ranged, say, scheduler_address, trial_inputs, workers_option)
+from .common import (capped_workers, integer, say, scheduler_address, trial_inputs, workers_option)
 
 
 def _identify(args) -> int:
@@ -17,6 +17,8 @@ def _identify(args) -> int:
 
     from ..pipeline import identify
     from ..windowed import WindowOptions
+    if args.window_frames is not None and args.window_frames < 0:
+        raise TrialError("--window-frames", f"must be 0 (one solve) or a number of frames, not {args.window_frames}")
     outputs = {"-o": args.output, "--diagnostics": args.diagnostics, "--plot": args.plot, "--report": args.report}
     check_outputs(outputs, make_dirs=True, plots=("--plot",))
     trial = load_trial(args.trial)
@@ -138,7 +140,7 @@ def register(sub) -> None:
     q.add_argument("--report", metavar="FILE.json",
                    help="the run's facts as one JSON object (solver status, friction used, noise levels, "
                         "missing samples, timings; docs/report.md)")
-    q.add_argument("--window-frames", type=ranged(int, lo=0, hi=10**9), metavar="N",
+    q.add_argument("--window-frames", type=integer, metavar="N",
                    help="identify in overlapping windows of N frames (bounded memory; docs/long-recordings.md); "
                         "default: windows of 5000 above 20000 frames; 0: always one solve")
     q.add_argument("--scheduler", type=scheduler_address, help="tcp://host:port of a running Dask scheduler for the windows "
