@@ -16,6 +16,7 @@ same file as one of the inputs.
 """
 from __future__ import annotations
 
+import contextvars
 import os
 import shutil
 import signal
@@ -95,13 +96,14 @@ def _probe_dir(d: Path, label: str) -> None:
     os.unlink(tmp)
 
 
-def check_outputs(outputs: dict[str, object], inputs: Iterable = (), *, make_dirs: bool = False,
+def check_outputs(outputs, inputs: Iterable = (), *, make_dirs: bool = False,
                   plots: Iterable[str] = ()) -> None:
     """Refuse bad output paths before anything runs.
 
     Parameters
     ----------
-    outputs : option label (``-o``, ``--plot`` ...) -> path; None entries are skipped.
+    outputs : option label (``-o``, ``--plot`` ...) -> path, or (label, path)
+        pairs (several outputs of one option); None paths are skipped.
     inputs : every file the run reads; an output equal to one of them is refused.
     make_dirs : the output's directory may be missing (it is created at the end);
         its nearest existing ancestor must then be writable.
@@ -110,7 +112,7 @@ def check_outputs(outputs: dict[str, object], inputs: Iterable = (), *, make_dir
     plots = set(plots)
     ins = [Path(p) for p in inputs if p is not None and str(p) != ""]
     seen: list[tuple[str, Path]] = []
-    for label, raw in outputs.items():
+    for label, raw in (outputs.items() if isinstance(outputs, dict) else outputs):
         if raw is None:
             continue
         if str(raw).strip() == "":
@@ -148,28 +150,76 @@ def unnamed_staging(directory) -> bool:
     return True
 
 
+_DEPTH = contextvars.ContextVar("seatforce_output_sets", default=0)
+"""How many OutputSets are open around the running code.  A writer that
+stages its own file inside a folder an outer set stages is an inner set:
+only the outermost set's commit is the run's (the test hook stops there)."""
+
+
+def _existing(d: Path) -> Path:
+    """``d`` or its nearest existing ancestor."""
+    while not d.exists() and d != d.parent:
+        d = d.parent
+    return d
+
+
+def _tmpfile(directory: Path, mode: int) -> int | None:
+    """An unnamed O_TMPFILE file in ``directory`` reachable as /proc/self/fd/N
+    (its fd), or None where the file system or the OS has none."""
+    try:
+        fd = os.open(directory, os.O_TMPFILE | os.O_RDWR, mode)
+    except (OSError, AttributeError):
+        return None
+    if not os.path.exists(f"/proc/self/fd/{fd}"):
+        os.close(fd)
+        return None
+    return fd
+
+
+def is_staged(path) -> bool:
+    """Whether ``path`` is a staged output already (an OutputSet's
+    :class:`StagedPath`, or the /proc/self/fd/N of an unnamed one a writer
+    turned into a plain path): written in place, never staged again."""
+    return isinstance(path, StagedPath) or str(os.fspath(path)).startswith("/proc/self/fd/")
+
+
 class OutputSet:
     """Stage outputs, then make them all appear together.
 
     Use as a context manager: ``with OutputSet() as out: write(out.path(final))``.
     Leaving the block normally commits (every staged file takes its final name);
     any exception, Ctrl-C or SIGTERM (:class:`Terminated`) discards them all.
+
+    Files are staged unnamed (O_TMPFILE) in the nearest existing directory
+    of their final place; missing directories are made only at the commit, so
+    a SIGKILL before it leaves nothing.  A whole folder (:meth:`directory`)
+    is written under a hidden name ``.NAME.tmp-*`` beside it, then, before the
+    commit, turned into unnamed files too (:meth:`_seal`): a SIGKILL while it
+    is written can leave that hidden folder, one at or after the commit nothing.
     """
 
     def __init__(self):
         self._files: list[tuple[int | None, str, Path]] = []   # (fd, staged path, final)
         self._dirs: list[tuple[Path, Path]] = []               # (staged dir, final dir)
+        self._sealed: list[tuple[Path, list[Path], list[tuple[Path, int]]]] = []   # (final, subdirs, files)
         self._made: list[Path] = []                            # directories created for outputs
+        self._token = None
         self.committed: list[Path] = []
 
     def __enter__(self) -> "OutputSet":
+        self._token = _DEPTH.set(_DEPTH.get() + 1)
         return self
 
     def __exit__(self, et, ev, tb) -> bool:
-        if et is None:
-            self.commit()
-        else:
-            self.discard()
+        try:
+            if et is None:
+                self.commit()
+            else:
+                self.discard()
+        finally:
+            if self._token is not None:
+                _DEPTH.reset(self._token)
+                self._token = None
         return False
 
     def _mkdirs(self, d: Path) -> None:
@@ -185,22 +235,16 @@ class OutputSet:
             self._made.append(m)
 
     def path(self, final, *, named: bool = False) -> StagedPath:
-        """A staging path for the output ``final`` (its directory is created if missing).
-        ``named``: a real hidden file with the output's extension, for writers that
-        need one (removed on failure; only a SIGKILL can leave it)."""
+        """A staging path for the output ``final``.  ``named``: a real hidden
+        file with the output's extension, for writers that need one (its
+        directory is made now; removed on failure; only a SIGKILL can leave it)."""
         final = Path(final)
-        self._mkdirs(final.parent)
         mode = 0o666 & ~_umask()
-        try:
-            if named:
-                raise OSError("a named temporary asked for")
-            fd = os.open(final.parent, os.O_TMPFILE | os.O_RDWR, mode)
+        fd = None if named else _tmpfile(_existing(final.parent), mode)
+        if fd is not None:
             staged = f"/proc/self/fd/{fd}"
-            if not os.path.exists(staged):
-                os.close(fd)
-                raise OSError("no /proc")
-        except (OSError, AttributeError):
-            fd = None
+        else:
+            self._mkdirs(final.parent)
             h, staged = tempfile.mkstemp(prefix=f".{final.name}.tmp-", suffix=final.suffix, dir=final.parent)
             os.close(h)
             os.chmod(staged, mode)
@@ -211,20 +255,40 @@ class OutputSet:
         """A staging directory for a whole output folder ``final`` (a trial):
         on commit it replaces ``final`` whole."""
         final = Path(final)
-        self._mkdirs(final.parent)
-        staged = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+        staged = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=_existing(final.parent)))
         os.chmod(staged, 0o777 & ~_umask())
         self._dirs.append((staged, final))
         return staged
 
-    def commit(self) -> None:
-        """Give every staged output its final name.  A new output is linked
-        straight to its name (atomic, nothing else ever appears); one that
-        replaces an existing file is first linked to a unique hidden name, then
-        renamed over it."""
-        named: list[tuple[str | None, Path, int | None]] = []   # (temporary name or None, final, fd)
+    def _seal(self) -> None:
+        """Turn each staged folder into unnamed files in its final parent (where
+        O_TMPFILE exists) and remove it: from here on a kill leaves nothing."""
+        keep = []
+        for staged, final in self._dirs:
+            base = _existing(final.parent)
+            if not unnamed_staging(base):
+                keep.append((staged, final))
+                continue
+            subdirs, files = [], []
+            self._sealed.append((final, subdirs, files))
+            for root, dirs, names in os.walk(staged):
+                rel = Path(root).relative_to(staged)
+                subdirs += [rel / d for d in sorted(dirs)]
+                for nm in sorted(names):
+                    src = Path(root) / nm
+                    fd = _tmpfile(base, os.stat(src).st_mode & 0o777)
+                    files.append((rel / nm, fd))
+                    with open(src, "rb") as fi, open(f"/proc/self/fd/{fd}", "wb") as fo:
+                        shutil.copyfileobj(fi, fo)
+                    os.fsync(fd)
+            shutil.rmtree(staged)
+        self._dirs = keep
+
+    def _prepare(self) -> list[tuple[str | None, Path, int | None]]:
+        """Each staged file's (temporary name or None, final, fd): one that
+        replaces an existing file is linked to a unique hidden name first."""
+        named = []
         try:
-            hook("staged")
             for fd, staged, final in self._files:
                 if fd is None:
                     named.append((staged, final, None))
@@ -240,16 +304,47 @@ class OutputSet:
             for tmp, _, _ in named:
                 if tmp is not None:
                     _unlink(tmp)
+            raise
+        return named
+
+    def commit(self) -> None:
+        """Give every staged output its final name.  A new output is linked
+        straight to its name (atomic, nothing else ever appears); one that
+        replaces an existing file is first linked to a unique hidden name, then
+        renamed over it; a folder appears whole, replacing an earlier one."""
+        try:
+            self._seal()
+            if _DEPTH.get() <= 1:
+                hook("staged")
+            named = self._prepare()
+        except BaseException:
             self.discard()
             raise
-        old_dirs = []
         for tmp, final, fd in named:
+            self._mkdirs(final.parent)
             if tmp is None:
                 _link(f"/proc/self/fd/{fd}", final)
             else:
                 os.replace(tmp, final)
             self.committed.append(final)
+        for final, subdirs, files in self._sealed:
+            self._mkdirs(final.parent)
+            new = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=final.parent))
+            os.chmod(new, 0o777 & ~_umask())
+            for sd in subdirs:
+                (new / sd).mkdir()
+            for rel, fd in files:
+                _link(f"/proc/self/fd/{fd}", new / rel)
+            self._dirs.append((new, final))
+        self._swap_dirs()
+        self._close()
+        self._files, self._dirs, self._sealed, self._made = [], [], [], []
+
+    def _swap_dirs(self) -> None:
+        """Each staged folder takes its final name, an earlier one there removed whole."""
+        old_dirs = []
         for staged, final in self._dirs:
+            self._mkdirs(final.parent)
             if final.exists():
                 old = Path(tempfile.mkdtemp(prefix=f".{final.name}.old-", dir=final.parent))
                 os.rename(final, old / "d")
@@ -258,11 +353,10 @@ class OutputSet:
             self.committed.append(final)
         for old in old_dirs:
             shutil.rmtree(old, ignore_errors=True)
-        self._close()
-        self._files, self._dirs, self._made = [], [], []
 
     def _close(self) -> None:
-        for fd, _, _ in self._files:
+        fds = [fd for fd, _, _ in self._files] + [fd for _, _, files in self._sealed for _, fd in files]
+        for fd in fds:
             if fd is not None:
                 try:
                     os.close(fd)
@@ -282,7 +376,7 @@ class OutputSet:
                 d.rmdir()
             except OSError:
                 pass
-        self._files, self._dirs, self._made = [], [], []
+        self._files, self._dirs, self._sealed, self._made = [], [], [], []
 
 
 def _link(staged: str, name: Path) -> None:

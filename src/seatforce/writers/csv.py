@@ -35,8 +35,8 @@ def write_atomic(path, chunks) -> None:
     complete, so a failure, an interrupt or a kill never leaves a partial file.
     ``path`` may be a path an enclosing OutputSet handed out (that set then
     names it, together with the run's other outputs)."""
-    from .atomic import StagedPath
-    if isinstance(path, StagedPath):
+    from .atomic import is_staged
+    if is_staged(path):
         with open(path, "w", newline="") as fh:
             fh.writelines(chunks)
         return
@@ -54,6 +54,11 @@ def write_file_atomic(path, write, *, named: bool = True) -> None:
     with the output's extension (for writers that insist on one, such as ezc3d;
     it is removed on failure, but a SIGKILL can leave it), else it is unnamed
     until complete (nothing survives any kill)."""
-    from .atomic import OutputSet
+    from .atomic import OutputSet, is_staged
+    if is_staged(path):     # a path an enclosing OutputSet handed out: that set names it
+        if named and str(path).startswith("/proc/self/fd/"):
+            raise ValueError("this writer needs a named file: stage it with OutputSet.path(final, named=True)")
+        write(str(path))
+        return
     with OutputSet() as out:
         write(str(out.path(path, named=named)))   # a plain str: some writers (ezc3d) take nothing else

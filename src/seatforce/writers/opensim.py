@@ -165,50 +165,70 @@ def setup_xml(name: str, model: str, coordinates: str, loads: str | None, t0: fl
     return '<?xml version="1.0" encoding="UTF-8" ?>\n' + ET.tostring(doc, encoding="unicode") + "\n"
 
 
+def session_files(directory, name: str, *, loads: bool) -> dict[str, Path]:
+    """Every file a session named ``name`` puts in ``directory`` (absolute):
+    model, motion, setup, loads and loads_data (with loads), and output, the
+    ``<name>_id.sto`` OpenSim's InverseDynamicsTool writes there later."""
+    # OpenSim opens a setup's files from the working directory, not the setup's
+    # folder: absolute paths make the setup run from anywhere (results into d)
+    d = Path(directory).resolve()
+    files = {"model": d / f"{name}.osim", "motion": d / f"{name}_motion.mot", "setup": d / f"{name}_id_setup.xml"}
+    if loads:
+        files |= {"loads": d / f"{name}_loads.xml", "loads_data": d / f"{name}_loads.mot"}
+    return files | {"output": d / f"{name}_id.sto"}
+
+
+def _loads_columns(t, loads: list[Load]) -> dict[str, np.ndarray]:
+    cols = {"time": t}
+    for ld in loads:
+        for k, ax in enumerate("xyz"):
+            cols[f"{ld.name}_v{ax}"] = ld.force[:, k] if k < 2 else np.zeros(t.size)
+        for k, ax in enumerate("xyz"):
+            cols[f"{ld.name}_p{ax}"] = ld.point[:, k] if k < 2 else np.zeros(t.size)
+    return cols
+
+
 def write_session(directory, name: str, links, ankle_xy, t, theta, loads: list[Load] | None, *,
                   ground_points=None, time_range=None) -> dict[str, Path]:
-    """Write the session into ``directory``: ``<name>.osim``, ``<name>_motion.mot``
-    (coordinates, rad), ``<name>_loads.xml`` + ``<name>_loads.mot`` (when there
-    are loads) and ``<name>_id_setup.xml`` (writes ``<name>_id.sto``).
+    """Write the session into ``directory`` (:func:`session_files`):
+    ``<name>.osim``, ``<name>_motion.mot`` (coordinates, rad),
+    ``<name>_loads.xml`` + ``<name>_loads.mot`` (when there are loads) and
+    ``<name>_id_setup.xml`` (writes ``<name>_id.sto``), all as one set
+    (:class:`~seatforce.writers.atomic.OutputSet`): they appear together or
+    not at all, and the folder is made only then.
 
     Parameters
     ----------
     t : (n,) s; theta : (n, 3) absolute segment angles (rad).
     """
+    from .atomic import OutputSet
+
     d = Path(directory)
-    _check_folder(d, f"{name}_id_setup.xml")
-    d.mkdir(parents=True, exist_ok=True)
-    # OpenSim opens a setup's files from the working directory, not the setup's
-    # folder: absolute paths make the setup run from anywhere (results into d)
-    d = d.resolve()
+    check_folder(d, f"{name}_id_setup.xml")
     theta = np.asarray(theta, float)
     q = np.column_stack([theta[:, 0], theta[:, 1] - theta[:, 0], theta[:, 2] - theta[:, 1]])
-    files = {"model": d / f"{name}.osim", "motion": d / f"{name}_motion.mot",
-             "setup": d / f"{name}_id_setup.xml", "output": d / f"{name}_id.sto"}
-    _text(files["model"], model_xml(name, links, ankle_xy, q0=q[0], ground_points=ground_points))
-    write_storage(files["motion"], {"time": t, **{c: q[:, k] for k, c in enumerate(COORDINATES)}},
-                  name=f"{name}_motion")
-    loads_name = None
-    if loads:
-        files["loads"] = d / f"{name}_loads.xml"
-        files["loads_data"] = d / f"{name}_loads.mot"
-        cols = {"time": t}
-        for ld in loads:
-            for k, ax in enumerate("xyz"):
-                cols[f"{ld.name}_v{ax}"] = ld.force[:, k] if k < 2 else np.zeros(t.size)
-            for k, ax in enumerate("xyz"):
-                cols[f"{ld.name}_p{ax}"] = ld.point[:, k] if k < 2 else np.zeros(t.size)
-        write_storage(files["loads_data"], cols, name=f"{name}_loads")
-        _text(files["loads"], loads_xml(f"{name}_loads", loads, str(files["loads_data"])))
-        loads_name = str(files["loads"])
-    _text(files["setup"], setup_xml(f"{name}_id", str(files["model"]), str(files["motion"]), loads_name,
-                                    *(time_range or (float(t[0]), float(t[-1]))), files["output"].name, str(d)))
+    files = session_files(d, name, loads=bool(loads))
+    with OutputSet() as out:
+        _text(out.path(files["model"]), model_xml(name, links, ankle_xy, q0=q[0], ground_points=ground_points))
+        write_storage(out.path(files["motion"]), {"time": t, **{c: q[:, k] for k, c in enumerate(COORDINATES)}},
+                      name=f"{name}_motion")
+        if loads:
+            write_storage(out.path(files["loads_data"]), _loads_columns(t, loads), name=f"{name}_loads")
+            _text(out.path(files["loads"]), loads_xml(f"{name}_loads", loads, str(files["loads_data"])))
+        _text(out.path(files["setup"]), setup_xml(
+            f"{name}_id", str(files["model"]), str(files["motion"]), str(files["loads"]) if loads else None,
+            *(time_range or (float(t[0]), float(t[-1]))), files["output"].name, str(files["setup"].parent)))
     return files
 
 
-def _check_folder(d: Path, setup: str) -> None:
+MAX_SETUP_BYTES = 10_000_000
+"""An .xml file in the export folder larger than this is not read (no setup is that large)."""
+
+
+def check_folder(d: Path, setup: str) -> None:
     """The folder must not already hold another InverseDynamicsTool setup
-    (the session's one is replaced)."""
+    (the session's one is replaced).  Only regular files are read: a FIFO or
+    a device named ``*.xml`` is never opened."""
     from ..errors import TrialError
 
     if d.exists() and not d.is_dir():
@@ -216,7 +236,11 @@ def _check_folder(d: Path, setup: str) -> None:
     if not d.is_dir():
         return
     for p in sorted(d.glob("*.xml")):
-        if p.name != setup and "<InverseDynamicsTool" in p.read_text(errors="replace"):
+        if p.name == setup or not p.is_file() or p.stat().st_size > MAX_SETUP_BYTES:
+            continue
+        with open(p, "rb") as fh:
+            head = fh.read(MAX_SETUP_BYTES)
+        if b"<InverseDynamicsTool" in head:
             raise TrialError(d, f"already holds another InverseDynamicsTool setup ({p.name}); "
                              "export into an empty folder")
 
