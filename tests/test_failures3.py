@@ -280,3 +280,157 @@ def test_no_forces_from_data_that_do_not_fit(case, ctx, lab_src):
 def test_export_without_forces_refuses_data_that_do_not_fit(ctx, lab_src):
     d = FIT_CASES["origin_m 10 cm off"][0](ctx, lab_src)
     _assert_refused(["export-opensim", d, "-o", ctx.tmp / "session"], [ctx.tmp], "do not fit the chair")
+
+
+# --- nothing lost: outputs against every input, paired inputs against the trial ------------------
+
+def _forces_of(c, d=None, *extra):
+    out = c.tmp / f"forces{len(list(c.tmp.glob('forces*.csv')))}.csv"
+    rc, err, _ = _run(["identify", d or c.t, "-o", out, "--no-bands", *extra])
+    assert rc == 0, err
+    return out
+
+
+def _plate_named_like_the_session(c, lab_src):
+    d = c.tmp / "labtrial"
+    shutil.copytree(lab_src, d)
+    (d / "plate.mot").rename(d / "sim_thrust_loads.mot")
+    _edit(d / "trial.toml", 'mot = "plate.mot"', 'mot = "sim_thrust_loads.mot"')
+    return d
+
+
+def _other_chair(c, key, old, new):
+    d = c.tmp / f"other_{key}"
+    shutil.copytree(c.t, d)
+    _edit(d / "trial.toml", old, new)
+    return d
+
+
+EXPORT_CASES = {
+    "export -o TRIAL over its plate file": (lambda c, s: (d := _plate_named_like_the_session(c, s),
+                                                          ["export-opensim", d, "-o", d])[1],
+                                            ("sim_thrust_loads.mot", "input file")),
+    "export --forces named as an output": (lambda c, s: (f := _forces_of(c), (c.tmp / "s").mkdir(),
+                                                         shutil.copy(f, c.tmp / "s" / "sim_thrust_motion.mot"),
+                                                         ["export-opensim", c.t, "-o", c.tmp / "s", "--forces",
+                                                          c.tmp / "s" / "sim_thrust_motion.mot"])[3],
+                                           ("sim_thrust_motion.mot", "input file")),
+    "export output linked to an input": (lambda c, s: ((c.tmp / "s").mkdir(),
+                                                       os.symlink(c.t / "angles.csv", c.tmp / "s" / "sim_thrust.osim"),
+                                                       ["export-opensim", c.t, "-o", c.tmp / "s"])[2],
+                                         ("sim_thrust.osim", "input file")),
+    "export output is a directory": (lambda c, s: ((c.tmp / "s" / "sim_thrust_loads.xml").mkdir(parents=True),
+                                                   ["export-opensim", c.t, "-o", c.tmp / "s"])[1],
+                                     ("sim_thrust_loads.xml", "directory")),
+    "export output is a FIFO": (lambda c, s: ((c.tmp / "s").mkdir(), os.mkfifo(c.tmp / "s" / "sim_thrust.osim"),
+                                              ["export-opensim", c.t, "-o", c.tmp / "s"])[2],
+                                ("sim_thrust.osim", "not a regular file")),
+    "export --forces of another trial": (lambda c, s: (f := _forces_of(c, c.markers_trial(), "--window-frames",
+                                                                       "0", "--method", "exact", "--smoother",
+                                                                       "poly4"),
+                                                       (lines := f.read_text().splitlines()),
+                                                       f.write_text("\n".join(lines[:-10]) + "\n"),
+                                                       ["export-opensim", c.t, "-o", c.tmp / "s", "--forces", f])[3],
+                                         ("--forces", "this trial's kinematics give 120 rows")),
+    "export --forces of another chair": (lambda c, s: (f := _forces_of(c, _other_chair(c, "d1", "D1_m = 0.34",
+                                                                                       "D1_m = 0.32")),
+                                                       ["export-opensim", c.t, "-o", c.tmp / "s", "--forces", f])[1],
+                                         ("--forces", "do not close this trial's chain")),
+    "export --forces of another footrest": (lambda c, s: (f := _forces_of(c, _other_chair(
+        c, "fr", "footrest_deg = 20.0", "footrest_deg = 30.0")), ["export-opensim", c.t, "-o", c.tmp / "s",
+                                                                  "--forces", f])[1],
+                                            ("--forces", "equations of motion")),
+    "export --forces of another body": (lambda c, s: (f := _forces_of(c, _other_chair(
+        c, "m", "mass_kg = 17.5", "mass_kg = 14.0")), ["export-opensim", c.t, "-o", c.tmp / "s", "--forces", f])[1],
+                                        ("--forces", "equations of motion")),
+    "export --forces of another motion": (lambda c, s: (p := c.tmp / "push", _run(["simulate", p, "--kind", "push",
+                                                                                   "--duration", "2", "--seed", "1"]),
+                                                        f := _forces_of(c, p),
+                                                        ["export-opensim", c.t, "-o", c.tmp / "s", "--forces", f])[3],
+                                          ("--forces", "differ from this trial's measured ones")),
+    "sts export -o TRIAL over its angles": (lambda c, s: (_edit(c.sts / "trial.toml", 'angles = "angles.csv"',
+                                                                'angles = "sample_sts_motion.mot"'),
+                                                          (c.sts / "angles.csv").rename(c.sts / "sample_sts_motion.mot"),
+                                                          ["sts", "export-opensim", c.sts, "-o", c.sts])[2],
+                                            ("sample_sts_motion.mot", "input file")),
+}
+
+
+@pytest.mark.parametrize("case", list(EXPORT_CASES))
+def test_export_refused_cleanly(case, ctx, lab_src):
+    make, needles = EXPORT_CASES[case]
+    argv = make(ctx, lab_src)
+    _assert_refused(argv, [ctx.tmp], *needles)
+
+
+def test_export_of_the_trial_s_own_forces_is_accepted(ctx):
+    for extra in ((), ("--method", "exact", "--smoother", "poly4")):
+        f = _forces_of(ctx, None, *extra)
+        out = ctx.tmp / f"s{len(extra)}"
+        rc, err, _ = _run(["export-opensim", ctx.t, "-o", out, "--forces", f])
+        assert rc == 0, err
+        assert len(list(out.iterdir())) == 5
+
+
+def test_a_fifo_in_the_export_folder_is_never_opened(ctx):
+    out = ctx.tmp / "s"
+    out.mkdir()
+    os.mkfifo(out / "other.xml")
+    f = _forces_of(ctx)
+    rc, err = _cli(["export-opensim", ctx.t, "-o", out, "--forces", f], cwd=ctx.tmp)
+    assert rc == 0, err
+    assert sorted(p.name for p in out.iterdir()) == sorted(["other.xml", "sim_thrust.osim", "sim_thrust_motion.mot",
+                                                            "sim_thrust_id_setup.xml", "sim_thrust_loads.xml",
+                                                            "sim_thrust_loads.mot"])
+
+
+# --- every output kind written as one set ---------------------------------------------------------
+
+def _hooked(argv, tmp, *, point="staged"):
+    env = dict(os.environ, SEATFORCE_TEST_HOOK=point, PYTHONPATH=str(ROOT / "src"))
+    p = subprocess.Popen([sys.executable, "-m", "seatforce", *map(str, argv)], stderr=subprocess.PIPE,
+                         stdout=subprocess.DEVNULL, text=True, env=env, cwd=tmp)
+    line = p.stderr.readline()
+    if line.strip() != f"seatforce-hook: {point}":
+        p.kill()
+        pytest.fail(line + p.communicate()[1])
+    return p
+
+
+KILL_CASES = {
+    "export-opensim": lambda c: ["export-opensim", c.t, "-o", c.tmp / "new" / "session", "--forces", _forces_of(c)],
+    "sts export-opensim": lambda c: ["sts", "export-opensim", c.sts, "-o", c.tmp / "stssession"],
+    "simulate": lambda c: ["simulate", c.tmp / "new" / "sim", "--duration", "1"],
+    "simulate over an earlier output": lambda c: (_run(["simulate", c.tmp / "sim", "--duration", "1"]),
+                                                  ["simulate", c.tmp / "sim", "--duration", "1.5", "--markers"])[1],
+    "simulate-lab trc with --truth": lambda c: ["simulate-lab", c.tmp / "lab", "--format", "trc", "--truth",
+                                                c.tmp / "truth" / "t.csv"],
+    "identify into new folders": lambda c: ["identify", c.t, "-o", c.tmp / "a" / "b" / "f.csv", "--plot",
+                                            c.tmp / "a" / "f.png", "--method", "exact", "--smoother", "poly4"],
+}
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+@pytest.mark.parametrize("case", list(KILL_CASES))
+def test_a_kill_at_the_commit_leaves_nothing(case, sig, ctx):
+    from seatforce.writers.atomic import unnamed_staging
+
+    if sig == signal.SIGKILL and not unnamed_staging(ctx.tmp):
+        pytest.skip("no O_TMPFILE here: a SIGKILL can leave the hidden temporaries the docs name")
+    argv = KILL_CASES[case](ctx)
+    ctx.sts   # the sit-to-stand copy made before the snapshot
+    before = _snapshot(ctx.tmp)
+    p = _hooked(argv, ctx.tmp)
+    p.send_signal(sig)
+    _, rest = p.communicate(timeout=HANG_S)
+    assert p.returncode == (143 if sig == signal.SIGTERM else -signal.SIGKILL), rest
+    assert _snapshot(ctx.tmp) == before
+
+
+def test_an_export_appears_whole(ctx):
+    f = _forces_of(ctx)
+    out = ctx.tmp / "new" / "session"
+    rc, err, _ = _run(["export-opensim", ctx.t, "-o", out, "--forces", f])
+    assert rc == 0, err
+    assert sorted(p.suffix for p in out.iterdir()) == [".mot", ".mot", ".osim", ".xml", ".xml"]
+    assert not [p for p in ctx.tmp.rglob(".*")]

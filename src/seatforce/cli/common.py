@@ -172,3 +172,26 @@ def session_folder(name) -> None:
     if d.exists() and not d.is_dir():
         raise TrialError(f"-o {name}", "exists and is not a directory")
     check_outputs({f"-o {name}": d / "session"}, make_dirs=True)
+
+
+def session_outputs(folder, trial_name: str, inputs) -> None:
+    """Refuse, before anything runs, an OpenSim export whose files (every one
+    :func:`seatforce.writers.opensim.session_files` names, the later
+    InverseDynamicsTool output too) would replace an input (the trial's
+    files, ``--forces``; also through links), or that lands in a folder
+    holding another session's setup."""
+    from ..writers.atomic import check_outputs
+    from ..writers.opensim import check_folder, session_files, session_name
+
+    name = session_name(trial_name)
+    check_folder(Path(folder), f"{name}_id_setup.xml")
+    files = session_files(folder, name, loads=True)
+    check_outputs([("-o", Path(folder) / p.name) for p in files.values()], inputs, make_dirs=True)
+
+
+def sts_inputs(trial) -> list[Path]:
+    """Every file a sit-to-stand run reads (an output must be none of them)."""
+    files = [trial.path, trial.angles.path]
+    if trial.lab is not None:
+        files += [trial.lab.path, *(p.path for p in (trial.lab.feet, trial.lab.seat) if p is not None)]
+    return [Path(p) for p in files]

@@ -2,25 +2,38 @@
 from __future__ import annotations
 
 
-from .common import (say, session_folder)
+from .common import (say, session_folder, session_outputs, trial_inputs)
+
+
+def _paired_forces(path, trial):
+    """--forces read and checked to belong to the trial (its rows, chain and
+    equations of motion: :func:`seatforce.estimation.fit.check_forces_fit`)."""
+    from ..estimation.fit import check_forces_fit
+    from ..pipeline import measurements, output_rows
+    from ..readers.results import read_forces
+
+    cols = read_forces(path)
+    meas = measurements(trial)
+    cfg = trial.config
+    rows = output_rows(meas)
+    check_forces_fit(cols, meas.t[rows], cfg.body, cfg.chair, measured=meas.angles[rows], where=f"--forces {path}")
+    return cols
 
 
 def _export_opensim(args) -> int:
     from ..readers.files import require_file
-
-    from ..writers.opensim import export_seated
-    from ..readers.results import read_forces
-
     from ..readers.trial import load_trial
+    from ..writers.opensim import export_seated
 
     session_folder(args.output)
     if args.forces:
         require_file(args.forces)
     trial = load_trial(args.trial)
+    session_outputs(args.output, trial.config.name, [*trial_inputs(trial), args.forces])
     for w in trial.config.warnings:
         say(f"warning: {w}")
     if args.forces:
-        cols = read_forces(args.forces)
+        cols = _paired_forces(args.forces, trial)
         src = args.forces
     else:
         from ..writers.forces import forces_columns

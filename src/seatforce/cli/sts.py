@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import (Parser, ranged, say, session_folder)
+from .common import (Parser, ranged, say, session_folder, session_outputs, sts_inputs)
 
 
 def _sts(args) -> int:
@@ -19,7 +19,7 @@ def _sts(args) -> int:
     else:
         o = Path(args.output)
         outputs["trajectory"] = o.with_name(o.stem + "_trajectory.csv")
-    check_outputs(outputs, [trial.path, trial.angles.path], make_dirs=True)
+    check_outputs(outputs, sts_inputs(trial), make_dirs=True)
     for w in trial.warnings:
         say(f"warning: {w}")
     if args.sts_command == "torques":
@@ -102,6 +102,7 @@ def _sts_export(args) -> int:
     import numpy as np
     session_folder(args.output)
     trial = load_sts_trial(args.trial)
+    session_outputs(args.output, trial.name, sts_inputs(trial))
     for w in trial.warnings:
         say(f"warning: {w}")
     tq, _, _, _, _ = measured_motion(trial)

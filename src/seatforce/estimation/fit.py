@@ -303,3 +303,91 @@ def smoother_counts(est) -> dict[str, int]:
     missing = np.asarray(est.missing, bool)
     return {"samples": int((~missing).sum()), "rejected": int(np.asarray(est.rejected, bool).sum()),
             "bridged": int(est.bridged)}
+
+
+PAIR_TIME_TOL_S = 1e-6
+"""A forces.csv row belongs to a kinematic row of the trial when their times
+differ by less than this (s; forces.csv writes 10 significant digits)."""
+
+PAIR_MEDIAN_M = 0.01
+PAIR_MAX_M = FRAME_TOL_M
+"""A forces.csv's angles close this trial's chain when B and C lie off the
+thigh and torso lines by at most PAIR_MEDIAN_M (median over its rows) and
+PAIR_MAX_M (any row), m.  The smoother's kinematics close it to 1e-9 m; the
+paper's method (three angles, each its own polynomial) to 5 mm (median, 17
+mm at worst on the simulated trials); 1 cm more chair already gives 15 mm."""
+
+PAIR_RESIDUAL = 0.02
+"""A forces.csv's loads and kinematics keep this trial's equations of motion
+(eq. (1)) when the median over its rows of the largest residual is at most
+this share of the body weight (force rows in N, moment rows in N m per m).
+The QP's estimates leave 0.1 % at most (its dynamics are weighted, not
+exact), the exact solves 1e-10; another footrest angle (10 deg) leaves 7.7 %,
+a thigh 20 % lighter 5.6 %."""
+
+
+def _pair_times(t, t_rows, where: str) -> None:
+    t, t_rows = np.asarray(t, float), np.asarray(t_rows, float)
+    same = t.size == t_rows.size and bool(np.all(np.abs(t - t_rows) <= PAIR_TIME_TOL_S * (1 + np.abs(t_rows))))
+    if not same:
+        span = lambda x: f"{x.size} rows" + (f" at {x[0]:.4g} .. {x[-1]:.4g} s" if x.size else "")  # noqa: E731
+        raise TrialError(where, f"{span(t)}, this trial's kinematics give {span(t_rows)}: "
+                         "is it the forces.csv of this trial?")
+
+
+PAIR_ANGLE_DEG = 2.5
+PAIR_ANGLE_SHARE = 0.5
+"""A forces.csv's angles are this trial's motion unless they differ from the
+trial's measured angles by more than PAIR_ANGLE_DEG (median over rows and
+angles) and by more than PAIR_ANGLE_SHARE of the measured angle's own
+spread (RMS difference over standard deviation): the smoother stays within
+0.35 deg of simulated measurements, the paper's polynomials within 1.3 deg
+(median), a push's forces.csv on a thrust differs by 5.4 deg."""
+
+
+def _pair_motion(theta, measured, where: str) -> None:
+    """Refuse angles (n, 3) that are not the measured motion (n, 3) (rad; NaN = not measured)."""
+    d = np.angle(np.exp(1j * (np.asarray(measured, float) - np.asarray(theta, float))))
+    cols = [k for k in range(3) if np.isfinite(d[:, k]).sum() >= 3]
+    if not cols:
+        return
+    med = float(np.degrees(np.nanmedian(np.abs(d[:, cols]))))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rel = [float(np.sqrt(np.nanmean(d[:, k] ** 2)) / np.nanstd(measured[:, k])) for k in cols]
+    if med > PAIR_ANGLE_DEG and np.median(rel) > PAIR_ANGLE_SHARE:
+        raise TrialError(where, f"its angles differ from this trial's measured ones by {med:.1f} deg (median; at "
+                         f"most {PAIR_ANGLE_DEG:g}), {np.median(rel):.1f} times their own spread: is it the "
+                         "forces.csv of this trial?")
+
+
+def check_forces_fit(cols: dict, t_rows, body: Body, chair: Chair, *, measured=None,
+                     where: str = "--forces") -> None:
+    """Refuse a forces.csv (its columns ``cols``: time, the twelve quantities,
+    theta, dtheta, ddtheta) that does not belong to this trial: its times are
+    not the trial's kinematic rows ``t_rows`` (s), its angles are not the
+    trial's ``measured`` angles at those rows ((n, 3) rad, NaN = not measured;
+    :data:`PAIR_ANGLE_DEG`), do not close this chair's chain with this body
+    (:data:`PAIR_MEDIAN_M`), or its loads and kinematics break this body's
+    and chair's equations of motion (:data:`PAIR_RESIDUAL`)."""
+    from ..quantities import QUANTITIES
+    from ..model.chain import chain_state
+    from ..model.dynamics import equations_of_motion
+
+    _pair_times(cols["time"], t_rows, where)
+    th = [np.column_stack([np.asarray(cols[f"{p}theta{k}"], float) for k in (1, 2, 3)]) for p in ("", "d", "dd")]
+    if measured is not None:
+        _pair_motion(th[0], measured, where)
+    x = np.column_stack([np.asarray(cols[q], float) for q in QUANTITIES])
+    seat = (x[:, QUANTITIES.index("F_BN")] != 0) | (x[:, QUANTITIES.index("F_BT")] != 0)
+    g = geometry(*points_from_angles(th[0], body, chair), body, chair, seat_on=seat)
+    med, worst = float(np.median(g["misfit"])), float(np.max(g["misfit"]))
+    if med > PAIR_MEDIAN_M or worst > PAIR_MAX_M:
+        raise TrialError(where, f"its angles do not close this trial's chain (B and C off the thigh and torso by "
+                         f"{med:.3f} m median, {worst:.3f} m at worst; at most {PAIR_MEDIAN_M:g} and {PAIR_MAX_M:g}):"
+                         " was it identified with another chair or body?")
+    M, rhs = equations_of_motion(chain_state(*th, body, chair, close_torso=False), body, chair)
+    res = np.abs(np.einsum("nij,nj->ni", M, x) - rhs).max(1) / (9.81 * float(body.m.sum()))
+    if float(np.median(res)) > PAIR_RESIDUAL:
+        raise TrialError(where, f"its loads break this trial's equations of motion (median residual "
+                         f"{np.median(res):.1%} of the body weight, at most {PAIR_RESIDUAL:.0%}): was it identified "
+                         "with another chair (footrest_deg, ...) or body (masses, inertias)?")

@@ -3,18 +3,24 @@ from __future__ import annotations
 
 import numpy as np
 
-NEEDED = ("theta1", "theta2", "theta3", "F_aN", "F_aT", "F_BN", "F_BT", "F_CN", "F_CT")
-"""The columns of forces.csv an OpenSim export needs."""
+def _needed() -> tuple[str, ...]:
+    """The columns of forces.csv an OpenSim export needs: the twelve
+    quantities (the loads, and to check the file belongs to the trial) and
+    the kinematics."""
+    from ..quantities import KINEMATICS, QUANTITIES
+
+    return (*QUANTITIES, *KINEMATICS)
 
 
 def read_forces(path):
-    """forces.csv for an export: time, theta1..3 and the contact forces, every row complete."""
+    """forces.csv for an export: time, the twelve quantities and the kinematics, every row complete."""
     from .csv import read_table
 
     from ..errors import TrialError
 
-    tab = read_table(path, allowed=lambda h: True, required=NEEDED)
-    for c in NEEDED:
+    needed = _needed()
+    tab = read_table(path, allowed=lambda h: True, required=needed)
+    for c in needed:
         bad = np.flatnonzero(~np.isfinite(tab.columns[c]))
         if bad.size:
             raise TrialError(f"{path}: row {bad[0] + 2}, column {c}",
