@@ -434,3 +434,20 @@ def test_an_export_appears_whole(ctx):
     assert rc == 0, err
     assert sorted(p.suffix for p in out.iterdir()) == [".mot", ".mot", ".osim", ".xml", ".xml"]
     assert not [p for p in ctx.tmp.rglob(".*")]
+
+
+def test_batch_into_the_trials_folder_refuses_to_overwrite_a_trial_file(ctx):
+    root = ctx.tmp / "trials"
+    d = root / "t"
+    shutil.copytree(ctx.t, d)
+    (d / "footrest.csv").rename(d / "forces.csv")
+    _edit(d / "trial.toml", "[noise]", '[data]\nfootrest = "forces.csv"\n\n[noise]')
+    _assert_refused(["batch", root, "-o", root], [ctx.tmp], "forces.csv", "input file")
+
+
+def test_live_report_into_the_recording_folder_is_refused(ctx):
+    rec = ctx.tmp / "rec"
+    rec.mkdir()
+    _assert_refused(["live", "--config", ctx.raw / "trial.toml", "--camera", ctx.raw / "video.avi", "--can-interface",
+                     "virtual", "--can-channel", "x", "-o", ctx.tmp / "l.csv", "--record", rec, "--report",
+                     rec / "r.json"], [ctx.tmp], "--record", "overwrite")

@@ -31,7 +31,12 @@ def find_trials(root) -> list[Path]:
     return sorted(p.parent for p in root.rglob("trial.toml"))
 
 
-def _name(root: Path, trial: Path) -> str:
+OUTPUT_FILES = ("forces.csv", "report.json", "forces.png")
+"""What batch writes for each trial into OUT/<trial>/ (:func:`trial_name`)."""
+
+
+def trial_name(root: Path, trial: Path) -> str:
+    """The name of a trial's folder in OUT: its path under root, parts joined by "__"."""
     rel = trial.relative_to(root)
     return "__".join(rel.parts) if rel.parts else trial.name
 
@@ -69,7 +74,7 @@ def run_batch(root, out, *, scheduler=None, method="qp", smoother="kalman", redo
     prev = _previous(out / "summary.csv")
     rows, todo = {}, []
     for t in trials:
-        name = _name(root, t)
+        name = trial_name(root, t)
         p = prev.get(name)
         if not redo and p is not None and p.get("status") == "ok" and (out / name / "forces.csv").is_file():
             p = dict(p); p["trial"] = name
@@ -97,7 +102,7 @@ def run_batch(root, out, *, scheduler=None, method="qp", smoother="kalman", redo
                     bar.update(1)
             if bar is not None:
                 bar.close()
-    ordered = [rows[_name(root, t)] for t in trials]
+    ordered = [rows[trial_name(root, t)] for t in trials]
     _write_summary(out / "summary.csv", ordered)
     return ordered, len(trials) - len(todo)
 

@@ -5,18 +5,33 @@ import sys
 from pathlib import Path
 
 from ..errors import TrialError
-from .common import (capped_workers, say, scheduler_address, workers_option)
+from .common import (capped_workers, config_inputs, say, scheduler_address, workers_option)
+
+
+def _batch_outputs(root: Path, out: Path):
+    """(label, path) of every file batch may write, and every file its trials
+    may read (from each trial.toml; a broken one fails alone later)."""
+    from ..batch.run import OUTPUT_FILES, find_trials, trial_name
+    from ..readers.config import load_config
+
+    outputs, inputs = [("-o", out / "summary.csv")], []
+    for t in find_trials(root):
+        outputs += [("-o", out / trial_name(root, t) / f) for f in OUTPUT_FILES]
+        try:
+            inputs += config_inputs(t, load_config(t / "trial.toml"))
+        except TrialError:
+            inputs.append(t / "trial.toml")
+    return outputs, inputs
 
 
 def _batch(args) -> int:
-    from ..batch.run import find_trials, run_batch
+    from ..batch.run import run_batch
     from ..writers.atomic import check_outputs
 
     root, out = Path(args.directory), Path(args.output)
-    find_trials(root)
     if out.exists() and not out.is_dir():
         raise TrialError(f"-o {args.output}", "exists and is not a directory")
-    check_outputs({"-o": out / "summary.csv"}, [p for p in (root / "trial.toml",)], make_dirs=True)
+    check_outputs(*_batch_outputs(root, out), make_dirs=True)
     rows, skipped = run_batch(args.directory, args.output, scheduler=args.scheduler, method=args.method,
                               smoother=args.smoother, redo=args.redo, progress=sys.stderr.isatty(),
                               workers=capped_workers(args.workers))

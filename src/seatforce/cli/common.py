@@ -111,20 +111,24 @@ def scheduler_address(text: str) -> str:
     return s.rstrip("/")
 
 
-def trial_inputs(trial) -> list[Path]:
-    """Every file a seated trial run may read (an output must be none of them)."""
+def config_inputs(directory, config) -> list[Path]:
+    """Every file a seated trial with this trial.toml may read: trial.toml,
+    the files [data] names (lab files too), the video names looked for, the
+    DBC (an output must be none of them)."""
     from ..readers.trial import VIDEO_NAMES
 
-    d = Path(trial.directory)
-    files = [d / "trial.toml", *(d / v for v in trial.config.files.values() if isinstance(v, str) and v),
+    d = Path(directory)
+    files = [d / "trial.toml", *(d / v for v in config.files.values() if isinstance(v, str) and v),
              *(d / nm for nm in VIDEO_NAMES)]
-    for p in (trial.video, trial.forceplate_log):
-        if p:
-            files.append(Path(p))
-    fp = trial.config.forceplate
+    fp = config.forceplate
     if fp is not None and fp.dbc:
         files.append(d / fp.dbc)
     return files
+
+
+def trial_inputs(trial) -> list[Path]:
+    """Every file a seated trial run may read (an output must be none of them)."""
+    return [*config_inputs(trial.directory, trial.config), *(Path(p) for p in (trial.video, trial.forceplate_log) if p)]
 
 
 def open_bus(interface, channel):

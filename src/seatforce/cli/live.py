@@ -13,6 +13,7 @@ def _live(args) -> int:
     from ..readers.files import require_file
 
     from ..readers.config import load_config
+    from ..readers.forceplate import dbc_path
 
     from ..live.core import LiveOptions
     from ..live.session import LiveSession, live_report, summary_lines
@@ -22,13 +23,14 @@ def _live(args) -> int:
     if camera_file is not None:
         require_file(camera_file)
     # live writes each row as it is estimated (no staging): its directory must exist already
-    check_outputs({"-o": args.output, "--plot": args.plot, "--report": args.report}, [args.config, camera_file],
+    dbc = dbc_path(cfg.forceplate, Path(args.config).parent) if cfg.forceplate is not None else None
+    check_outputs({"-o": args.output, "--plot": args.plot, "--report": args.report}, [args.config, camera_file, dbc],
                   plots=("--plot",))
     if args.record:
         rec = Path(args.record)
         if rec.exists() and not rec.is_dir():
             raise TrialError(f"--record {args.record}", "exists and is not a directory")
-        for p in (args.config, camera_file, args.output, args.plot):
+        for p in (args.config, camera_file, args.output, args.plot, args.report, dbc):
             if p and rec.exists() and Path(p).resolve().parent == rec.resolve():
                 raise TrialError(f"--record {args.record}", f"holds {p}, which the recording would overwrite")
     bus = open_bus(args.can_interface, args.can_channel)
