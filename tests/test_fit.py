@@ -98,14 +98,29 @@ def test_angles_of_another_chair_are_refused(sims):
         fit.check_fit(a.t_frames, DEFAULT_BODY, other, angles=a.angles)
 
 
-def test_one_angle_cannot_test_the_chain_but_the_rejections_count(sims):
+def test_one_angle_is_tested_against_the_physical_postures_and_the_rejections_count(sims):
     _, a = sims[("thrust", 0)]
     one = np.where(np.arange(3) == 1, a.angles, np.nan)
     rep = _check(a, angles=one, samples=120, rejected=30)
-    assert rep.frames == 0
-    assert rep.source.startswith("angles (chain not testable)") and rep.rejected_share == 0.25
+    assert rep.source == "one angle" and rep.frames == a.angles.shape[0] and rep.misfit_m < 1e-3
+    assert rep.rejected_share == 0.25
     with pytest.raises(TrialError, match=r"40% of the kinematic samples \(48 of 120\)"):
         _check(a, angles=one, samples=120, rejected=48)
+    # theta2 far beyond anything the closed chain reaches (a thigh pointing 60 deg down)
+    with pytest.raises(TrialError, match="do not fit the chair"):
+        _check(a, angles=np.where(np.arange(3) == 1, -1.0, np.nan) + 0 * a.angles)
+    # theta2 and theta3 without theta1: the lines cannot be built
+    two = np.where(np.arange(3) == 0, np.nan, a.angles)
+    assert _check(a, angles=two).source == "angles (chain not testable)"
+
+
+def test_one_angle_misfit_is_the_distance_beyond_the_physical_postures():
+    from seatforce.model.chain import physical_intervals
+
+    lo, hi = physical_intervals(DEFAULT_BODY, DEFAULT_CHAIR)[0]
+    m = fit.one_angle_misfit(np.array([0.5 * (lo + hi), hi + 0.1, np.nan]), 0, DEFAULT_BODY, DEFAULT_CHAIR)
+    np.testing.assert_allclose(m[:2], [0.0, 0.1 * DEFAULT_BODY.L[0]], atol=1e-9)
+    assert np.isnan(m[2])
 
 
 def test_a_lifted_thigh_is_no_misfit_with_the_seat_contact_off(sims):

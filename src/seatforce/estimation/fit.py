@@ -21,8 +21,8 @@ This module measures the fit and refuses beyond documented tolerances
   Refused when more than :data:`MISFIT_SHARE` of the frames misfit by more
   than :data:`FRAME_TOL_M`.  With angles the points are built from theta1..3
   through the chain, so only the two lines are tested (theta1 and theta2 at
-  least; with fewer angles the chain always closes and only the next check
-  applies).
+  least); one angle misfits by how far it lies beyond every physical posture
+  of the closed chain (the segment's length times the angle).
 - **Samples rejected** by the smoother as tracking glitches: refused above
   :data:`REJECTED_SHARE` of the samples present.
 
@@ -66,7 +66,9 @@ SEGMENTS = (("ankle pin A", "knee", "shank"), ("knee", "hip", "thigh"), ("hip", 
 class FitReport:
     """How the kinematics fit the body and chair.
 
-    source : "markers", "angles" or "angles (chain not testable)".
+    source : "markers", "angles", "one angle" (its distance beyond every
+        physical posture is the misfit) or "angles (chain not testable)"
+        (theta2 and theta3 without theta1).
     frames : frames with every value the geometric test needs.
     lengths_m : (3,) median A-knee, knee-hip, hip-shoulder distances (m;
         markers only, else None); declared_m : (3,) trial.toml's L1, L2, L3.
@@ -145,6 +147,33 @@ def points_from_angles(angles, body: Body, chair: Chair):
     return K, H, H + body.L[2] * u[:, 2]
 
 
+def one_angle_misfit(theta, index: int, body: Body, chair: Chair) -> np.ndarray:
+    """(n,) how far (m) one measured angle theta_{index+1} (n,) (rad, NaN =
+    missing) lies beyond every physical posture of the closed chain: the
+    segment's length times the angle to the nearest posture's (theta1: to the
+    nearest interval where the chain closes physically)."""
+    from ..model.chain import dependent_angles, independent_from_angle, physical_intervals
+
+    theta = np.asarray(theta, float)
+    ok = np.isfinite(theta)
+    out = np.full(theta.shape, np.nan)
+    if not ok.any():
+        return out
+    if index == 0:
+        iv = physical_intervals(body, chair)
+        if not iv.size:
+            return np.where(ok, np.inf, np.nan)
+        x = theta[ok, None]
+        out[ok] = np.min(np.maximum(np.maximum(iv[None, :, 0] - x, x - iv[None, :, 1]), 0.0), axis=1)
+    else:
+        th1 = independent_from_angle(theta[ok], index, body, chair)
+        th, _ = dependent_angles(th1[:, None], body, chair)
+        with np.errstate(invalid="ignore"):
+            out[ok] = np.abs(np.angle(np.exp(1j * (th[:, index] - theta[ok]))))
+        out[ok] = np.where(np.isfinite(th1), out[ok], np.inf)
+    return body.L[index] * out
+
+
 def _median(x) -> float | None:
     x = np.asarray(x, float)
     x = x[np.isfinite(x)]
@@ -172,6 +201,10 @@ def measure_fit(body: Body, chair: Chair, *, markers=None, angles=None, seat_on:
         return FitReport("markers", frames, lengths, declared, med, share, _median(np.abs(g["gap_B"])),
                          _median(np.abs(g["gap_C"])), **counts)
     ang = np.asarray(angles, float)
+    measured = [k for k in range(3) if np.isfinite(ang[:, k]).any()]
+    if len(measured) == 1 and seat_on is True:
+        frames, share, med = _share(one_angle_misfit(ang[:, measured[0]], measured[0], body, chair))
+        return FitReport("one angle", frames, None, declared, med, share, None, None, **counts)
     if not (np.isfinite(ang[:, 0]).any() and np.isfinite(ang[:, 1]).any()):
         return FitReport("angles (chain not testable)", 0, None, declared, None, 0.0, None, None, **counts)
     g = geometry(*points_from_angles(ang, body, chair), body, chair, seat_on=seat_on)
