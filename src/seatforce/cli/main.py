@@ -103,7 +103,22 @@ def main(argv=None) -> int:
     return status
 
 
+def quiet_warnings() -> None:
+    """At the process boundary: no library warning (numpy, scipy, dask ...)
+    on the operator's stderr, in this process or the ones it starts (Dask
+    workers, the page, the monitor), unless asked for (``python -W``,
+    PYTHONWARNINGS, or SEATFORCE_DEBUG=1).  Tests call :func:`main`, where
+    warnings stay errors."""
+    import os
+    import warnings
+    if sys.warnoptions or os.environ.get("PYTHONWARNINGS") or os.environ.get("SEATFORCE_DEBUG"):
+        return
+    warnings.simplefilter("ignore")
+    os.environ["PYTHONWARNINGS"] = "ignore"
+
+
 def entry() -> None:  # pragma: no cover
+    quiet_warnings()
     try:
         sys.exit(main())
     except KeyboardInterrupt:   # between the handlers (start-up, shutdown)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kalman import smooth_chain
+from .kalman import gross_outliers, smooth_chain
 from .measurement import DirectMeasurement
 
 Z95 = 1.959963984540054
@@ -24,7 +24,8 @@ class SmoothedChannels:
     sd, sd_d1, sd_d2 : (n, m) their posterior standard deviations.
     noise_sd : (m,) measurement noise of each channel; noise_source : (m,)
     where it came from.  missing, rejected : (m,) samples absent in the input
-    and rejected as glitches, per channel (both bridged by the smoother).
+    and rejected as glitches (absurd ones, :func:`.kalman.gross_outliers`,
+    included), per channel (both bridged by the smoother).
     q_c : (m,) process spectral densities.
     """
 
@@ -66,13 +67,16 @@ def smooth_channels(t, y, names, *, noise_sd=None, fixed_label: str = "--sd") ->
     names = tuple(names)
     if y.shape != (t.size, len(names)):
         raise ValueError(f"y must be ({t.size}, {len(names)}), got {y.shape}")
+    absent = ~np.isfinite(y)
+    absurd = gross_outliers(y)       # rejected before anything sees them (one 1e300 would swamp every sum)
+    y = np.where(absurd, np.nan, y)
     for k, nm in enumerate(names):
         if np.isfinite(y[:, k]).sum() < 6:
-            raise ValueError(f"channel {nm!r} has {int(np.isfinite(y[:, k]).sum())} samples, needs at least 6")
+            raise ValueError(f"channel {nm!r} has {int(np.isfinite(y[:, k]).sum())} usable samples, needs at least 6")
     est = smooth_chain(t, y, DirectMeasurement(names, angles=False), meas_sd=noise_sd, fixed_label=fixed_label)
     m = len(names)
     var = np.diagonal(est.cov, axis1=1, axis2=2)
     sd = np.sqrt(np.clip(var, 0.0, None))
     return SmoothedChannels(t, names, est.q, est.dq, est.ddq, sd[:, :m], sd[:, m:2 * m], sd[:, 2 * m:],
                             np.asarray(est.meas_sd, float), est.meas_sd_source,
-                            est.missing.sum(0), est.rejected.sum(0), np.asarray(est.q_c, float))
+                            absent.sum(0), est.rejected.sum(0) + absurd.sum(0), np.asarray(est.q_c, float))

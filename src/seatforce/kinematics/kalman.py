@@ -101,6 +101,27 @@ content at 4-6 Hz as noise too, brings the hip moment to the reference
 analysis (docs/kinematics.md).  Faster motions: give the noise level."""
 
 
+GROSS_SPREADS = 10.0
+"""A sample farther than this many times its channel's robust spread (5th to
+95th percentile of its values) from the median of its seven neighbours is
+absurd (a 1e300 in a column of angles): it never enters a noise estimate."""
+
+
+def gross_outliers(y) -> np.ndarray:
+    """(n, m) bool: the absurd samples of y (n, m) (:data:`GROSS_SPREADS`);
+    a smooth motion, however fast, stays within its own spread of its
+    running median, tracking glitches within a fraction of it."""
+    y = np.atleast_2d(np.asarray(y, float))
+    spread = np.zeros(y.shape[1])
+    for c, col in enumerate(y.T):
+        v = col[np.isfinite(col)]
+        if v.size:
+            lo, hi = np.percentile(v, [5, 95])
+            spread[c] = hi - lo
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _stand_out(y, GROSS_SPREADS * np.maximum(spread, 1e-300), 1.0)
+
+
 def channel_noise_sd(y, t=None, *, band_hz: float = MOTION_BAND_HZ) -> tuple[np.ndarray, tuple[str, ...]]:
     """Noise level of each channel of y (n, m) from its own high-frequency content.
 
@@ -114,9 +135,12 @@ def channel_noise_sd(y, t=None, *, band_hz: float = MOTION_BAND_HZ) -> tuple[np.
     (var(d^3 y) = 20 sigma^2 for white noise) is used instead.  Never zero:
     floored by the channel's quantisation (smallest step / sqrt(12)) and by
     1e-6 of its spread.  Returns sigma (m,) (NaN for a channel with too few
-    samples) and where each came from.
+    samples) and where each came from.  Absurd samples (:func:`gross_outliers`)
+    are left out first: one 1e300 would otherwise ring through the filter into
+    every residual and set the floor by its own size.
     """
     y = np.atleast_2d(np.asarray(y, float))
+    y = np.where(gross_outliers(y), np.nan, y)
     n = y.shape[0]
     fs = None
     if t is not None and n > 1:
