@@ -140,10 +140,31 @@ def open_bus(interface, channel):
 
 
 def serve_address(text: str):
-    host, sep, port = str(text).rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise TrialError("--serve", f"expected HOST:PORT (e.g. 127.0.0.1:8765), got {text!r}")
-    return host, int(port)
+    """--serve HOST:PORT (an IPv6 literal in brackets, [::1]:8765) -> (host, port)."""
+    import ipaddress
+    import re
+    s = str(text).strip()
+    m = re.fullmatch(r"\[([0-9A-Fa-f:.]+)\]:([0-9]{1,5})", s) or re.fullmatch(r"([A-Za-z0-9_.\-]+):([0-9]{1,5})", s)
+    if m and ":" in m[1]:
+        try:
+            ipaddress.IPv6Address(m[1])
+        except ValueError:
+            m = None
+    if not m or int(m[2]) > 65535:
+        hint = " (an IPv6 address in brackets: [::1]:8765)" if s.count(":") > 1 and "[" not in s else ""
+        raise TrialError("--serve", f"expected HOST:PORT (e.g. 127.0.0.1:8765){hint}, got {text!r}")
+    return m[1], int(m[2])
+
+
+def is_loopback(host: str) -> bool:
+    """Whether a --serve host keeps the page on this machine."""
+    import ipaddress
+    if host.lower().rstrip(".") == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def fresh_folder(name, own_files, signature) -> Path:

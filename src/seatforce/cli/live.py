@@ -5,7 +5,7 @@ import sys
 from pathlib import Path
 
 from ..errors import TrialError
-from .common import (open_bus, ranged, say, say_plain, serve_address)
+from .common import (is_loopback, open_bus, ranged, say, say_plain, serve_address)
 
 
 def _live(args) -> int:
@@ -19,6 +19,9 @@ def _live(args) -> int:
     from ..live.session import LiveSession, live_report, summary_lines
     cfg = load_config(args.config)
     serve = serve_address(args.serve) if args.serve else None
+    if serve is not None and not is_loopback(serve[0]):
+        say(f"warning: --serve {args.serve}: the operator's page is open to every machine that can reach this one "
+            "on that address (no password); 127.0.0.1 keeps it on this machine")
     camera_file = None if str(args.camera).isdigit() or "://" in str(args.camera) else args.camera
     if camera_file is not None:
         require_file(camera_file)
@@ -70,14 +73,14 @@ def _replay(args) -> int:
 
     from ..readers.forceplate import read_messages
 
-    from ..live.replay import replay_log
+    from ..live.replay import check_timing, replay_log
     d = Path(args.trial)
     if not d.is_dir():
         raise TrialError(d, "no such trial directory")
     log = d / load_config(d / "trial.toml").files["forceplate"]   # the log alone is enough: no kinematics needed
     if not log.exists():
         raise TrialError(args.trial, f"no {log.name} to replay")
-    read_messages(log)   # a garbage line or a binary file: one line before the bus opens
+    check_timing(read_messages(log), log)   # a garbage line, a binary file, a time jump: one line before the bus opens
     bus = open_bus(args.can_interface, args.can_channel)
     try:
         n = replay_log(log, bus, speed=args.speed, delay_s=args.delay)

@@ -62,6 +62,17 @@ class _State:
         self.jpeg_seq = 0
         self.session = uuid.uuid4().hex[:12]
         self.ended = False
+        self.refused_hosts = set()
+
+    def refused(self, host: str) -> None:
+        """One line on stderr for the first few foreign Host headers (not one per request)."""
+        import sys
+        with self.lock:
+            if len(self.refused_hosts) >= 3 or host in self.refused_hosts:
+                return
+            self.refused_hosts.add(host)
+        print(f"seatforce: page: refused a request for host {host[:80]!r} (not this page's address: "
+              "DNS rebinding?)", file=sys.stderr, flush=True)
 
     def add(self, t, x, lo, hi, lat, counters):
         with self.lock:
@@ -87,13 +98,59 @@ class _State:
         return json.dumps(body, allow_nan=False).encode()
 
 
-def _handler(state: _State):
+LOCAL_NAMES = ("localhost",)
+"""Host names always allowed in a request's Host header (with IP literals,
+the bound address and this machine's name)."""
+
+
+def _split_host(value: str) -> tuple[str, str]:
+    """A Host header's (host, port) ("" when absent); IPv6 in brackets."""
+    v = value.strip().lower()
+    if v.startswith("["):
+        h, _, rest = v[1:].partition("]")
+        return h, rest[1:] if rest.startswith(":") else ""
+    h, sep, port = v.rpartition(":")
+    return (h, port) if sep and port.isascii() and port.isdigit() else (v, "")
+
+
+def host_allowed(value: str | None, bound: str, port: int) -> bool:
+    """Whether a request's Host header names this page: an IP literal (which
+    no DNS rebinding can take over), the bound address, a localhost name or
+    this machine's name, and the page's own port if one is given.  A request
+    without a Host header (HTTP/1.0; no browser sends one) is allowed."""
+    import ipaddress
+    import socket
+    if value is None:
+        return True
+    host, p = _split_host(value)
+    if p and p != str(port):
+        return False
+    host = host.rstrip(".")
+    if host in LOCAL_NAMES or host == bound.lower().strip("[]") or host == socket.gethostname().lower():
+        return True
+    try:
+        ipaddress.ip_address(host)
+    except ValueError:
+        return False
+    return True
+
+
+def _handler(state: _State, bound: str, port_of):
     from http.server import BaseHTTPRequestHandler
     from urllib.parse import parse_qs, urlsplit
 
     class Handler(BaseHTTPRequestHandler):
         def log_message(self, *a):   # quiet: the session's stderr is the operator's
             pass
+
+        def _foreign(self) -> bool:
+            """Refuse (421) a request whose Host header is not this page's (DNS rebinding)."""
+            host = self.headers.get("Host")
+            if host_allowed(host, bound, port_of()):
+                return False
+            state.refused(host)
+            self._send(b"this page is served for its own address only", "text/plain", 421)
+            return True
 
         def _send(self, body: bytes, ctype: str, status: int = 200):
             self.send_response(status)
@@ -106,6 +163,8 @@ def _handler(state: _State):
         def do_GET(self):
             url = urlsplit(self.path)
             try:
+                if self._foreign():
+                    return
                 if url.path in STATIC:
                     name, ctype = STATIC[url.path]
                     self._send(static_file(name), ctype)
@@ -131,17 +190,30 @@ def _handler(state: _State):
     return Handler
 
 
+def _server_class(host: str):
+    """ThreadingHTTPServer, over IPv6 for an IPv6 literal (``::1``, ``::``)."""
+    import socket
+    from http.server import ThreadingHTTPServer
+    if ":" not in host:
+        return ThreadingHTTPServer
+
+    class Server6(ThreadingHTTPServer):
+        address_family = socket.AF_INET6
+    return Server6
+
+
 def _serve_main(host, port, rows_conn, jpeg_conn, ready):
     import signal
-    from http.server import ThreadingHTTPServer
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the session's: it ends us by closing the pipes
     try:
         os.nice(10)     # the page may lag; the estimator and the camera must not (2 cores)
     except OSError:
         pass
     state = _State()
+    bound = {}
     try:
-        httpd = ThreadingHTTPServer((host, port), _handler(state))
+        httpd = _server_class(host)((host, port), _handler(state, host, lambda: bound["port"]))
+        bound["port"] = httpd.server_address[1]
     except OSError as exc:
         ready.send(("error", str(exc)))
         return
