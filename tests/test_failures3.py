@@ -451,3 +451,153 @@ def test_live_report_into_the_recording_folder_is_refused(ctx):
     _assert_refused(["live", "--config", ctx.raw / "trial.toml", "--camera", ctx.raw / "video.avi", "--can-interface",
                      "virtual", "--can-channel", "x", "-o", ctx.tmp / "l.csv", "--record", rec, "--report",
                      rec / "r.json"], [ctx.tmp], "--record", "overwrite")
+
+
+# --- internal errors turned into refusals: all angles negated, every smoother ------------------------
+
+@pytest.mark.parametrize("extra", [(), ("--smoother", "poly4"), ("--method", "exact", "--smoother", "poly4"),
+                                   ("--window-frames", "50")])
+def test_negated_angles_are_one_line_with_every_smoother(ctx, extra):
+    _negate_angles(ctx.t)
+    line = _assert_refused(["identify", ctx.t, "-o", ctx.tmp / "f.csv", *extra], [ctx.tmp])
+    assert "internal error" not in line and "LinAlgError" not in line
+
+
+# --- one absurd sample, and no library warning on stderr -----------------------------------------
+
+def _absurd(c, value="1e300"):
+    lines = (c.t / "angles.csv").read_text().splitlines()
+    f = lines[30].split(",")
+    f[2] = value
+    lines[30] = ",".join(f)
+    p = c.tmp / "absurd.csv"
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def test_one_absurd_sample_does_not_drive_smooth(ctx):
+    from seatforce.readers.csv import read_table
+
+    rc, err = _cli(["smooth", ctx.t / "angles.csv", "-o", ctx.tmp / "clean.csv"], cwd=ctx.tmp)
+    assert rc == 0, err
+    rc, err = _cli(["smooth", _absurd(ctx), "-o", ctx.tmp / "s.csv"], cwd=ctx.tmp)
+    assert rc == 0, err
+    assert all(line.startswith("seatforce: ") for line in err.strip().splitlines()), err   # no warning
+    line = next(ln for ln in err.splitlines() if ln.startswith("seatforce: theta2:"))
+    assert "1 rejected" in line
+    sd = float(line.split("noise sd ")[1].split()[0])
+    assert 0.004 < sd < 0.02, line
+    got = read_table(ctx.tmp / "s.csv", allowed=lambda h: True).columns
+    ref = read_table(ctx.tmp / "clean.csv", allowed=lambda h: True).columns
+    assert np.max(np.abs(got["theta2"] - ref["theta2"])) < 0.01          # not flat, not ruined
+    assert np.max(got["theta2_hi"] - got["theta2_lo"]) < 0.1             # bands of the noise, not of 1e300
+
+
+def test_gross_outliers_leave_fast_honest_motion_alone():
+    from seatforce.kinematics.kalman import channel_noise_sd, gross_outliers
+
+    t = np.arange(600) / 100.0
+    y = np.column_stack([np.sin(2 * np.pi * 3 * t), np.round(np.sin(t) * 50) / 50, np.zeros_like(t)])
+    assert not gross_outliers(y).any()
+    y2 = y.copy()
+    y2[100, 0], y2[200, 1], y2[50, 2] = 1e300, -1e308, 5.0
+    assert gross_outliers(y2).sum() == 3 and gross_outliers(y2)[[100, 200, 50], [0, 1, 2]].all()
+    noisy = y + np.random.default_rng(0).normal(0, 0.01, y.shape)
+    bad = noisy.copy()
+    bad[300, 0] = 1e300
+    np.testing.assert_allclose(channel_noise_sd(bad, t)[0][0], channel_noise_sd(noisy, t)[0][0], rtol=0.05)
+
+
+def test_no_library_warning_on_stderr_on_valid_input(ctx):
+    for argv in (["smooth", ctx.t / "angles.csv", "-o", ctx.tmp / "s.csv"],
+                 ["identify", ctx.t, "-o", ctx.tmp / "f.csv", "--plot", ctx.tmp / "f.png"]):
+        rc, err = _cli(argv, cwd=ctx.tmp)
+        assert rc == 0, err
+        assert all(line.startswith("seatforce: ") for line in err.strip().splitlines()), err
+
+
+# --- replay: time jumps -------------------------------------------------------------------------
+
+def test_replay_refuses_a_time_jump_before_the_bus_opens(ctx):
+    pytest.importorskip("can")
+    import re
+
+    log = ctx.raw / "forceplate.log"
+    lines = log.read_text().splitlines()
+    for i in range(100, len(lines)):
+        m = re.match(r"\((\d+\.\d+)\)(.*)", lines[i])
+        lines[i] = f"({float(m[1]) + 1e6:.6f}){m[2]}"
+    log.write_text("\n".join(lines) + "\n")
+    _assert_refused(["replay", ctx.raw, "--can-interface", "virtual", "--can-channel", "jump"], [ctx.tmp],
+                    "frame 101", "at most 60 s")
+
+
+# --- the page: Host allow-list, beyond loopback, IPv6 --------------------------------------------
+
+@pytest.mark.parametrize("text, want", [("127.0.0.1:8765", ("127.0.0.1", 8765)), ("[::1]:8765", ("::1", 8765)),
+                                        ("localhost:0", ("localhost", 0)), ("0.0.0.0:80", ("0.0.0.0", 80))])
+def test_serve_addresses(text, want):
+    from seatforce.cli.common import serve_address
+
+    assert serve_address(text) == want
+
+
+@pytest.mark.parametrize("text", ["::1:8765", "[::g]:80", "host:\u0661\u0662", "host:70000", "[::1]", "8765"])
+def test_serve_address_refused(text):
+    from seatforce.cli.common import serve_address
+    from seatforce.errors import TrialError
+
+    with pytest.raises(TrialError, match="--serve"):
+        serve_address(text)
+
+
+def test_host_allow_list():
+    from seatforce.live.page import host_allowed
+
+    assert host_allowed("127.0.0.1:8765", "127.0.0.1", 8765) and host_allowed("localhost:8765", "127.0.0.1", 8765)
+    assert host_allowed("[::1]:8765", "::1", 8765) and host_allowed(None, "127.0.0.1", 8765)
+    assert host_allowed("192.168.1.5:8765", "0.0.0.0", 8765)                     # an IP literal cannot be rebound
+    assert not host_allowed("evil.example:8765", "127.0.0.1", 8765)
+    assert not host_allowed("evil.example", "127.0.0.1", 8765)
+    assert not host_allowed("localhost:9999", "127.0.0.1", 8765)
+
+
+def test_page_refuses_a_foreign_host_and_serves_over_ipv6(capfd):
+    import http.client
+    from seatforce.live.page import PageServer
+
+    for host in ("127.0.0.1", "::1"):
+        try:
+            srv = PageServer((host, 0))
+        except Exception as exc:   # noqa: BLE001  no IPv6 on this machine
+            if host == "::1":
+                pytest.skip(f"no IPv6 loopback here: {exc}")
+            raise
+        try:
+            assert srv.url.startswith("http://[::1]:" if host == "::1" else "http://127.0.0.1:")
+            for name, want in ((f"evil.example:{srv.port}", 421), (f"localhost:{srv.port}", 200)):
+                c = http.client.HTTPConnection(host, srv.port, timeout=10)
+                c.request("GET", "/data", headers={"Host": name})
+                assert c.getresponse().status == want, (host, name)
+                c.close()
+        finally:
+            srv.close()
+    err = capfd.readouterr().err
+    assert err.count("refused a request for host 'evil.example") == 2
+
+
+def test_serving_beyond_loopback_is_said(ctx, monkeypatch):
+    import seatforce.cli.live as live
+    from seatforce.errors import TrialError
+
+    def no_bus(*a):
+        raise TrialError("bus", "not opened in this test")
+    monkeypatch.setattr(live, "open_bus", no_bus)
+    rc, err, _ = _run(["live", "--config", ctx.raw / "trial.toml", "--camera", ctx.raw / "video.avi",
+                       "--can-interface", "virtual", "--can-channel", "x", "-o", ctx.tmp / "l.csv",
+                       "--serve", "0.0.0.0:0"])
+    assert rc == 2 and "warning: --serve 0.0.0.0:0" in err and "open to every machine" in err, err
+    rc, err, _ = _run(["live", "--config", ctx.raw / "trial.toml", "--camera", ctx.raw / "video.avi",
+                       "--can-interface", "virtual", "--can-channel", "x", "-o", ctx.tmp / "l.csv",
+                       "--serve", "[::1]:0"])
+    assert rc == 2 and "warning" not in err and len(err.strip().splitlines()) == 1, err
