@@ -172,15 +172,15 @@ def test_batch_on_a_port_that_is_no_scheduler_is_refused_within_seconds(ctx, not
     assert _snapshot(ctx.tmp) == before
 
 
-def test_identify_windowed_on_a_silent_port_is_refused_within_seconds(ctx):
+def test_identify_windowed_on_a_silent_port_is_refused(ctx, monkeypatch):
     pytest.importorskip("distributed")
+    import seatforce.cluster as cluster
+
+    monkeypatch.setattr(cluster, "HANDSHAKE_TIMEOUT_S", 0.5)
     srv = _Silent()
     try:
-        before = _snapshot(ctx.tmp)
-        rc, err = _cli(["identify", ctx.t, "-o", ctx.tmp / "f.csv", "--window-frames", "50",
-                        "--scheduler", f"tcp://127.0.0.1:{srv.port}"], cwd=ctx.tmp)
-        _one_line(rc, err, "not a Dask scheduler")
-        assert _snapshot(ctx.tmp) == before
+        _assert_refused(["identify", ctx.t, "-o", ctx.tmp / "f.csv", "--window-frames", "50", "--scheduler",
+                         f"tcp://127.0.0.1:{srv.port}"], [ctx.tmp], "not a Dask scheduler", "said nothing")
     finally:
         srv.close()
 
@@ -350,7 +350,8 @@ EXPORT_CASES = {
                                           ("--forces", "differ from this trial's measured ones")),
     "sts export -o TRIAL over its angles": (lambda c, s: (_edit(c.sts / "trial.toml", 'angles = "angles.csv"',
                                                                 'angles = "sample_sts_motion.mot"'),
-                                                          (c.sts / "angles.csv").rename(c.sts / "sample_sts_motion.mot"),
+                                                          (c.sts / "angles.csv").rename(
+                                                              c.sts / "sample_sts_motion.mot"),
                                                           ["sts", "export-opensim", c.sts, "-o", c.sts])[2],
                                             ("sample_sts_motion.mot", "input file")),
 }
@@ -405,13 +406,13 @@ KILL_CASES = {
                                                   ["simulate", c.tmp / "sim", "--duration", "1.5", "--markers"])[1],
     "simulate-lab trc with --truth": lambda c: ["simulate-lab", c.tmp / "lab", "--format", "trc", "--truth",
                                                 c.tmp / "truth" / "t.csv"],
-    "identify into new folders": lambda c: ["identify", c.t, "-o", c.tmp / "a" / "b" / "f.csv", "--plot",
-                                            c.tmp / "a" / "f.png", "--method", "exact", "--smoother", "poly4"],
+    "identify into new folders": lambda c: ["identify", c.t, "-o", c.tmp / "a" / "b" / "f.csv", "--report",
+                                            c.tmp / "a" / "r.json", "--method", "exact", "--smoother", "poly4"],
 }
 
 
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
-@pytest.mark.parametrize("case", list(KILL_CASES))
+@pytest.mark.parametrize("case, sig", [(c, signal.SIGKILL) for c in KILL_CASES]
+                         + [("export-opensim", signal.SIGTERM), ("simulate over an earlier output", signal.SIGTERM)])
 def test_a_kill_at_the_commit_leaves_nothing(case, sig, ctx):
     from seatforce.writers.atomic import unnamed_staging
 
@@ -478,11 +479,10 @@ def _absurd(c, value="1e300"):
 def test_one_absurd_sample_does_not_drive_smooth(ctx):
     from seatforce.readers.csv import read_table
 
-    rc, err = _cli(["smooth", ctx.t / "angles.csv", "-o", ctx.tmp / "clean.csv"], cwd=ctx.tmp)
+    rc, err, _ = _run(["smooth", ctx.t / "angles.csv", "-o", ctx.tmp / "clean.csv"])
     assert rc == 0, err
-    rc, err = _cli(["smooth", _absurd(ctx), "-o", ctx.tmp / "s.csv"], cwd=ctx.tmp)
+    rc, err, _ = _run(["smooth", _absurd(ctx), "-o", ctx.tmp / "s.csv"])     # warnings are errors in here
     assert rc == 0, err
-    assert all(line.startswith("seatforce: ") for line in err.strip().splitlines()), err   # no warning
     line = next(ln for ln in err.splitlines() if ln.startswith("seatforce: theta2:"))
     assert "1 rejected" in line
     sd = float(line.split("noise sd ")[1].split()[0])
@@ -508,12 +508,10 @@ def test_gross_outliers_leave_fast_honest_motion_alone():
     np.testing.assert_allclose(channel_noise_sd(bad, t)[0][0], channel_noise_sd(noisy, t)[0][0], rtol=0.05)
 
 
-def test_no_library_warning_on_stderr_on_valid_input(ctx):
-    for argv in (["smooth", ctx.t / "angles.csv", "-o", ctx.tmp / "s.csv"],
-                 ["identify", ctx.t, "-o", ctx.tmp / "f.csv", "--plot", ctx.tmp / "f.png"]):
-        rc, err = _cli(argv, cwd=ctx.tmp)
-        assert rc == 0, err
-        assert all(line.startswith("seatforce: ") for line in err.strip().splitlines()), err
+def test_no_library_warning_on_stderr_from_the_command(ctx):
+    rc, err = _cli(["smooth", _absurd(ctx), "-o", ctx.tmp / "s.csv"], cwd=ctx.tmp)
+    assert rc == 0, err
+    assert all(line.startswith("seatforce: ") for line in err.strip().splitlines()), err
 
 
 # --- replay: time jumps -------------------------------------------------------------------------

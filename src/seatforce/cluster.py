@@ -65,14 +65,17 @@ def _read_handshake(sock, deadline: float) -> bytes:
     return data
 
 
-def probe_scheduler(address: str, *, connect_s: float = CONNECT_TIMEOUT_S,
-                    handshake_s: float = HANDSHAKE_TIMEOUT_S) -> None:
+def probe_scheduler(address: str, *, connect_s: float | None = None, handshake_s: float | None = None) -> None:
     """Refuse (TrialError, one line) an address that is no Dask scheduler
-    within the deadlines: nothing listening, no answer, or an answer that is
-    not Dask's handshake (tcp:// only; other protocols get the connection test)."""
+    within the deadlines (default :data:`CONNECT_TIMEOUT_S`,
+    :data:`HANDSHAKE_TIMEOUT_S`): nothing listening, no answer, or an answer
+    that is not Dask's handshake (tcp:// only; other protocols get the
+    connection test)."""
     import socket
     import time
 
+    connect_s = CONNECT_TIMEOUT_S if connect_s is None else connect_s
+    handshake_s = HANDSHAKE_TIMEOUT_S if handshake_s is None else handshake_s
     label = f"--scheduler {address}"
     try:
         host, port = _host_port(address)

@@ -60,7 +60,8 @@ def _sensitivity(args) -> int:
     inputs = [p for p in d.iterdir() if p.is_file()] if d.is_dir() else []
     check_outputs({"-o": csv_path, "sensitivity.png": png_path}, inputs, make_dirs=True)
     keys, rows = run_sensitivity(args.trial, varies, args.output, scheduler=args.scheduler, method=args.method,
-                                 smoother=args.smoother, workers=capped_workers(args.workers), progress=sys.stderr.isatty())
+                                 smoother=args.smoother, workers=capped_workers(args.workers),
+                                 progress=sys.stderr.isatty())
     bad = [r for r in rows if r.get("status") != "ok"]
     if len(bad) == len(rows):
         reasons = sorted({str(r.get("error", "unknown")) for r in bad})

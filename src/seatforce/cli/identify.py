@@ -143,10 +143,12 @@ def register(sub) -> None:
     q.add_argument("--window-frames", type=integer, metavar="N",
                    help="identify in overlapping windows of N frames (bounded memory; docs/long-recordings.md); "
                         "default: windows of 5000 above 20000 frames; 0: always one solve")
-    q.add_argument("--scheduler", type=scheduler_address, help="tcp://host:port of a running Dask scheduler for the windows "
-                                       "(default: this process, one window after another)")
-    q.add_argument("--workers", type=workers_option, help="solve the windows on a local Dask cluster of N worker processes "
-                                               "(default: this process, one window after another)")
+    q.add_argument("--scheduler", type=scheduler_address,
+                   help="tcp://host:port of a running Dask scheduler for the windows "
+                        "(default: this process, one window after another)")
+    q.add_argument("--workers", type=workers_option,
+                   help="solve the windows on a local Dask cluster of N worker processes, 1 to 1024, at most "
+                        "what the machine takes (default: this process, one window after another)")
     q.set_defaults(func=_identify)
     sm = sub.add_parser("smooth", help="smooth the channels of a CSV (value, rates, accelerations, 95 %% bands)")
     sm.add_argument("input", help="CSV with a time column and numeric channels")

@@ -255,7 +255,9 @@ class OutputSet:
         """A staging directory for a whole output folder ``final`` (a trial):
         on commit it replaces ``final`` whole."""
         final = Path(final)
-        staged = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-", dir=_existing(final.parent)))
+        base = _existing(final.parent)
+        _remove_stale(base, final.name)
+        staged = Path(tempfile.mkdtemp(prefix=f".{final.name}.tmp-{os.getpid()}-", dir=base))
         os.chmod(staged, 0o777 & ~_umask())
         self._dirs.append((staged, final))
         return staged
@@ -377,6 +379,27 @@ class OutputSet:
             except OSError:
                 pass
         self._files, self._dirs, self._sealed, self._made = [], [], [], []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+def _remove_stale(directory: Path, name: str) -> None:
+    """Remove the staging folders ``.NAME.tmp-PID-*`` that a process killed
+    while writing them (SIGKILL) left in ``directory``."""
+    import re
+    pattern = re.compile(rf"\.{re.escape(name)}\.tmp-([0-9]+)-[^/]*")
+    for p in directory.glob(f".{name}.tmp-*"):
+        m = pattern.fullmatch(p.name)
+        if m and p.is_dir() and not p.is_symlink() and not _alive(int(m[1])):
+            shutil.rmtree(p, ignore_errors=True)
 
 
 def _link(staged: str, name: Path) -> None:
