@@ -37,15 +37,25 @@ def number(text: str) -> float:
     return v
 
 
+def integer(text: str) -> int:
+    """A whole number written plainly: ASCII digits with an optional sign (no
+    '1_0', '1e3', '1.0' or '١٢'): argparse type helper."""
+    import re
+    s = str(text).strip()
+    if not re.fullmatch(r"[+-]?[0-9]{1,30}", s):
+        try:
+            number(s)
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}")
+    return int(s)
+
+
 def ranged(kind, *, lo=None, hi=None, lo_open=False, what=""):
-    """An argparse type: a number of ``kind`` (int or float) within [lo, hi]
-    (``lo_open``: > lo)."""
+    """An argparse type: a number of ``kind`` (int or float, each parsed
+    strictly: :func:`integer`, :func:`number`) within [lo, hi] (``lo_open``: > lo)."""
     def parse(text: str):
-        v = number(text)
-        if kind is int:
-            if v != int(v) or any(c in text for c in ".eE"):
-                raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}")
-            v = int(v)
+        v = integer(text) if kind is int else number(text)
         if lo is not None and (v <= lo if lo_open else v < lo):
             raise argparse.ArgumentTypeError(f"must be {'>' if lo_open else '>='} {lo:g}{what}, got {text!r}")
         if hi is not None and v > hi:
@@ -55,11 +65,34 @@ def ranged(kind, *, lo=None, hi=None, lo_open=False, what=""):
     return parse
 
 
+MAX_WORKERS = 1024
+"""--workers above this is refused outright; below it, more than the machine
+takes is capped (:func:`seatforce.cluster.worker_cap`) and said."""
+
+workers_option = ranged(int, lo=1, hi=MAX_WORKERS)
+"""--workers N: a count of local Dask worker processes, 1 to MAX_WORKERS."""
+
+
+def capped_workers(n: int | None) -> int | None:
+    """--workers as the local cluster will have it: at most what the machine
+    takes (:func:`seatforce.cluster.worker_cap`), said on stderr when capped."""
+    from ..cluster import worker_cap
+
+    if n is None:
+        return None
+    cap = worker_cap()
+    if n > cap:
+        say(f"warning: --workers {n}: this machine takes {cap} worker processes (one per core available, "
+            f"at least 2); using {cap}")
+        return cap
+    return n
+
+
 def led_roi(text: str) -> str:
     """--led-roi: four whole numbers x, y, width, height (brackets and commas optional)."""
     import re
     parts = [p for p in re.split(r"[\s,]+", text.strip().strip("[]").strip()) if p]
-    if len(parts) != 4 or not all(re.fullmatch(r"\d+", p) for p in parts):
+    if len(parts) != 4 or not all(re.fullmatch(r"[0-9]+", p) for p in parts):
         raise argparse.ArgumentTypeError(f"expected four whole pixel numbers x, y, width, height, got {text!r}")
     x, y, w, h = (int(p) for p in parts)
     if w <= 0 or h <= 0:
@@ -68,11 +101,29 @@ def led_roi(text: str) -> str:
 
 
 def scheduler_address(text: str) -> str:
-    """--scheduler: a Dask address protocol://host:port."""
+    """--scheduler: a Dask address protocol://host:port (port 1 to 65535;
+    an IPv6 host in brackets)."""
     import re
-    if not re.fullmatch(r"(tcp|tls|ucx|inproc|ws|wss)://[A-Za-z0-9_.\-\[\]:]+(:\d+)?/?", text.strip()):
+    s = str(text).strip()
+    m = re.fullmatch(r"(tcp|tls|ucx|ws|wss)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.\-]+):([0-9]{1,5})/?", s)
+    if not m or not 1 <= int(m[3]) <= 65535:
         raise argparse.ArgumentTypeError(f"expected a Dask scheduler address like tcp://host:8786, got {text!r}")
-    return text.strip()
+    return s.rstrip("/")
+
+
+def config_inputs(directory, config) -> list[Path]:
+    """Every file a seated trial with this trial.toml may read: trial.toml,
+    the files [data] names (lab files too), the video names looked for, the
+    DBC (an output must be none of them)."""
+    from ..readers.trial import VIDEO_NAMES
+
+    d = Path(directory)
+    files = [d / "trial.toml", *(d / v for v in config.files.values() if isinstance(v, str) and v),
+             *(d / nm for nm in VIDEO_NAMES)]
+    fp = config.forceplate
+    if fp is not None and fp.dbc:
+        files.append(d / fp.dbc)
+    return files
 
 
 def window_option(args, *, progress: bool):
@@ -81,7 +132,8 @@ def window_option(args, *, progress: bool):
     if args.window_frames is not None and args.window_frames < 0:
         raise TrialError("--window-frames", f"must be 0 (one solve) or a number of frames, not {args.window_frames}")
     try:
-        return Windows(frames=args.window_frames, scheduler=args.scheduler, workers=args.workers, progress=progress)
+        return Windows(frames=args.window_frames, scheduler=args.scheduler, workers=capped_workers(args.workers),
+                       progress=progress)
     except ValueError as exc:
         raise TrialError("--workers" if args.workers is not None else "--window-frames", str(exc)) from None
 
@@ -95,10 +147,31 @@ def open_bus(interface, channel):
 
 
 def serve_address(text: str):
-    host, sep, port = str(text).rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 <= int(port) <= 65535:
-        raise TrialError("--serve", f"expected HOST:PORT (e.g. 127.0.0.1:8765), got {text!r}")
-    return host, int(port)
+    """--serve HOST:PORT (an IPv6 literal in brackets, [::1]:8765) -> (host, port)."""
+    import ipaddress
+    import re
+    s = str(text).strip()
+    m = re.fullmatch(r"\[([0-9A-Fa-f:.]+)\]:([0-9]{1,5})", s) or re.fullmatch(r"([A-Za-z0-9_.\-]+):([0-9]{1,5})", s)
+    if m and ":" in m[1]:
+        try:
+            ipaddress.IPv6Address(m[1])
+        except ValueError:
+            m = None
+    if not m or int(m[2]) > 65535:
+        hint = " (an IPv6 address in brackets: [::1]:8765)" if s.count(":") > 1 and "[" not in s else ""
+        raise TrialError("--serve", f"expected HOST:PORT (e.g. 127.0.0.1:8765){hint}, got {text!r}")
+    return m[1], int(m[2])
+
+
+def is_loopback(host: str) -> bool:
+    """Whether a --serve host keeps the page on this machine."""
+    import ipaddress
+    if host.lower().rstrip(".") == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 def fresh_folder(name, own_files, signature) -> Path:
@@ -131,3 +204,26 @@ def session_folder(name) -> None:
     if d.exists() and not d.is_dir():
         raise TrialError(f"-o {name}", "exists and is not a directory")
     check_outputs({f"-o {name}": d / "session"}, make_dirs=True)
+
+
+def session_outputs(folder, trial_name: str, inputs) -> None:
+    """Refuse, before anything runs, an OpenSim export whose files (every one
+    :func:`seatforce.writers.opensim.session_files` names, the later
+    InverseDynamicsTool output too) would replace an input (the trial's
+    files, ``--forces``; also through links), or that lands in a folder
+    holding another session's setup."""
+    from ..writers.atomic import check_outputs
+    from ..writers.opensim import check_folder, session_files, session_name
+
+    name = session_name(trial_name)
+    check_folder(Path(folder), f"{name}_id_setup.xml")
+    files = session_files(folder, name, loads=True)
+    check_outputs([("-o", Path(folder) / p.name) for p in files.values()], inputs, make_dirs=True)
+
+
+def sts_inputs(trial) -> list[Path]:
+    """Every file a sit-to-stand run reads (an output must be none of them)."""
+    files = [trial.path, trial.angles.path]
+    if trial.lab is not None:
+        files += [trial.lab.path, *(p.path for p in (trial.lab.feet, trial.lab.seat) if p is not None)]
+    return [Path(p) for p in files]

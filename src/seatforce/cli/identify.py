@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..errors import TrialError
-from .common import say, window_option
+from .common import integer, say, scheduler_address, window_option, workers_option
 
 
 def _identify(args) -> int:
@@ -45,6 +45,9 @@ def _identify(args) -> int:
     for w in ident.report.warnings:
         if w not in trial.config.warnings:
             say(f"warning: {w}")
+    if (args.scheduler or args.workers) and ident.report.windows is None:
+        say(f"note: {'--scheduler' if args.scheduler else '--workers'} not used: {ident.report.frames} frames are "
+            "solved at once (windows above 20000 frames, or with --window-frames N)")
     if args.diagnostics and not diagnostics:
         say("warning: --diagnostics needs --method qp; none written")
     say("wrote " + ", ".join(str(p) for p in out.committed))
@@ -134,13 +137,15 @@ def register(sub) -> None:
     q.add_argument("--report", metavar="FILE.json",
                    help="the run's facts as one JSON object (solver status, friction used, noise levels, "
                         "missing samples, timings; docs/report.md)")
-    q.add_argument("--window-frames", type=int, metavar="N",
+    q.add_argument("--window-frames", type=integer, metavar="N",
                    help="identify in overlapping windows of N frames (bounded memory; docs/long-recordings.md); "
                         "default: windows of 5000 above 20000 frames; 0: always one solve")
-    q.add_argument("--scheduler", help="tcp://host:port of a running Dask scheduler for the windows "
-                                       "(default: this process, one window after another)")
-    q.add_argument("--workers", type=int, help="solve the windows on a local Dask cluster of N worker processes "
-                                               "(default: this process, one window after another)")
+    q.add_argument("--scheduler", type=scheduler_address,
+                   help="tcp://host:port of a running Dask scheduler for the windows "
+                        "(default: this process, one window after another)")
+    q.add_argument("--workers", type=workers_option,
+                   help="solve the windows on a local Dask cluster of N worker processes, 1 to 1024, at most "
+                        "what the machine takes (default: this process, one window after another)")
     q.set_defaults(func=_identify)
     sm = sub.add_parser("smooth", help="smooth the channels of a CSV (value, rates, accelerations, 95 %% bands)")
     sm.add_argument("input", help="CSV with a time column and numeric channels")

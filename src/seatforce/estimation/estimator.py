@@ -35,6 +35,7 @@ from ..report import KinematicsReport
 from . import friction as fr
 from . import motion
 from .constrained import EstimationOptions
+from .fit import check_fit, smoother_counts
 from .measurements import interpolate_at
 from .problem import ForceProblem, KinematicRows, MeasuredForces
 from .results import ForceEstimate, FrictionEstimate
@@ -149,6 +150,9 @@ class Estimator:
             mot = self._smooth(meas, rows, closed=closed, kin_noise=kin_noise)
         t = meas.t[rows]
         motion.check_closure(mot.state, cfg, t, seat_on)
+        # kinematics that do not fit the declared body and chair are refused before any force is estimated
+        check_fit(meas.t, cfg.body, cfg.chair, markers=meas.markers, angles=meas.angles, seat_on=closed,
+                  lab=cfg.lab is not None, where=str(cfg.path), **smoother_counts(mot.smoothed))
         return RecordingMotion(t, rows, mot, seat_on, note)
 
     def _smooth(self, meas: Measurements, rows, *, closed: bool, kin_noise=None) -> motion.Motion:
