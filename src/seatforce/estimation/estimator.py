@@ -256,7 +256,11 @@ class Estimator:
             cnt = measured.count.copy(); cnt[:, 0] = np.isfinite(span.F_aN_at)
             measured = MeasuredForces(y, measured.var, cnt)
         else:
-            est = (problem or self.span_problem(span)).solve(friction)
+            try:
+                est = (problem or self.span_problem(span)).solve(friction)
+            except np.linalg.LinAlgError as exc:   # a Hessian no data of this model can give: not a user's typo
+                raise EstimationError(f"the constrained estimate failed: {exc} (the kinematics and forces do not "
+                                      "make a well-posed problem for this body and chair)") from None
             if strict and not est.solver.usable:
                 raise EstimationError(f"the constrained estimate failed: the QP solver ended "
                                       f"{est.solver.status.value} ({est.solver.iterations} iterations)")
