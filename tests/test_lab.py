@@ -248,23 +248,33 @@ def test_simulate_lab_and_the_bundled_lab_example(tmp_path):
 
 
 def test_footrest_from_a_c3d_force_platform(tmp_path):
-    """[lab] footrest = { plate = 1 }: ezc3d reads the platform in the lab frame;
-    the body receives minus what the plate measures."""
-    import math
+    """[lab] footrest = { plate = 1 }: a type-2 plate on the inclined footrest,
+    written as real systems store it (the force on the foot and its moment
+    about the transducer, in the plate's axes, z into the plate), reads back
+    as the force on the body along the footrest."""
+    from seatforce.sim.lab import plate_corners, type2_channels
+
     frame = LabFrame()
+    thf = math.radians(20.0)
     sim = c3d_held(simulate(SimOptions(kind="push", duration=1.0, fps=100.0, markers=True, seed=5)))
     write_lab_trial(sim, tmp_path / "t", fmt="c3d", frame=frame)
     rec = read_c3d(tmp_path / "t" / "trial.c3d")
     k = rec.analog.t.size
     N = 200.0 + 30.0 * np.sin(np.arange(k) / 50.0)
     T = 40.0 * np.cos(np.arange(k) / 70.0)
-    on_plate = -footrest_vector(N, T, math.radians(20.0), frame)
-    analog = {"Fx1": on_plate[:, 0], "Fy1": on_plate[:, 1], "Fz1": on_plate[:, 2],
-              "Mx1": np.zeros(k), "My1": np.zeros(k), "Mz1": np.zeros(k)}
-    corners = [[200, 200, 0], [-200, 200, 0], [-200, -300, 0], [200, -300, 0]]   # plate axes = lab axes
+    on_foot = footrest_vector(N, T, thf, frame)                       # lab axes
+    normal = footrest_vector(np.array([1.0]), np.array([0.0]), thf, frame)[0]
+    lateral = np.array([1.0, 0.0, 0.0])                               # LabFrame(): x is lateral
+    centre = np.array([250.0, 1500.0, 100.0])
+    corners = plate_corners(centre, lateral, -normal, (150.0, 200.0))
+    cop = centre + 30.0 * np.cross(normal, lateral)                   # on the surface, off its centre
+    analog = type2_channels(on_foot, np.tile(cop, (k, 1)), corners)
     write_c3d(tmp_path / "t" / "trial.c3d", rec.t_markers, rec.markers, analog_rate=1000.0, analog=analog,
               analog_units={"Mx1": "Nmm", "My1": "Nmm", "Mz1": "Nmm"},
               platforms=[{"channels": list(analog), "corners": corners, "origin": [0, 0, -40]}])
+    pl = read_c3d(tmp_path / "t" / "trial.c3d").platform(1)
+    np.testing.assert_allclose(pl.cop, np.tile(cop, (k, 1)) * 1e-3, atol=1e-6)
+    np.testing.assert_allclose(pl.normal, normal, atol=1e-6)          # corners stored as 32-bit floats
     p = tmp_path / "t" / "trial.toml"
     p.write_text(p.read_text().replace('footrest = { F_aN = "Fz1" }', "footrest = { plate = 1 }"))
     tab = read_folder(tmp_path / "t").footrest

@@ -121,13 +121,20 @@ def test_sts_lab_errors(lab_trials, tmp_path, capsys, old, new, msg):
 
 
 def test_plates_as_c3d_force_platforms_read_the_same(lab_trials, tmp_path):
-    """The same trial with its plates written as FORCE_PLATFORM type-2 plates
-    (forces and moments on the plates; ezc3d computes force and CoP) gives the
-    plates of the channel version: sign (minus the plate's) and CoP right."""
+    """The same trial with its plates written as real systems write FORCE_PLATFORM
+    type-2 plates (the force on the body and its moment about the transducer,
+    plate axes with z down) gives the plates of the channel version: sign,
+    CoP right, and the seat empty (unloaded) where it carries less than 20 N."""
+    from seatforce.readers.platforms import UNLOADED_N
+
     write_sts_lab_trial(tmp_path / "fp", OPTS, platforms=True)
     assert "feet = { plate = 1 }" in (tmp_path / "fp" / "trial.toml").read_text()
     a, b = load_sts_trial(lab_trials / "plates"), load_sts_trial(tmp_path / "fp")
     np.testing.assert_allclose(b.lab.feet.force, a.lab.feet.force, atol=1e-3)
     np.testing.assert_allclose(b.lab.feet.cop, a.lab.feet.cop, atol=1e-5)
-    np.testing.assert_allclose(b.lab.seat.force, a.lab.seat.force, atol=1e-3)
+    assert (b.lab.feet.force[:, 1] > 0).all()                   # the floor pushes the body up
+    empty = b.lab.seat.unloaded
+    np.testing.assert_array_equal(empty, a.lab.seat.force[:, 1] < UNLOADED_N)
+    assert np.isnan(b.lab.seat.force[empty]).all() and 0 < empty.sum() < empty.size
+    np.testing.assert_allclose(b.lab.seat.force[~empty], a.lab.seat.force[~empty], atol=1e-3)
     np.testing.assert_allclose(b.angles.columns["phi2"], a.angles.columns["phi2"])

@@ -459,17 +459,28 @@ class ForceMap:
 
     F_aN, F_aT : the footrest's normal and tangential force directly (N); or
     force : three channels, the force on the body along the lab's x, y, z (N);
-    cop : three channels, its point of application in lab coordinates (m);
-    plate : or a C3D FORCE_PLATFORM by number (1-based), read by ezc3d in the
-    lab frame: the force on the body is minus the platform's (a plate measures
-    what the subject exerts on it), the CoP the platform's.
+    cop : three channels, its point of application in lab coordinates (their
+        unit, else ``cop_unit``, else m);
+    plate : or a C3D FORCE_PLATFORM by number (1-based): the force the plate
+        exerts on the body, lab axes, and its CoP (seatforce.readers.platforms).
     """
 
     F_aN: str | None = None
     F_aT: str | None = None
     force: tuple[str, str, str] | None = None
     cop: tuple[str, str, str] | None = None
-    plate: int | None = None            # a C3D force platform (1-based): force and CoP from its channels
+    plate: int | None = None
+    cop_unit: str | None = None
+
+
+@dataclass(frozen=True)
+class EventMap:
+    """A C3D event named in ``[lab]``: the ``occurrence``-th (1-based, by
+    time) event labelled ``label`` (and of ``context``, when given)."""
+
+    label: str
+    context: str | None = None
+    occurrence: int = 1
 
 
 @dataclass(frozen=True)
@@ -483,6 +494,9 @@ class LabMap:
         (sit-to-stand: the ankle marker).
     markers : model role (knee, hip, ...) -> marker label in the file.
     forces : "footrest" | "feet" | "seat" -> ForceMap.
+    duplicates : a label given to several points -> which occurrence to take
+        (1-based, in file order).
+    events : "seat_off" (sit-to-stand) -> the C3D event that marks it.
     """
 
     where: str
@@ -493,6 +507,8 @@ class LabMap:
     origin: tuple[float, float, float] | str | None
     markers: dict[str, str]
     forces: dict[str, ForceMap]
+    duplicates: dict[str, int] = field(default_factory=dict)
+    events: dict[str, EventMap] = field(default_factory=dict)
 
 
 def _axis(r: "_Reader", t: dict, key: str):
@@ -514,8 +530,8 @@ def _channel_triple(r: "_Reader", v, label: str):
 def _force_map(r: "_Reader", name: str, v) -> ForceMap:
     label = f"[lab] {name}"
     if not isinstance(v, dict):
-        r.fail(label, "must be a table, e.g. { force = [\"Fx1\", \"Fy1\", \"Fz1\"] }")
-    known = (("F_aN", "F_aT", "force", "cop", "plate") if name == "footrest" else ("force", "cop", "plate"))
+        r.fail(label, "must be a table, e.g. { force = [\"Fx1\", \"Fy1\", \"Fz1\"] } or { plate = 1 }")
+    known = (("F_aN", "F_aT") if name == "footrest" else ()) + ("force", "cop", "cop_unit", "plate")
     for k in v:
         if k not in known:
             r.fail(f"{label} {k}", f"unknown key (expected {', '.join(known)})")
@@ -525,55 +541,55 @@ def _force_map(r: "_Reader", name: str, v) -> ForceMap:
             r.fail(f"{label} plate", f"must be a force platform number (1, 2, ...), got {n!r}")
         if len(v) > 1:
             r.fail(f"{label} plate", "a platform gives force and CoP itself: no other key beside it")
-        return ForceMap(force=tuple(f"-FP{n}.F{a}" for a in "xyz"), cop=tuple(f"FP{n}.C{a}" for a in "xyz"),
-                        plate=n)
+        return ForceMap(plate=n)
     for k in ("F_aN", "F_aT"):
         if k in v and (not isinstance(v[k], str) or not v[k].lstrip("-")):
             r.fail(f"{label} {k}", f"must be a channel name, got {v[k]!r}")
+    unit = v.get("cop_unit")
+    if unit is not None and unit not in ("m", "mm", "cm"):
+        r.fail(f"{label} cop_unit", f'must be "m", "mm" or "cm", got {unit!r}')
+    if unit is not None and "cop" not in v:
+        r.fail(f"{label} cop_unit", "needs cop beside it")
     fm = ForceMap(v.get("F_aN"), v.get("F_aT"),
                   _channel_triple(r, v["force"], f"{label} force") if "force" in v else None,
-                  _channel_triple(r, v["cop"], f"{label} cop") if "cop" in v else None)
+                  _channel_triple(r, v["cop"], f"{label} cop") if "cop" in v else None, None, unit)
     if (fm.force is None) == (fm.F_aN is None):
         r.fail(label, "needs either force = [x, y, z]" + (" or F_aN (and F_aT)" if name == "footrest" else "")
-               + ", not both")
+               + ", or plate = N, not both")
     if fm.F_aT is not None and fm.F_aN is None:
         r.fail(f"{label} F_aT", "needs F_aN beside it")
     return fm
 
 
-def parse_lab(r: "_Reader", t, *, roles, forces, need_markers: bool = True) -> LabMap:
-    """Validate a ``[lab]`` table (see :class:`LabMap`); ``roles``: the marker
-    roles the model needs; ``forces``: the force tables it may name;
-    ``need_markers``: whether the kinematics come from the lab file (else only
-    the axes and the forces are needed)."""
-    if not isinstance(t, dict):
-        r.fail("[lab]", "must be a table")
-    known = ("forward", "up", "origin", "origin_m", "markers") + tuple(forces)
-    for k in t:
-        if k not in known:
-            r.fail(f"[lab] {k}", f"unknown key (expected {', '.join(known)})")
-    fwd = _axis(r, t, "forward")
-    up = _axis(r, t, "up")
-    if fwd[0] == up[0]:
-        r.fail("[lab] up", f"must be another lab axis than forward ({t['forward']!r})")
-    if "origin" in t and "origin_m" in t:
-        r.fail("[lab] origin", "give origin (a marker label) or origin_m (coordinates), not both")
-    origin = None
-    if "origin_m" in t:
-        o = t["origin_m"]
-        if (not isinstance(o, list) or len(o) != 3
-                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in o)):
-            r.fail("[lab] origin_m", f"must be three numbers (lab coordinates in metres), got {o!r}")
-        origin = tuple(float(x) for x in o)
-    elif "origin" in t:
-        if not isinstance(t["origin"], str) or not t["origin"]:
-            r.fail("[lab] origin", f"must be a marker label, got {t['origin']!r}")
-        origin = t["origin"]
-    elif "ankle" not in roles and need_markers:
-        raise TrialError(r.where, "missing key origin (a marker label) or origin_m (lab coordinates of B) in [lab]")
+def _event_map(r: "_Reader", key: str, v) -> EventMap:
+    label = f"[lab] {key}"
+    if not isinstance(v, dict) or not isinstance(v.get("event"), str) or not v["event"]:
+        r.fail(label, f'must be a table {{ event = "C3D event label" }} (context, occurrence optional), got {v!r}')
+    for k in v:
+        if k not in ("event", "context", "occurrence"):
+            r.fail(f"{label} {k}", "unknown key (expected event, context, occurrence)")
+    ctx = v.get("context")
+    if ctx is not None and not isinstance(ctx, str):
+        r.fail(f"{label} context", f"must be a C3D event context such as \"Left\", got {ctx!r}")
+    occ = v.get("occurrence", 1)
+    if isinstance(occ, bool) or not isinstance(occ, int) or occ < 1:
+        r.fail(f"{label} occurrence", f"must be 1, 2, ... (by time), got {occ!r}")
+    return EventMap(v["event"], ctx, occ)
+
+
+def _duplicates(r: "_Reader", v) -> dict[str, int]:
+    if not isinstance(v, dict):
+        r.fail("[lab] duplicates", 'must be a table { "label" = occurrence }, e.g. { T8 = 2 }')
+    for k, n in v.items():
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            r.fail(f"[lab] duplicates.{k}", f"must be which occurrence to take (1, 2, ... in file order), got {n!r}")
+    return dict(v)
+
+
+def _markers(r: "_Reader", t: dict, roles, need_markers: bool) -> dict[str, str]:
     mk = t.get("markers")
     if mk is None and not need_markers:
-        mk = {}
+        return {}
     if mk is None:
         raise TrialError(r.where, f"missing key markers in [lab] ({', '.join(roles)} -> marker labels)")
     if not isinstance(mk, dict):
@@ -586,11 +602,57 @@ def parse_lab(r: "_Reader", t, *, roles, forces, need_markers: bool = True) -> L
     for role in roles:
         if role not in mk and need_markers:
             raise TrialError(r.where, f"missing key {role} in [lab] markers")
+    seen: dict[str, str] = {}
+    for k, v in mk.items():
+        if v in seen:
+            r.fail(f"[lab] markers.{k}", f"{v!r} is already the {seen[v]} marker: two roles cannot share one marker")
+        seen[v] = k
+    return dict(mk)
+
+
+def _origin(r: "_Reader", t: dict, roles, need_markers: bool):
+    if "origin" in t and "origin_m" in t:
+        r.fail("[lab] origin", "give origin (a marker label) or origin_m (coordinates), not both")
+    if "origin_m" in t:
+        o = t["origin_m"]
+        if (not isinstance(o, list) or len(o) != 3
+                or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in o)):
+            r.fail("[lab] origin_m", f"must be three numbers (lab coordinates in metres), got {o!r}")
+        return tuple(float(x) for x in o)
+    if "origin" in t:
+        if not isinstance(t["origin"], str) or not t["origin"]:
+            r.fail("[lab] origin", f"must be a marker label, got {t['origin']!r}")
+        return t["origin"]
+    if "ankle" not in roles and need_markers:
+        raise TrialError(r.where, "missing key origin (a marker label) or origin_m (lab coordinates of B) in [lab]")
+    return None
+
+
+def parse_lab(r: "_Reader", t, *, roles, forces, events=(), need_markers: bool = True) -> LabMap:
+    """Validate a ``[lab]`` table (see :class:`LabMap`); ``roles``: the marker
+    roles the model needs; ``forces``: the force tables it may name;
+    ``events``: the event keys it takes; ``need_markers``: whether the
+    kinematics come from the lab file (else only the axes and the forces are
+    needed)."""
+    if not isinstance(t, dict):
+        r.fail("[lab]", "must be a table")
+    known = ("forward", "up", "origin", "origin_m", "markers", "duplicates") + tuple(forces) + tuple(events)
+    for k in t:
+        if k not in known:
+            r.fail(f"[lab] {k}", f"unknown key (expected {', '.join(known)})")
+    fwd = _axis(r, t, "forward")
+    up = _axis(r, t, "up")
+    if fwd[0] == up[0]:
+        r.fail("[lab] up", f"must be another lab axis than forward ({t['forward']!r})")
+    origin = _origin(r, t, roles, need_markers)
+    mk = _markers(r, t, roles, need_markers)
     fm = {name: _force_map(r, name, t[name]) for name in forces if name in t}
-    return LabMap(r.where, fwd[0], fwd[1], up[0], up[1], origin, dict(mk), fm)
+    ev = {k: _event_map(r, k, t[k]) for k in events if k in t}
+    dup = _duplicates(r, t["duplicates"]) if "duplicates" in t else {}
+    return LabMap(r.where, fwd[0], fwd[1], up[0], up[1], origin, mk, fm, dup, ev)
 
 
-def lab_section(r: "_Reader", raw: dict, files: dict, *, roles, forces) -> LabMap | None:
+def lab_section(r: "_Reader", raw: dict, files: dict, *, roles, forces, events=()) -> LabMap | None:
     """``[lab]`` and the lab files of ``[data]`` (c3d, or trc with an optional
     mot): checked together."""
     has_c3d, has_trc, has_mot = (files.get(k) is not None for k in ("c3d", "trc", "mot"))
@@ -603,4 +665,4 @@ def lab_section(r: "_Reader", raw: dict, files: dict, *, roles, forces) -> LabMa
         return None
     if not (has_c3d or has_trc or has_mot):
         r.warnings.append(f"{r.where}: [lab] given but [data] names no c3d, trc or mot file; [lab] ignored")
-    return parse_lab(r, t, roles=roles, forces=forces, need_markers=has_c3d or has_trc)
+    return parse_lab(r, t, roles=roles, forces=forces, events=events, need_markers=has_c3d or has_trc)

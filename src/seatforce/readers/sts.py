@@ -11,6 +11,8 @@ from ..model.anthropometry import body_from_subject, feet_mass
 from ..model.sts import StsBody
 from .config import PLAUSIBLE, STS_ROLES, LabMap, _Reader, lab_section, read_toml, segment_tables, subject_keys
 from .csv import Table, check_radians, read_table
+from .lab import (UNLOADED_N, _lab_files, lab_to_plane, lab_vector_to_plane, map_markers, mapped_force, origin_of,
+                  visibility)
 
 from ..errors import TrialError
 
@@ -22,24 +24,42 @@ FORMAT = "seatforce-sts/1"
 class Plate:
     """A force plate under the body, in the sit-to-stand frame (x forward, y
     up, origin at the ankle): samples at ``t`` (k,) s; ``force`` (k, 2) N on
-    the body; ``cop`` (k, 2) m, or None where the plate gives no point."""
+    the body; ``cop`` (k, 2) m, or None where the plate gives no point;
+    ``unloaded`` (k,) bool where a C3D platform carried less than
+    :data:`seatforce.readers.platforms.UNLOADED_N` (its samples are empty,
+    and a seat is then off), or None for plain channels."""
 
     path: str
     t: np.ndarray
     force: np.ndarray
     cop: np.ndarray | None
+    unloaded: np.ndarray | None = None
+
+    def vertical_or_zero(self) -> np.ndarray:
+        """The vertical force (k,) N, 0 where the plate is unloaded (NaN where missing)."""
+        F = self.force[:, 1].copy()
+        if self.unloaded is not None:
+            F[self.unloaded] = 0.0
+        return F
 
 
 @dataclass(frozen=True)
 class StsLab:
-    """What a lab recording adds to a sit-to-stand trial: the plates and the
+    """What a lab recording adds to a sit-to-stand trial: the plates, the
     floor's height below the ankle (``floor_y`` m, negative: the lab's
-    up-coordinate 0 is the floor)."""
+    up-coordinate 0 is the floor), the recording's C3D ``events`` ((context,
+    label, time_s), recording clock), ``seat_off_event`` (s, from ``[lab]
+    seat_off``, or None), and the ``span`` (first_s, last_s) analysed: where
+    every mapped marker is seen (rows outside it are not in the angles)."""
 
     path: str
     feet: Plate | None
     seat: Plate | None
     floor_y: float
+    events: tuple = ()
+    seat_off_event: float | None = None
+    span: tuple[float, float] | None = None
+    system: str = ""
 
 
 @dataclass(frozen=True)
@@ -101,17 +121,17 @@ def load_sts_trial(directory) -> StsTrial:
             r.fail(f"[data] {k}", "must be a file name")
         else:
             files[k] = v
-    lab = lab_section(r, raw, files, roles=STS_ROLES, forces=("feet", "seat"))
+    lab = lab_section(r, raw, files, roles=STS_ROLES, forces=("feet", "seat"), events=("seat_off",))
     lab_data = None
     if lab is not None and (files["c3d"] or files["trc"]):
-        angles, lab_data = _lab_recording(d, where, files, lab)
+        angles, lab_data = _lab_recording(d, where, files, lab, r.warnings)
     else:
         aname = files["angles"]
         cols = ("phi1", "phi2", "phi3")
         angles = read_table(d / aname, allowed=lambda h: h in cols, required=cols, what="phi1, phi2, phi3")
         check_radians(angles, cols)
         if lab is not None and files["mot"]:
-            lab_data = _lab_recording(d, where, files, lab)[1]
+            lab_data = _lab_recording(d, where, files, lab, r.warnings)[1]
     if len(angles) < 8:
         raise TrialError(angles.path, f"only {len(angles)} rows; a sit-to-stand needs more")
     return StsTrial(str(d), where, str(raw.get("name", d.name)), body, support, tuple(float(x) for x in rv),
@@ -140,54 +160,86 @@ def _sts_body(r: _Reader, raw) -> tuple[StsBody, str, float]:
     return body, "subject+segments" if segs else "subject", mf
 
 
-def _lab_recording(d: Path, where: str, files: dict, lab: LabMap) -> tuple[Table | None, StsLab]:
+MAX_GAP_S = 0.5
+"""A mapped marker missing for longer than this (s) inside the analysed span is refused, not bridged."""
+
+
+def _lab_recording(d: Path, where: str, files: dict, lab: LabMap, warnings: list) -> tuple[Table | None, StsLab]:
     """phi1..3 from the ankle, knee, hip and shoulder markers (MODEL.md
-    section 2: absolute, from +x = forward, counter-clockwise) and the plates."""
-    from .lab import (LENGTH_UNITS, force_channel, lab_to_plane, lab_vector_to_plane, origin_of,
-                      read_lab_files, sts_markers)
-
-    rec, storage = read_lab_files(d, where, files, lab)
-    angles = None
+    section 2: absolute, from +x = forward, counter-clockwise) over the span
+    where all four are seen, and the plates; what was resolved on the way
+    goes to ``warnings``."""
+    rec, storage, notes = _lab_files(d, where, files, lab)
+    warnings += notes
+    angles, span, floor_y, origin = None, None, 0.0, np.zeros(3)
     if rec is not None:
-        origin = origin_of(rec, lab) if lab.origin is not None else None
-        if origin is None:
-            a = rec.marker(lab.markers["ankle"])
-            if not np.isfinite(a).all(1).any():
-                raise TrialError(f"{rec.path}: marker {lab.markers['ankle']!r}", "never seen: cannot place the ankle")
-            origin = np.nanmedian(a, 0)
-        pts = sts_markers(rec, lab, STS_ROLES, origin)
-        cols = {"time": rec.t_markers}
-        for k, (lo, hi) in enumerate(zip(STS_ROLES[:3], STS_ROLES[1:])):
-            v = pts[hi] - pts[lo]
-            phi = np.mod(np.arctan2(v[:, 1], v[:, 0]), 2 * np.pi)
-            ok = np.isfinite(phi)
-            phi[ok] = np.unwrap(phi[ok])
-            cols[f"phi{k + 1}"] = phi
-        angles = Table(rec.path, cols)
+        mapped = map_markers(rec, lab, STS_ROLES)
+        warnings += mapped.notes
+        origin = origin_of(rec, lab) if lab.origin is not None else np.nanmedian(mapped.points["ankle"], 0)
+        angles, span = _span_angles(rec, mapped, lab, origin, warnings)
         floor_y = float(-(lab.up_sign * origin[lab.up_axis]))
-    else:
-        floor_y = 0.0
-    sig = storage if storage is not None else (rec.analog if rec is not None else None)
-
-    def plate(name):
-        fm = lab.forces.get(name)
-        if fm is None:
-            return None
-        if sig is None:
-            raise TrialError(f"{where}: [lab] {name}", "no analog channels or mot file to read the plate from")
-        F = lab_vector_to_plane(np.stack([force_channel(sig, ch) for ch in fm.force], 1), lab)
-        cop = None
-        if fm.cop is not None:
-            pc = []
-            for ch in fm.cop:
-                unit = sig.units.get(ch.lstrip("-"), "")
-                if unit and unit not in LENGTH_UNITS:
-                    raise TrialError(f"{sig.path}: channel {ch.lstrip('-')!r}",
-                                     f"unit {unit!r} is not a length (expected m or mm)")
-                pc.append(sig.get(ch) * LENGTH_UNITS.get(unit, 1.0))
-            o = origin if rec is not None else np.zeros(3)
-            cop = lab_to_plane(np.stack(pc, 1), lab, o)
-        return Plate(sig.path, sig.t, F, cop)
-    return angles, StsLab(rec.path if rec is not None else sig.path, plate("feet"), plate("seat"), floor_y)
+    feet, seat = (_plate(rec, storage, lab, name, origin if rec is not None else np.zeros(3), warnings)
+                  for name in ("feet", "seat"))
+    so = _seat_off_event(rec, lab) if rec is not None else None
+    src = rec.path if rec is not None else (storage.path if storage is not None else where)
+    return angles, StsLab(src, feet, seat, floor_y, rec.events if rec is not None else (), so, span,
+                          rec.system if rec is not None else "")
 
 
+def _span_angles(rec, mapped, lab, origin, warnings: list):
+    """The angle table over the mapped markers' common span (rows outside it
+    are left out, never extrapolated); a gap longer than MAX_GAP_S inside it
+    is refused."""
+    if mapped.span is None:
+        seen = ", ".join(f"{v.label} {v.first_s:.2f}-{v.last_s:.2f} s" for v in mapped.visibility.values())
+        raise TrialError(rec.path, f"the mapped markers are never all seen at once ({seen})")
+    rows = mapped.in_span(rec.t_markers)
+    t0, t1 = mapped.span
+    for role, v in mapped.visibility.items():
+        gap = visibility(v.label, rec.t_markers[rows], mapped.points[role][rows])
+        if gap.longest_gap_s > MAX_GAP_S:
+            raise TrialError(f"{rec.path}: marker {v.label!r}", f"missing for {gap.longest_gap_s:.2f} s inside "
+                             f"{t0:.2f}-{t1:.2f} s (the span where all mapped markers are seen): more than "
+                             f"{MAX_GAP_S:g} s is not bridged")
+    if rows.sum() < rec.t_markers.size:
+        warnings.append(f"{rec.path}: analysed {t0:.3f} to {t1:.3f} s, where every mapped marker is seen "
+                        f"({int(rows.sum())} of {rec.t_markers.size} frames); outside it nothing is computed")
+    pts = {role: lab_to_plane(mapped.points[role][rows], lab, origin) for role in STS_ROLES}
+    cols = {"time": rec.t_markers[rows]}
+    for k, (lo, hi) in enumerate(zip(STS_ROLES[:3], STS_ROLES[1:])):
+        v = pts[hi] - pts[lo]
+        phi = np.mod(np.arctan2(v[:, 1], v[:, 0]), 2 * np.pi)
+        ok = np.isfinite(phi)
+        phi[ok] = np.unwrap(phi[ok])
+        cols[f"phi{k + 1}"] = phi
+    return Table(rec.path, cols), mapped.span
+
+
+def _plate(rec, storage, lab: LabMap, name: str, origin, warnings: list) -> Plate | None:
+    """The ``feet`` or ``seat`` plate in the sit-to-stand frame (force on the
+    body; CoP from the origin), or None if [lab] names none."""
+    fm = lab.forces.get(name)
+    if fm is None:
+        return None
+    if rec is None and storage is None:
+        raise TrialError(f"{lab.where}: [lab] {name}", "no analog channels or mot file to read the plate from")
+    lf = mapped_force(rec, storage, fm, lab, name)
+    if lf.unloaded is not None and lf.unloaded.any():
+        warnings.append(f"{lf.source} ({name}): {int(lf.unloaded.sum())} of {lf.t.size} samples unloaded "
+                        f"(below {UNLOADED_N:g} N), left empty")
+    cop = lab_to_plane(lf.cop, lab, origin) if lf.cop is not None else None
+    return Plate(lf.source.split(": ")[0], lf.t, lab_vector_to_plane(lf.force, lab), cop, lf.unloaded)
+
+
+def _seat_off_event(rec, lab: LabMap) -> float | None:
+    """The time (s, recording clock) of the C3D event ``[lab] seat_off`` names."""
+    em = lab.events.get("seat_off")
+    if em is None:
+        return None
+    hits = [e for e in rec.events if e.label == em.label and (em.context is None or e.context == em.context)]
+    if len(hits) < em.occurrence:
+        have = ", ".join(sorted({f"{e.label!r} ({e.context})" for e in rec.events})) or "none"
+        raise TrialError(f"{lab.where}: [lab] seat_off", f"{rec.path} has {len(hits)} event(s) {em.label!r}"
+                         + (f" in context {em.context!r}" if em.context else "")
+                         + f", occurrence {em.occurrence} asked (its events: {have})")
+    return hits[em.occurrence - 1].time_s

@@ -244,19 +244,67 @@ def _ramp(t, t0, t1):
     return smoothstep(t, t0, t1)[0]
 
 
-def _as_platform(analog, n: int, corners_mm, cop_mm):
-    """A plate's channels as a type-2 force platform measures them: the force
-    on the plate (minus the force on the body) and its moment about the
-    transducer (``origin`` below the surface's centre; plate axes = lab axes),
-    in N and N mm.  ``cop_mm`` (k, 3) where the force acts."""
-    F = -np.stack([analog[f"F{a}{n}"] for a in "xyz"], 1)
-    sensor = np.mean(corners_mm, 0) + np.array(PLATE_ORIGIN_MM)
-    M = np.cross(cop_mm - sensor, F)
+PLATE_ORIGIN_MM = (0.0, 0.0, -40.0)
+"""FORCE_PLATFORM:ORIGIN of the simulated plates: the transducer 40 mm below
+the surface centre (C3D: the vector from it to the surface centre, plate
+axes, whose z points down into the floor)."""
+
+
+def plate_corners(centre_mm, x_axis, z_axis, half_mm=(250.0, 300.0)) -> np.ndarray:
+    """FORCE_PLATFORM:CORNERS (4, 3) lab mm of a rectangular plate: surface
+    centre ``centre_mm``, plate x and z axes as lab unit vectors (z pointing
+    into the plate, away from the body), half sizes along x and y; corners
+    in the C3D order (plate quadrants +x+y, -x+y, -x-y, +x-y)."""
+    ex, ez = np.asarray(x_axis, float), np.asarray(z_axis, float)
+    ey = np.cross(ez, ex)
+    c, (hx, hy) = np.asarray(centre_mm, float), half_mm
+    return np.stack([c + hx * ex + hy * ey, c - hx * ex + hy * ey, c - hx * ex - hy * ey, c + hx * ex - hy * ey])
+
+
+def type2_channels(force_on_body, cop_mm, corners_mm, origin_mm=PLATE_ORIGIN_MM, *, n: int = 1) -> dict:
+    """The six channels a type-2 plate stores, as real systems write them:
+    the force on the body and its moment about the transducer, in the plate's
+    axes (N, N mm).  ``force_on_body`` (k, 3) N lab axes, applied at ``cop_mm``
+    (k, 3) lab mm; plate axes from the corners (x along corner 1 - corner 2,
+    z = x cross (corner 1 - corner 4), down into the plate)."""
+    c = np.asarray(corners_mm, float)
+    ex = (c[0] - c[1]) / np.linalg.norm(c[0] - c[1])
+    ez = np.cross(c[0] - c[1], c[0] - c[3])
+    ez /= np.linalg.norm(ez)
+    R = np.stack([ex, np.cross(ez, ex), ez], 1)            # plate axes in lab axes (columns)
+    sensor = c.mean(0) - R @ np.asarray(origin_mm, float)  # ORIGIN: from the transducer to the surface centre
+    F = np.asarray(force_on_body, float) @ R
+    M = np.cross((np.asarray(cop_mm, float) - sensor) @ R, F)
     return {**{f"F{a}{n}": F[:, k] for k, a in enumerate("xyz")}, **{f"M{a}{n}": M[:, k] for k, a in enumerate("xyz")}}
 
 
-PLATE_ORIGIN_MM = (0.0, 0.0, 40.0)
-"""FORCE_PLATFORM:ORIGIN of the simulated plates (ezc3d: the transducer at the surface's centre plus it)."""
+def _plate_channels(analog: dict, fr: LabFrame, feet_plate: bool, seat_plate: bool, platforms: bool):
+    """(channels, their units, FORCE_PLATFORM dicts) of the feet (1) and seat
+    (2) plates: lab-axis channels of the force on the body, or type-2
+    platforms (:func:`type2_channels`) lying flat, their x along the lab's
+    lateral axis, z down."""
+    keep, plates, units = {}, [], {}
+    _, _, u_ax, _, lat = fr.axes()
+    down, along = np.zeros(3), np.zeros(3)
+    down[u_ax] = -1.0 if fr.up[0] != "-" else 1.0
+    along[lat] = 1.0
+    centres = {1: (300.0, 900.0, 0.0), 2: (300.0, 475.0, 450.0)}     # lab mm: the feet on the floor, the seat
+    for use, n in ((feet_plate, 1), (seat_plate, 2)):
+        if not use:
+            continue
+        if not platforms:
+            keep.update({c: v for c, v in analog.items() if c.endswith(str(n))})
+            units.update({c: "m" for c in keep if c.startswith("C")})
+            continue
+        corners = plate_corners(centres[n], along, down)
+        F = np.stack([analog[f"F{a}{n}"] for a in "xyz"], 1)
+        cop = (np.stack([analog[f"C{a}1"] for a in "xyz"], 1) * 1e3 if n == 1
+               else np.tile(np.asarray(centres[n]) + 20.0 * along, (F.shape[0], 1)))
+        ch = type2_channels(F, cop, corners, n=n)
+        keep.update(ch)
+        units.update({c: "Nmm" for c in ch if c.startswith("M")})
+        plates.append({"channels": list(ch), "corners": corners, "origin": list(PLATE_ORIGIN_MM)})
+    return keep, units, plates
 
 
 def write_sts_lab_trial(directory, opts: StsLabOptions = StsLabOptions(), *, seat_plate: bool = True,
@@ -265,31 +313,17 @@ def write_sts_lab_trial(directory, opts: StsLabOptions = StsLabOptions(), *, sea
     (no [segments]), [data] c3d and [lab]; trial.c3d (markers in mm at fps,
     plates at force_rate); the truth (time, phi, T, GRF, COP, seat-off) into
     ``truth_file`` when given, outside the trial.  ``platforms``: the plates
-    as C3D force platforms (FORCE_PLATFORM, type 2: forces and moments on
-    the plates) instead of channels of the force on the body and its CoP."""
+    as C3D force platforms, the way real systems store them (FORCE_PLATFORM
+    type 2: the force on the body and its moment about the transducer, in
+    the plate's axes with z down: :func:`type2_channels`) instead of
+    channels of the force on the body and its CoP in lab axes."""
     t, markers, analog, truth = simulate_sts_lab(opts)
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
-    keep, plates, units = {}, [], {}
-    feet_corners = [[550, 1200, 0], [50, 1200, 0], [50, 600, 0], [550, 600, 0]]     # plate axes = lab axes
-    seat_corners = [[550, 700, 450], [50, 700, 450], [50, 250, 450], [550, 250, 450]]
-    for use, n, corners in ((feet_plate, 1, feet_corners), (seat_plate, 2, seat_corners)):
-        if not use:
-            continue
-        if platforms:
-            k = analog["Fx1"].size
-            cop = (np.stack([analog[f"C{a}1"] for a in "xyz"], 1) * 1e3 if n == 1
-                   else np.tile(np.mean(corners, 0), (k, 1)))
-            ch = _as_platform(analog, n, np.asarray(corners, float), cop)
-            keep.update(ch)
-            units.update({c: "Nmm" for c in ch if c.startswith("M")})
-            plates.append({"channels": list(ch), "corners": corners, "origin": list(PLATE_ORIGIN_MM)})
-        else:
-            keep.update({c: v for c, v in analog.items() if c.endswith(str(n))})
-            units.update({c: "m" for c in keep if c.startswith("C")})
+    keep, units, plates = _plate_channels(analog, opts.frame, feet_plate, seat_plate, platforms)
+    fr = opts.frame
     write_c3d(d / "trial.c3d", t, markers, analog_rate=opts.force_rate, analog=keep or None,
               analog_units=units, platforms=plates)
-    fr = opts.frame
     q = lambda v: f'"{v}"'  # noqa: E731
     lines = ['format = "seatforce-sts/1"', 'name = "sim_sts_lab"', "", "[subject]",
              f"mass_kg = {opts.mass_kg!r}", f"height_m = {opts.height_m!r}", f'sex = "{opts.sex}"', "",
