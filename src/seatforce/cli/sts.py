@@ -56,6 +56,8 @@ def _sts_torques(args, trial) -> None:
 
     tq, _, _, _, _ = measured_motion(trial)
     an = standing_phase(trial, tq, whole_trial=args.whole_trial)
+    for w in sts_guards(trial, tq, an, override=args.allow_implausible):
+        say(f"warning: {w}")
     with OutputSet() as out:     # torques.csv and the report appear together
         write_table(out.path(args.output), torques_columns(trial, tq, an))
         if args.report:
@@ -68,9 +70,9 @@ def _sts_torques(args, trial) -> None:
         say(f"wrote {args.report}")
     rep = tq.report
     if an.seat_off is not None:
-        say(f"seat-off at {an.seat_off:.3f} s (from the {an.seat_off_from}"
-             + (f": vertical load below 5 % of body weight, {an.report['weight_N']:.0f} N)"
-                if an.seat_off_from == "seat plate" else ": the hip's rise)"))
+        how = {"seat plate": f": vertical load below 5 % of body weight, {an.report['weight_N']:.0f} N)",
+               "C3D event": f" {trial.lab.seat_off_label!r})" if trial.lab is not None else ")"}
+        say(f"seat-off at {an.seat_off:.3f} s (from the {an.seat_off_from}" + how.get(an.seat_off_from, ": the hip's rise)"))
     else:
         say("seat-off not found (" + ("the seat plate never unloads" if an.seat_off_from == "seat plate"
                                        else "the hip never rises 1 cm") + "): the whole trial is analysed")
@@ -80,8 +82,8 @@ def _sts_torques(args, trial) -> None:
          f"measured J {an.measured.J:.4g}, mean |T| {an.measured.mean_abs_T:.1f} N m over {phase}")
     for name in ("feet", "seat"):
         if f"{name}_samples" in an.report:
-            say(f"{name} plate: {an.report[f'{name}_missing']} of {an.report[f'{name}_samples']} samples missing"
-                 " (left out, not filled)")
+            say(f"{name} plate: {an.report[f'{name}_missing']} of {an.report[f'{name}_samples']} samples empty"
+                 " (unloaded or missing: left out, not filled)")
     if an.residual is not None:
         r = an.residual
         if r.get("GRF_x") is None:
@@ -90,6 +92,29 @@ def _sts_torques(args, trial) -> None:
             say(f"feet plate, implied - measured over {r['frames']} frames: RMS GRF_x {r['GRF_x']:.1f} N, "
                  f"GRF_y {r['GRF_y']:.1f} N" + (f", COP_x {1000 * r['COP_x']:.1f} mm" if r.get("COP_x") is not None
                                                else ""))
+
+
+def sts_guards(trial, tq, an, *, override: bool) -> list[str]:
+    """The physical sanity guards (seatforce.guards) on a measured
+    sit-to-stand: torques within 15 N m/kg, mapped plates pushing the body
+    up, and the plates carrying the body's weight from seat-off on.  Raises
+    TrialError unless ``override``; returns the warnings to say."""
+    from ..estimation.measurements import frame_means
+    from ..guards import enforce, plate_direction, torque_limit, weight_agreement
+
+    mass = float(trial.body.m.sum() + trial.feet_mass)
+    problems = [torque_limit(trial.angles.time, tq.T, mass)]
+    lab = trial.lab
+    plates = [(name, getattr(lab, name)) for name in ("feet", "seat") if lab is not None and getattr(lab, name)]
+    problems += [plate_direction(name, pl.force[:, 1]) for name, pl in plates]
+    if lab is not None and lab.feet is not None and an.seat_off is not None:
+        t0 = trial.angles.time[0]
+        total = sum(frame_means(tq.t, pl.t - t0, pl.vertical_or_zero())[0] for _, pl in plates)
+        standing = tq.t >= an.seat_off - 1e-9
+        what = " and ".join(f"the {name} plate" for name, _ in plates)
+        problems.append(weight_agreement(total[standing], mass, what=what))
+    where = lab.path if lab is not None else trial.path
+    return enforce(problems, where=where, override=override)
 
 
 def _sts_export(args) -> int:
@@ -107,6 +132,8 @@ def _sts_export(args) -> int:
         say(f"warning: {w}")
     tq, _, _, _, _ = measured_motion(trial)
     an = standing_phase(trial, tq, whole_trial=args.whole_trial)
+    for w in sts_guards(trial, tq, an, override=args.allow_implausible):
+        say(f"warning: {w}")
     t = trial.angles.time
     rows = np.flatnonzero(an.phase)
     files = export_sts(args.output, trial.name, trial.body, t, tq.phi, support=trial.support, f=tq.f,
@@ -134,6 +161,8 @@ def register(sub) -> None:
         if name == "torques":
             sp.add_argument("--whole-trial", action="store_true",
                             help="torques and J over the whole trial, not only from seat-off")
+            sp.add_argument("--allow-implausible", action="store_true",
+                            help="write results the physical sanity guards refuse (said on stderr)")
             sp.add_argument("--report", metavar="FILE.json",
                             help="the run's facts as one JSON object (seat-off, noise levels, J, residual)")
         if name == "learn":
@@ -147,4 +176,6 @@ def register(sub) -> None:
     sx.add_argument("-o", "--output", required=True, metavar="DIR")
     sx.add_argument("--whole-trial", action="store_true", help="inverse dynamics over the whole trial, "
                     "not only from seat-off")
+    sx.add_argument("--allow-implausible", action="store_true",
+                    help="write a session the physical sanity guards refuse (said on stderr)")
     sx.set_defaults(func=_sts_export)

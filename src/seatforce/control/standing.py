@@ -2,7 +2,8 @@
 ground reaction over the phase the model describes.
 
 The sit-to-stand model (MODEL.md section 2) has no seat: while the thighs
-rest on it, its torques are not the person's.  Seat-off is taken from the
+rest on it, its torques are not the person's.  Seat-off is taken from a C3D
+event when ``[lab] seat_off`` names one, else from the
 seat plate when there is one (the first instant after which the seat carries
 less than ``SEAT_OFF_FRACTION`` of body weight for good), else from the
 kinematics (where the hip, l1 sin phi1 + l2 sin phi2 above the ankle, leaves
@@ -61,8 +62,8 @@ class StandingAnalysis:
     """Torques of a measured sit-to-stand over its standing phase.
 
     phase : (n,) bool rows in the analysed phase (from seat-off, or all with
-    whole_trial); seat_off : s or None; seat_off_from : "seat plate" |
-    "kinematics" | "none"; measured : the measured motion's J and mean |T|
+    whole_trial); seat_off : s or None; seat_off_from : "C3D event" |
+    "seat plate" | "kinematics" | "none"; measured : the measured motion's J and mean |T|
     over the phase; grf : (n, 2) N, cop_x : (n,) m, implied by the model
     (NaN outside the phase); grf_measured, cop_measured : (n, 2), (n,) frame
     means of the feet plate, or None; residual : RMS of implied - measured
@@ -95,8 +96,10 @@ def standing_phase(trial, tq, *, whole_trial: bool = False) -> StandingAnalysis:
     weight = (body.m.sum() + trial.feet_mass) * G
     lab = trial.lab
     seat_off, src = None, "none"
-    if lab is not None and lab.seat is not None:
-        seat_off = seat_off_from_plate(lab.seat.t - t0, lab.seat.force[:, 1], weight)
+    if lab is not None and lab.seat_off_event is not None:
+        seat_off, src = lab.seat_off_event - t0, "C3D event"
+    elif lab is not None and lab.seat is not None:     # an unloaded seat (empty samples) carries nothing
+        seat_off = seat_off_from_plate(lab.seat.t - t0, lab.seat.vertical_or_zero(), weight)
         src = "seat plate"
     if seat_off is None and src == "none":
         seat_off = seat_off_from_kinematics(t, tq.phi, body)

@@ -49,8 +49,9 @@ class StsLab:
     floor's height below the ankle (``floor_y`` m, negative: the lab's
     up-coordinate 0 is the floor), the recording's C3D ``events`` ((context,
     label, time_s), recording clock), ``seat_off_event`` (s, from ``[lab]
-    seat_off``, or None), and the ``span`` (first_s, last_s) analysed: where
-    every mapped marker is seen (rows outside it are not in the angles)."""
+    seat_off``, or None) and its ``seat_off_label``, and the ``span``
+    (first_s, last_s) analysed: where every mapped marker is seen (rows
+    outside it are not in the angles)."""
 
     path: str
     feet: Plate | None
@@ -60,6 +61,7 @@ class StsLab:
     seat_off_event: float | None = None
     span: tuple[float, float] | None = None
     system: str = ""
+    seat_off_label: str | None = None
 
 
 @dataclass(frozen=True)
@@ -182,8 +184,9 @@ def _lab_recording(d: Path, where: str, files: dict, lab: LabMap, warnings: list
                   for name in ("feet", "seat"))
     so = _seat_off_event(rec, lab) if rec is not None else None
     src = rec.path if rec is not None else (storage.path if storage is not None else where)
+    em = lab.events.get("seat_off")
     return angles, StsLab(src, feet, seat, floor_y, rec.events if rec is not None else (), so, span,
-                          rec.system if rec is not None else "")
+                          rec.system if rec is not None else "", em.label if em is not None else None)
 
 
 def _span_angles(rec, mapped, lab, origin, warnings: list):
