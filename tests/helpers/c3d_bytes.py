@@ -114,3 +114,16 @@ def to_processor(data: bytes, proc: str) -> bytes:
     conv = _floats_to if scale < 0 else _ints_to
     b[off:off + size] = conv(bytes(data[off:off + size]), proc)
     return bytes(b)
+
+
+def drop_last_point(data: bytes) -> bytes:
+    """A float file whose data hold one point fewer per frame (header word 2
+    and POINT:USED lowered, the labels kept): more labels than points."""
+    n_pts, n_an, n, off, scale = words_format(data)
+    assert scale < 0, "float files only"
+    frame = 4 * (4 * n_pts + n_an)
+    body = b"".join(data[off + i * frame:off + i * frame + 16 * (n_pts - 1)]
+                    + data[off + i * frame + 16 * n_pts:off + (i + 1) * frame] for i in range(n))
+    b = bytearray(data[:off] + body)
+    struct.pack_into("<H", b, 2, n_pts - 1)
+    return patch(bytes(b), "POINT", "USED", 0, n_pts - 1)

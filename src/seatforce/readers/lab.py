@@ -31,6 +31,7 @@ expected; what a reader resolves on its own is said in ``warnings``.
 """
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -167,7 +168,11 @@ class LabRecording:
         if name in self.beyond_used:
             raise TrialError(f"{self.path}: marker {name!r}",
                              "is labelled beyond POINT:USED: the file stores no samples for it")
-        raise TrialError(f"{self.path}: marker {name!r}", f"not in the file ({nearest(name, known, what='marker')})")
+        hint = nearest(name, known, what="marker")
+        outs = difflib.get_close_matches(name, list(self.outputs), n=2, cutoff=0.8)
+        if outs:
+            hint += "; model outputs, not markers: " + ", ".join(f"{o} (POINT:{self.outputs[o]})" for o in outs)
+        raise TrialError(f"{self.path}: marker {name!r}", f"not in the file ({hint})")
 
     def _occurrence(self, name: str, take: int | None) -> Found:
         occ = self.duplicates[name]
@@ -294,7 +299,10 @@ def _system(d) -> str:
     ver = d.get("MANUFACTURER", "VERSION")
     if not parts[2] and ver is not None:
         parts[2] = ver.values if ver.kind == -1 else (".".join(str(int(v)) for v in np.ravel(ver.values)),)
-    return " ".join(p[0] for p in parts if p and p[0]) or f"C3D ({d.header.processor})"
+    words = [p[0] for p in parts if p and p[0]]
+    if len(words) > 1 and words[1].startswith(words[0]):       # "Vicon" + "Vicon Nexus"
+        words = words[1:]
+    return " ".join(words) or f"C3D ({d.header.processor})"
 
 
 def _events(d, warnings: list[str]) -> tuple[Event, ...]:
@@ -503,12 +511,16 @@ def length_channel(sig: Signals, label: str, *, default: str = "m") -> np.ndarra
     return sig.get(label) * f
 
 
-def check_force(t: np.ndarray, F: np.ndarray, where: str) -> None:
-    """A force (k, d) N beyond :data:`MAX_FORCE_N` is refused (a unit or data slip)."""
-    mag = np.linalg.norm(np.nan_to_num(F, nan=0.0), axis=-1) if F.ndim > 1 else np.abs(np.nan_to_num(F))
-    if mag.size and float(mag.max()) > MAX_FORCE_N:
-        i = int(np.argmax(mag))
-        raise TrialError(where, f"implausible force {float(mag[i]):.3g} N at {float(t[i]):.3f} s: a person on a "
+def check_force(t: np.ndarray, F: np.ndarray, where: str, *, peak: tuple[float, float] | None = None) -> None:
+    """A force (k, d) N beyond :data:`MAX_FORCE_N` is refused (a unit or data
+    slip); ``peak`` (N, s): a platform's largest sample, unloaded ones too."""
+    if peak is None:
+        with np.errstate(over="ignore", invalid="ignore"):
+            mag = np.linalg.norm(np.nan_to_num(F, nan=0.0), axis=-1) if F.ndim > 1 else np.abs(np.nan_to_num(F))
+        i = int(np.argmax(mag)) if mag.size else 0
+        peak = (float(mag[i]), float(t[i])) if mag.size else (0.0, 0.0)
+    if not peak[0] <= MAX_FORCE_N:
+        raise TrialError(where, f"implausible force {peak[0]:.3g} N at {peak[1]:.3f} s: a person on a "
                          f"plate stays well below {MAX_FORCE_N:.0f} N (a unit slip, kN read as N?)")
 
 
@@ -531,7 +543,7 @@ def mapped_force(rec: LabRecording | None, storage: Signals | None, fmap, lab, n
     if fmap.plate is not None:
         pl = rec.platform(fmap.plate)
         src = f"{rec.path}: force platform {fmap.plate}"
-        check_force(pl.t, pl.force, src)
+        check_force(pl.t, pl.force, src, peak=pl.peak)
         return LabForce(pl.t, pl.force, pl.cop, pl.unloaded, src)
     sig = _source(rec, storage, f"{lab.where}: [lab] {name}")
     F = np.stack([force_channel(sig, ch) for ch in fmap.force], 1)

@@ -78,7 +78,8 @@ class PlatformReading:
     coordinates; free_moment : (k, 3) N m, lab axes (along the normal);
     NaN where unloaded or where a channel is missing.  unloaded : (k,)
     bool.  normal : (3,) the surface's outward unit normal (towards the
-    body) in lab axes; corners : (4, 3) m.
+    body) in lab axes; corners : (4, 3) m.  peak : (largest |force| over every
+    finite sample, loaded or not, N; its time s), for the plausibility check.
     """
 
     number: int
@@ -90,6 +91,7 @@ class PlatformReading:
     unloaded: np.ndarray
     normal: np.ndarray
     corners: np.ndarray
+    peak: tuple[float, float] = (0.0, 0.0)
 
     @property
     def n_unloaded(self) -> int:
@@ -152,8 +154,11 @@ def read_platform(spec: PlatformSpec, analogs: np.ndarray, rate: float) -> Platf
     cop[ok, 2] = 0.0
     force = np.where(ok[:, None], F @ R.T, np.nan)
     free = np.where(ok[:, None], tz[:, None] * R[:, 2], np.nan)
+    with np.errstate(over="ignore"):
+        mag = np.linalg.norm(np.where(missing[:, None], 0.0, F), axis=1) if k else np.zeros(1)
+    i = int(np.argmax(mag))
     return PlatformReading(spec.number, spec.kind, np.arange(k) / rate, force, cop @ R.T + centre, free,
-                           unloaded, -R[:, 2], np.asarray(spec.corners, float))
+                           unloaded, -R[:, 2], np.asarray(spec.corners, float), (float(mag[i]), i / rate))
 
 
 # ---------------------------------------------------------------- FORCE_PLATFORM parameters
