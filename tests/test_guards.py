@@ -10,7 +10,7 @@ def test_plate_direction():
     up = np.array([600.0, 650.0, np.nan, 700.0])
     assert plate_direction("feet", up) is None and plate_direction("feet", [np.nan]) is None
     msg = plate_direction("seat", -up)
-    assert msg.startswith("the seat plate pushes the body down (mean vertical force -650 N over 3 loaded samples)")
+    assert msg.startswith("the seat plate pushes the body down (mean vertical force -650 N over 3 samples)")
     assert "check its sign or mapping" in msg
 
 

@@ -340,10 +340,12 @@ def test_visibility_and_the_common_span(real, tmp_path):
     v = lt.mapped.visibility
     assert (v["shoulder"].label, v["shoulder"].first_s, v["shoulder"].last_s, v["shoulder"].seen) == ("C7", 1.3, 3.344, 512)
     assert v["knee"].first_s == 1.692 and v["knee"].gaps == 0 and lt.mapped.span == (1.692, 3.344)
-    rows = lt.mapped.in_span(lt.markers.time)
-    assert rows.sum() == 414 and np.isfinite(lt.markers.columns["knee_x"][rows]).all()
-    assert np.isnan(lt.markers.columns["knee_x"][:423]).all()          # never filled in
-    assert "force platform 1 (footrest): 8852 of 9992 samples unloaded (below 20 N), left empty" in lt.notes[0]
+    rec = lt.recording
+    assert np.isnan(rec.markers["RLFC"][:423]).all() and lt.mapped.in_span(rec.t_markers).sum() == 414
+    t = lt.markers.time                     # markers.csv in memory: the span's rows, nothing extrapolated
+    assert (t[0], t[-1], t.size) == (1.692, 3.344, 414) and np.isfinite(lt.markers.columns["knee_x"]).all()
+    assert "analysed 1.692 to 3.344 s, where every mapped marker is seen (414 of 1249 frames)" in lt.notes[0]
+    assert "force platform 1 (footrest): 8852 of 9992 samples unloaded (below 20 N), left empty" in lt.notes[1]
     F = lt.footrest.columns["F_aN"]
     assert np.isnan(F).sum() == 8852 and np.nanmean(F) > 0
 
@@ -376,11 +378,10 @@ def _clean(err):
 
 
 @pytest.mark.parametrize("key", list(STS_TRIALS))
-def test_sit_to_stand_mappings_sane_or_refused(real, tmp_path, capsys, key):
+def test_sit_to_stand_mappings_refused(real, tmp_path, capsys, key):
     """Gait, jogging and landing mapped as a sit-to-stand (feet on a plate):
     the model pins the ankle, so the swing phases need torques no body makes;
-    ``sts torques`` refuses in one line (exit 2, nothing written), and
-    ``--allow-implausible`` writes them, saying why on stderr."""
+    ``sts torques`` refuses in one line (exit 2, nothing written)."""
     d = _sts_trial(real, tmp_path / key, key)
     out = tmp_path / "torques.csv"
     assert main(["sts", "torques", str(d), "-o", str(out)]) == 2
@@ -389,12 +390,21 @@ def test_sit_to_stand_mappings_sane_or_refused(real, tmp_path, capsys, key):
     lines = [ln for ln in err.splitlines() if "error" in ln]
     assert len(lines) == 1 and "beyond 15 N m per kg of body mass" in lines[0] and not out.exists()
     assert "--allow-implausible writes it anyway" in lines[0]
+
+
+def test_sit_to_stand_override_is_said(real, tmp_path, capsys):
+    """``--allow-implausible`` writes what the guards refuse, saying each
+    problem; ``sts export-opensim`` refuses the same trial."""
+    d = _sts_trial(real, tmp_path / "walk", "walk")
+    out = tmp_path / "torques.csv"
     assert main(["sts", "torques", str(d), "-o", str(out), "--allow-implausible"]) == 0
     err = capsys.readouterr().err
     _clean(err)
     assert "warning: --allow-implausible: written although joint torque" in err and out.exists()
+    assert "written although the vertical force of the feet plate is" in err
     assert main(["sts", "export-opensim", str(d), "-o", str(tmp_path / "s")]) == 2
     _clean(capsys.readouterr().err)
+    assert not (tmp_path / "s").exists()
 
 
 def test_seat_off_from_a_c3d_event(real, tmp_path, capsys):
@@ -421,35 +431,62 @@ def test_the_sit_to_stand_span_never_extrapolates(real, tmp_path):
                for w in tr.warnings)
 
 
-SEATED = {   # walking2 and the kineticstoolkit walk: the same; one keeps the suite fast
+SEATED = {   # walking2 mapped so (RLFC, RHJC, C7 on plate 1) ends in the estimator's Cholesky: the lead's, issue 23's fit test
     "walk": ("kineticstoolkit/walk.c3d", "-y", "RASI", {"knee": "RKNE", "hip": "RASI", "shoulder": "PELP"}, 4),
 }
 
 
-@pytest.mark.xfail(reason="identify and export-opensim on lab spans with gaps: the lead's new Estimator restricts "
-                          "the analysed span (LabTrial.mapped.span) and calls seatforce.guards", strict=False)
-@pytest.mark.parametrize("key", list(SEATED))
-def test_seated_mappings_sane_or_refused(real, tmp_path, capsys, key):
+def _seated_trial(real, d, key):
     from conftest import ROOT
 
     name, fwd, origin, mk, plate = SEATED[key]
-    d = tmp_path / key
     d.mkdir()
     (d / "trial.c3d").write_bytes(real(name).read_bytes())
     base = (ROOT / "examples" / "lab_thrust" / "trial.toml").read_text().split("[data]")[0]
     markers = ", ".join(f'{k} = "{v}"' for k, v in mk.items())
     (d / "trial.toml").write_text(base + f'[data]\nc3d = "trial.c3d"\n[lab]\nforward = "{fwd}"\nup = "+z"\n'
                                   f'origin = "{origin}"\nmarkers = {{ {markers} }}\nfootrest = {{ plate = {plate} }}\n')
-    for cmd in (["identify", str(d), "-o", str(tmp_path / "f.csv")], ["export-opensim", str(d), "-o", str(tmp_path / "s")]):
-        code = main(cmd)
+    return d
+
+
+def test_seated_mapping_of_a_gait_refused(real, tmp_path, capsys):
+    """A gait mapped as a seated trial (knee, hip and a pelvis point; the plate
+    under the foot as the footrest): the paper's method finds that the chain
+    cannot close on the chair; export-opensim identifies it with the default
+    estimator and finds torques no body makes.  Both one line, nothing written."""
+    d = _seated_trial(real, tmp_path / "walk", "walk")
+    f = tmp_path / "f.csv"
+    for cmd, why in ((["identify", str(d), "-o", str(f), "--method", "exact", "--smoother", "poly4"],
+                      "the chain cannot close at"),
+                     (["export-opensim", str(d), "-o", str(tmp_path / "s")],
+                      "joint torque tau_h reaches")):
+        assert main(cmd) == 2
         err = capsys.readouterr().err
         _clean(err)
-        assert code in (0, 2)
-        if code == 2:
-            assert len([ln for ln in err.splitlines() if "error" in ln]) == 1
-        elif cmd[0] == "identify":
-            f = np.genfromtxt(tmp_path / "f.csv", delimiter=",", names=True)
-            assert np.nanmax(np.abs(f["tau_k"])) < 15 * 62.6 and np.nanmax(np.abs(f["tau_h"])) < 15 * 62.6
+        lines = [ln for ln in err.splitlines() if "error" in ln]
+        assert len(lines) == 1 and why in lines[0], lines
+    assert "(939 N m for 62.6 kg)" in lines[0] and not f.exists() and not (tmp_path / "s").exists()
+
+
+def test_identify_guards_a_footrest_pushing_down(tmp_path, capsys):
+    """The bundled lab trial with its footrest channel negated: identify and
+    export-opensim refuse in one line; --allow-implausible writes, and says so."""
+    import shutil
+    from conftest import ROOT
+
+    d = tmp_path / "t"
+    shutil.copytree(ROOT / "examples" / "lab_thrust", d)
+    p = d / "trial.toml"
+    p.write_text(p.read_text().replace('F_aN = "Fz1"', 'F_aN = "-Fz1"'))
+    f = tmp_path / "f.csv"
+    assert main(["identify", str(d), "-o", str(f), "--no-bands"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the footrest plate pushes the body down (mean vertical force -3" in err[0]
+    assert "nothing written (--allow-implausible writes it anyway)" in err[0] and not f.exists()
+    assert main(["identify", str(d), "-o", str(f), "--no-bands", "--allow-implausible"]) == 0
+    assert "warning: --allow-implausible: written although the footrest plate pushes" in capsys.readouterr().err
+    assert main(["export-opensim", str(d), "-o", str(tmp_path / "s"), "--forces", str(f)]) == 2
+    assert "the footrest plate pushes the body down" in capsys.readouterr().err
 
 
 def test_messages_never_print_numpy_reprs(real, tmp_path):

@@ -43,7 +43,7 @@ def plate_direction(name: str, F_up) -> str | None:
     mean = float(F[ok].mean())
     if mean < 0.0:
         return (f"the {name} plate pushes the body down (mean vertical force {mean:.0f} N over "
-                f"{int(ok.sum())} loaded samples): check its sign or mapping")
+                f"{int(ok.sum())} samples): check its sign or mapping")
     return None
 
 

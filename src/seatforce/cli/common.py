@@ -227,3 +227,25 @@ def sts_inputs(trial) -> list[Path]:
     if trial.lab is not None:
         files += [trial.lab.path, *(p.path for p in (trial.lab.feet, trial.lab.seat) if p is not None)]
     return [Path(p) for p in files]
+
+
+def seated_guards(trial, cols: dict, *, override: bool) -> list[str]:
+    """The physical sanity guards (seatforce.guards) on a seated result from
+    lab data: tau_k and tau_h within 15 N m per kg of the body's mass (its
+    segments), and a mapped footrest pushing the feet away from the plate
+    (F_aN > 0 on average).  Raises TrialError unless ``override``; returns
+    the warnings to say."""
+    import numpy as np
+
+    from ..guards import enforce, plate_direction, torque_limit
+
+    cfg = trial.config
+    if cfg.lab is None:
+        return []
+    mass = float(sum(seg.mass_kg for seg in cfg.body.segments))
+    problems = [torque_limit(cols["time"], np.stack([cols["tau_k"], cols["tau_h"]], 1), mass,
+                             names=("tau_k", "tau_h"))]
+    fa = trial.measurements.samples_of("F_aN")
+    if fa is not None and "footrest" in cfg.lab.forces:
+        problems.append(plate_direction("footrest", fa.values))
+    return enforce(problems, where=cfg.path, override=override)

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 
-from .common import say, session_folder, session_outputs
+from .common import say, seated_guards, session_folder, session_outputs
 
 
 def _paired_forces(path, trial):
@@ -41,6 +41,8 @@ def _export_opensim(args) -> int:
         ident = api.identify(trial, bands=False)
         cols = ident.columns(bands=False)
         src = f"seatforce identify ({ident.report.solve})"
+    for w in seated_guards(trial, cols, override=args.allow_implausible):
+        say(f"warning: {w}")
     files = export_seated(args.output, trial.config, cols)
     say(f"{trial.name}: {len(cols['time'])} frames, loads from {src}")
     say("OpenSim coordinates: ankle_angle = theta1, knee_angle = theta2 - theta1, hip_angle = theta3 - theta2; "
@@ -56,4 +58,6 @@ def register(sub) -> None:
     eo.add_argument("trial", help="trial directory (holds trial.toml)")
     eo.add_argument("-o", "--output", required=True, metavar="DIR", help="folder to write the session into")
     eo.add_argument("--forces", metavar="forces.csv", help="loads from this forces.csv (default: identify the trial)")
+    eo.add_argument("--allow-implausible", action="store_true",
+                    help="write a session the physical sanity guards refuse (said on stderr)")
     eo.set_defaults(func=_export_opensim)

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..errors import TrialError
-from .common import integer, say, scheduler_address, window_option, workers_option
+from .common import integer, say, scheduler_address, seated_guards, window_option, workers_option
 
 
 def _identify(args) -> int:
@@ -26,6 +26,7 @@ def _identify(args) -> int:
     trial = Trial.from_folder(folder, progress=tty)
     window = window_option(args, progress=tty)
     ident = api.identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands, window=window)
+    guarded = seated_guards(trial, ident.columns(bands=False), override=args.allow_implausible)
     with OutputSet() as out:   # forces.csv, diagnostics, the figure and the report appear together
         write_forces(out.path(args.output), ident, bands=not args.no_bands)
         diagnostics = args.diagnostics if args.diagnostics and ident.estimate.contacts is not None else None
@@ -50,6 +51,8 @@ def _identify(args) -> int:
             "solved at once (windows above 20000 frames, or with --window-frames N)")
     if args.diagnostics and not diagnostics:
         say("warning: --diagnostics needs --method qp; none written")
+    for w in guarded:
+        say(f"warning: {w}")
     say("wrote " + ", ".join(str(p) for p in out.committed))
     return 0
 
@@ -146,6 +149,8 @@ def register(sub) -> None:
     q.add_argument("--workers", type=workers_option,
                    help="solve the windows on a local Dask cluster of N worker processes, 1 to 1024, at most "
                         "what the machine takes (default: this process, one window after another)")
+    q.add_argument("--allow-implausible", action="store_true",
+                   help="write results the physical sanity guards refuse (lab data; said on stderr)")
     q.set_defaults(func=_identify)
     sm = sub.add_parser("smooth", help="smooth the channels of a CSV (value, rates, accelerations, 95 %% bands)")
     sm.add_argument("input", help="CSV with a time column and numeric channels")

@@ -57,6 +57,8 @@ MAX_FORCE_N = 5e4
 """A force beyond this (N) on a person is a unit or data slip, not a measurement."""
 MAX_LAB_M = 50.0
 """A marker farther than this (m) from the lab's origin is a unit slip (millimetres read as metres)."""
+MAX_GAP_S = 0.5
+"""A mapped marker missing for longer than this (s) inside the analysed span is refused, not bridged."""
 MIN_SEGMENT_M = 0.02
 """Mapped markers of one segment closer than this (median, m) are a unit slip (metres read as millimetres)."""
 OUTPUT_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
@@ -448,6 +450,30 @@ def _check_scale(rec: LabRecording, labels: dict, points: dict) -> None:
                              f"{float(np.nanmedian(dist)):.3g} m apart: are the coordinates metres?")
 
 
+def analysed_rows(rec: LabRecording, mapped: MappedMarkers) -> tuple[np.ndarray, str | None]:
+    """(rows (n,) bool, note or None): the frames of the span where every
+    mapped marker is seen (outside it nothing is computed, never
+    extrapolated); refused when the markers are never all seen at once, or
+    when one is missing for longer than :data:`MAX_GAP_S` inside the span
+    (shorter gaps are the smoother's to bridge, inside its bands)."""
+    if mapped.span is None:
+        seen = ", ".join(f"{v.label} {v.first_s:.2f}-{v.last_s:.2f} s" for v in mapped.visibility.values())
+        raise TrialError(rec.path, f"the mapped markers are never all seen at once ({seen})")
+    rows = mapped.in_span(rec.t_markers)
+    t0, t1 = mapped.span
+    for role, v in mapped.visibility.items():
+        gap = visibility(v.label, rec.t_markers[rows], mapped.points[role][rows])
+        if gap.longest_gap_s > MAX_GAP_S:
+            raise TrialError(f"{rec.path}: marker {v.label!r}", f"missing for {gap.longest_gap_s:.2f} s inside "
+                             f"{t0:.2f}-{t1:.2f} s (the span where all mapped markers are seen): more than "
+                             f"{MAX_GAP_S:g} s is not bridged")
+    note = None
+    if rows.sum() < rows.size:
+        note = (f"{rec.path}: analysed {t0:.3f} to {t1:.3f} s, where every mapped marker is seen "
+                f"({int(rows.sum())} of {rows.size} frames); outside it nothing is computed")
+    return rows, note
+
+
 def origin_of(rec: LabRecording, lab) -> np.ndarray:
     """The origin in lab coordinates, (3,) m: given, or a marker's median position."""
     if isinstance(lab.origin, str):
@@ -589,7 +615,7 @@ def chair_forces(rec: LabRecording | None, storage: Signals | None, lab, footres
 @dataclass(frozen=True)
 class LabTrial:
     """What a seated trial's lab files give: ``markers`` (markers.csv in
-    memory) and ``footrest`` (footrest.csv), each or None; the
+    memory, the analysed span's rows) and ``footrest`` (footrest.csv), each or None; the
     ``recording``; the ``mapped`` markers (their visibility and common
     span); ``notes``: everything to say on stderr and in the report (the
     readers' warnings, how names were matched, unloaded plate samples)."""
@@ -607,7 +633,8 @@ class LabTrial:
 
 def read_lab_trial(d, cfg, roles=("knee", "hip", "shoulder")) -> LabTrial:
     """The lab files of a seated trial (``cfg``: its TrialConfig with
-    ``[lab]``), mapped to the chair frame."""
+    ``[lab]``), mapped to the chair frame; the markers over the frames of
+    :func:`analysed_rows` only (the span where all are seen)."""
     lab, files = cfg.lab, cfg.files
     if lab is None:
         return LabTrial(None, None, None, None, ())
@@ -617,7 +644,10 @@ def read_lab_trial(d, cfg, roles=("knee", "hip", "shoulder")) -> LabTrial:
     if rec is not None:
         mapped = map_markers(rec, lab, roles)
         notes += mapped.notes
-        markers = chair_markers(rec, lab, roles, mapped=mapped)
+        rows, note = analysed_rows(rec, mapped)
+        notes += [note] if note else []
+        tab = chair_markers(rec, lab, roles, mapped=mapped)
+        markers = Table(tab.path, {k: v[rows] for k, v in tab.columns.items()})
     if "footrest" in lab.forces:
         footrest = chair_forces(rec, storage, lab, cfg.chair.footrest)
         fm = lab.forces["footrest"]

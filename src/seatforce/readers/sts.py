@@ -11,8 +11,8 @@ from ..model.anthropometry import body_from_subject, feet_mass
 from ..model.sts import StsBody
 from .config import PLAUSIBLE, STS_ROLES, LabMap, _Reader, lab_section, read_toml, segment_tables, subject_keys
 from .csv import Table, check_radians, read_table
-from .lab import (UNLOADED_N, _lab_files, lab_to_plane, lab_vector_to_plane, map_markers, mapped_force, origin_of,
-                  visibility)
+from .lab import (UNLOADED_N, _lab_files, analysed_rows, lab_to_plane, lab_vector_to_plane, map_markers, mapped_force,
+                  origin_of)
 
 from ..errors import TrialError
 
@@ -162,10 +162,6 @@ def _sts_body(r: _Reader, raw) -> tuple[StsBody, str, float]:
     return body, "subject+segments" if segs else "subject", mf
 
 
-MAX_GAP_S = 0.5
-"""A mapped marker missing for longer than this (s) inside the analysed span is refused, not bridged."""
-
-
 def _lab_recording(d: Path, where: str, files: dict, lab: LabMap, warnings: list) -> tuple[Table | None, StsLab]:
     """phi1..3 from the ankle, knee, hip and shoulder markers (MODEL.md
     section 2: absolute, from +x = forward, counter-clockwise) over the span
@@ -190,23 +186,11 @@ def _lab_recording(d: Path, where: str, files: dict, lab: LabMap, warnings: list
 
 
 def _span_angles(rec, mapped, lab, origin, warnings: list):
-    """The angle table over the mapped markers' common span (rows outside it
-    are left out, never extrapolated); a gap longer than MAX_GAP_S inside it
-    is refused."""
-    if mapped.span is None:
-        seen = ", ".join(f"{v.label} {v.first_s:.2f}-{v.last_s:.2f} s" for v in mapped.visibility.values())
-        raise TrialError(rec.path, f"the mapped markers are never all seen at once ({seen})")
-    rows = mapped.in_span(rec.t_markers)
-    t0, t1 = mapped.span
-    for role, v in mapped.visibility.items():
-        gap = visibility(v.label, rec.t_markers[rows], mapped.points[role][rows])
-        if gap.longest_gap_s > MAX_GAP_S:
-            raise TrialError(f"{rec.path}: marker {v.label!r}", f"missing for {gap.longest_gap_s:.2f} s inside "
-                             f"{t0:.2f}-{t1:.2f} s (the span where all mapped markers are seen): more than "
-                             f"{MAX_GAP_S:g} s is not bridged")
-    if rows.sum() < rec.t_markers.size:
-        warnings.append(f"{rec.path}: analysed {t0:.3f} to {t1:.3f} s, where every mapped marker is seen "
-                        f"({int(rows.sum())} of {rec.t_markers.size} frames); outside it nothing is computed")
+    """The angle table over the mapped markers' common span
+    (:func:`seatforce.readers.lab.analysed_rows`: rows outside it are left
+    out, never extrapolated)."""
+    rows, note = analysed_rows(rec, mapped)
+    warnings += [note] if note else []
     pts = {role: lab_to_plane(mapped.points[role][rows], lab, origin) for role in STS_ROLES}
     cols = {"time": rec.t_markers[rows]}
     for k, (lo, hi) in enumerate(zip(STS_ROLES[:3], STS_ROLES[1:])):

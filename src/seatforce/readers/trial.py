@@ -5,13 +5,17 @@ decoded there)."""
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..errors import TrialError
 from .config import TrialConfig, load_config
 from .csv import Table, check_metres, check_newtons, check_radians, read_table
 from .measurements import ANGLE_COLUMNS, BODY_MARKERS, ForceSamples, Measurements, from_angles, from_markers
+
+if TYPE_CHECKING:
+    from .lab import LabTrial
 
 _MARKER_COL = re.compile(r"^(?P<name>[A-Za-z][A-Za-z0-9]*)_(?P<axis>[xyuv])$")
 VIDEO_NAMES = ("video.avi", "video.mp4", "video.mkv", "video.mov")
@@ -31,6 +35,7 @@ class TrialFolder:
     forceplate_log: str | None
     seatback: Table | None = None       # seatback.csv: time,F_CN
     seat: Table | None = None           # seat.csv: time,F_BN
+    lab: "LabTrial | None" = None       # what a C3D / TRC / MOT recording said (notes, spans, events)
 
     @property
     def kinematic_source(self) -> str:
@@ -55,7 +60,15 @@ class TrialFolder:
         """Kinematics and forces on one clock: angles.csv, else markers.csv
         (or a lab file), else the video (tracked here); F_aN (and F_aT) from
         footrest.csv, else forceplate.log (with the quantities [forceplate]
-        signals maps); F_CN from seatback.csv, F_BN from seat.csv."""
+        signals maps); F_CN from seatback.csv, F_BN from seat.csv.  What a lab
+        recording's reader said (its span, matched names, unloaded plate
+        samples) is in the notes."""
+        meas = self._measurements(progress)
+        if self.lab is not None and self.lab.notes:
+            meas = replace(meas, notes=meas.notes + self.lab.notes)
+        return meas
+
+    def _measurements(self, progress: bool) -> Measurements:
         forces, extra = self._forces()
         if self.angles is not None:
             tab = self.angles
@@ -172,19 +185,14 @@ def _optional_forces(d: Path, cfg: TrialConfig, key: str) -> Table | None:
     return None
 
 
-def lab_tables(d: Path, cfg: TrialConfig) -> tuple[Table | None, Table | None]:
-    """markers.csv and footrest.csv in memory from the C3D, or the TRC and MOT,
-    that ``[data]`` names, mapped by ``[lab]`` (None where there is none)."""
-    lab, files = cfg.lab, cfg.files
-    if lab is None:
-        return None, None
-    from .lab import chair_forces, chair_markers, read_lab_files
-    rec, storage = read_lab_files(d, cfg.path, files, lab)
-    markers = chair_markers(rec, lab, BODY_MARKERS) if rec is not None else None
-    force = None
-    if "footrest" in lab.forces:
-        force = chair_forces(rec, storage, lab, cfg.chair.footrest)
-    return markers, force
+def lab_tables(d: Path, cfg: TrialConfig):
+    """The C3D, or the TRC and MOT, that ``[data]`` names, mapped by ``[lab]``
+    (:class:`seatforce.readers.lab.LabTrial`: markers.csv and footrest.csv in
+    memory, the recording's notes, spans and events), or None without ``[lab]``."""
+    if cfg.lab is None:
+        return None
+    from .lab import read_lab_trial
+    return read_lab_trial(d, cfg, BODY_MARKERS)
 
 
 def read_folder(directory) -> TrialFolder:
@@ -202,7 +210,8 @@ def read_folder(directory) -> TrialFolder:
         return p if p.exists() else None
 
     angles = markers = footrest = None
-    lab_markers, lab_force = lab_tables(d, cfg)
+    lab = lab_tables(d, cfg)
+    lab_markers, lab_force = (lab.markers, lab.footrest) if lab is not None else (None, None)
     if lab_markers is not None:       # a C3D or TRC named in [data] is what the user asked for
         markers = lab_markers
     elif (p := present("angles")) is not None:
@@ -229,4 +238,4 @@ def read_folder(directory) -> TrialFolder:
     if angles is None and markers is None and video is None:
         raise TrialError(d, f"no kinematics: none of {files['angles']}, {files['markers']}, a lab file or a video")
     return TrialFolder(str(d), cfg, angles, markers, footrest, video, None if log is None else str(log),
-                       seatback, seat)
+                       seatback, seat, lab)
