@@ -69,7 +69,8 @@ def _one_plate(kind, ch, corners, origin, cal, units, unit):
         a, b = origin[0], origin[1]
         Fp = np.stack([ch[:, 0] + ch[:, 1], ch[:, 2] + ch[:, 3], ch[:, 4:].sum(1)], 1)
         f1, f2, f3, f4 = ch[:, 4], ch[:, 5], ch[:, 6], ch[:, 7]
-        Mo = np.stack([b * (f1 + f2 - f3 - f4), a * (f2 + f3 - f1 - f4), b * (ch[:, 1] - ch[:, 0]) + a * (ch[:, 2] - ch[:, 3])], 1)
+        Mo = np.stack([b * (f1 + f2 - f3 - f4), a * (f2 + f3 - f1 - f4),
+                       b * (ch[:, 1] - ch[:, 0]) + a * (ch[:, 2] - ch[:, 3])], 1)
         origin = np.array([0.0, 0.0, origin[2]])
     elif kind == 2:
         Fp, Mo = ch[:, :3], ch[:, 3:6] * moment_si.get(units[3], unit)
@@ -227,7 +228,8 @@ def test_type_3_point_loads_and_type_1(tmp_path):
     _compare(read_c3d(tmp_path / "t3.c3d"), independent_plates(tmp_path / "t3.c3d"), [1])
     F, cop, Tz = _load(seed=3)
     ch1 = np.concatenate([F, cop[:, :2], Tz[:, None]], 1)
-    _write(tmp_path / "t1.c3d", 1, ch1, corners_mm=_CORNERS, origin_mm=[0, 0, -20], units=["N"] * 3 + ["mm"] * 2 + ["Nmm"])
+    _write(tmp_path / "t1.c3d", 1, ch1, corners_mm=_CORNERS, origin_mm=[0, 0, -20],
+           units=["N"] * 3 + ["mm"] * 2 + ["Nmm"])
     pl = read_c3d(tmp_path / "t1.c3d").platform(1)
     ok = ~pl.unloaded
     np.testing.assert_allclose(pl.cop[ok], ((_C + cop @ R.T) * 1e-3)[ok], atol=1e-6)

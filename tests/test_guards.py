@@ -29,7 +29,8 @@ def test_torque_limit_names_the_joint_and_time():
     assert torque_limit(t, T, 70.0) is None
     T[3, 1] = -TORQUE_PER_KG * 70.0 * 1.5
     msg = torque_limit(t, T, 70.0)
-    assert msg.startswith("joint torque T2 reaches -1.58e+03 N m at 0.030 s, beyond 15 N m per kg of body mass (1050 N m")
+    assert msg.startswith("joint torque T2 reaches -1.58e+03 N m at 0.030 s, "
+                          "beyond 15 N m per kg of body mass (1050 N m")
     T[3, 1] = np.nan
     assert torque_limit(t, T, 70.0) is None
     assert "tau_h reaches" in torque_limit(t, np.stack([t, t * 1e6], 1), 70.0, names=("tau_k", "tau_h"))

@@ -37,7 +37,7 @@ C3D_FILES = {
     # the header's first frame is 153 (1-based; ezc3d shows it 0-based, 152); the events confirm 153
     "kineticstoolkit/walk.c3d": ("Vicon Nexus 2.12.1.133760h", 221, 100.0, 248, 2000.0, 153, "mm", 58, 38, 8),
     "kineticstoolkit/duplicate_labels.c3d": ("Qualisys Track Manager 2020.3.6020", 1050, 100.0, 0, None, 1,
-                                             "mm", 22, 0, 0),                   # 22 labels, 12 of them given twice or more
+                                             "mm", 22, 0, 0),           # 22 labels, 12 given twice or more
     "kineticstoolkit/many_analogs.c3d": ("Motion Workshop Shadow 4.1.1", 710, 100.0, 922, 100.0, 1, "mm", 32, 0, 0),
     "kineticstoolkit/kinematics_tennis_serve_nan.c3d": ("C3D (Intel)", 1092, 50.0, 0, None, 1, "m", 39, 0, 0),
 }
@@ -309,7 +309,8 @@ def test_truncated_trc_and_mot_read_as_far_as_they_go(real, tmp_path):
     r = read_trc(tmp_path / "cut.trc")
     assert 200 < r.t_markers.size < 214
     said = " ".join(r.warnings)
-    assert "is cut short" in said and f"truncated: its header announces 427 frames, the file holds {r.t_markers.size}" in said
+    assert "is cut short" in said
+    assert f"truncated: its header announces 427 frames, the file holds {r.t_markers.size}" in said
     sto = real("opensim-core/std_walking5_grfs.sto").read_text().splitlines()
     (tmp_path / "cut.sto").write_text("\n".join(sto[:50]) + "\n")
     st = read_storage(tmp_path / "cut.sto")
@@ -324,7 +325,8 @@ def test_millimetres_labelled_metres_in_a_trc(real, tmp_path):
     (tmp_path / "m.trc").write_text(text.replace("\tmm\t", "\tm\t", 1))
     rec = read_trc(tmp_path / "m.trc")
     lab = parse_lab(_Reader("t"), {"forward": "+x", "up": "+y", "origin": "R.ASIS",
-                                   "markers": {"knee": "R.Shank.Upper", "hip": "R.Thigh.Upper", "shoulder": "V.Sacral"}},
+                                   "markers": {"knee": "R.Shank.Upper", "hip": "R.Thigh.Upper",
+                                               "shoulder": "V.Sacral"}},
                     roles=("knee", "hip", "shoulder"), forces=())
     from seatforce.readers.lab import map_markers
     with pytest.raises(TrialError) as e:
@@ -338,7 +340,8 @@ def test_visibility_and_the_common_span(real, tmp_path):
     (tmp_path / "t.c3d").write_bytes(real("opensim-core/walking2.c3d").read_bytes())
     lt = read_lab_trial(tmp_path, _Cfg(tmp_path, _lab(tmp_path)))
     v = lt.mapped.visibility
-    assert (v["shoulder"].label, v["shoulder"].first_s, v["shoulder"].last_s, v["shoulder"].seen) == ("C7", 1.3, 3.344, 512)
+    sh = v["shoulder"]
+    assert (sh.label, sh.first_s, sh.last_s, sh.seen) == ("C7", 1.3, 3.344, 512)
     assert v["knee"].first_s == 1.692 and v["knee"].gaps == 0 and lt.mapped.span == (1.692, 3.344)
     rec = lt.recording
     assert np.isnan(rec.markers["RLFC"][:423]).all() and lt.mapped.in_span(rec.t_markers).sum() == 414
@@ -353,11 +356,14 @@ def test_visibility_and_the_common_span(real, tmp_path):
 # ---------------------------------------------------------------- mapped as trials, through the commands
 
 STS_TRIALS = {
-    "walking2": ("opensim-core/walking2.c3d", "+x", 1, {"ankle": "RLMAL", "knee": "RLFC", "hip": "RHJC", "shoulder": "C7"}, 70.0),
-    "jogging": ("opensim-core/jogging.c3d", "-y", 1, {"ankle": "RANK", "knee": "RKNE", "hip": "RASI", "shoulder": "RSHO"}, 66.1),
+    "walking2": ("opensim-core/walking2.c3d", "+x", 1,
+                 {"ankle": "RLMAL", "knee": "RLFC", "hip": "RHJC", "shoulder": "C7"}, 70.0),
+    "jogging": ("opensim-core/jogging.c3d", "-y", 1,
+                {"ankle": "RANK", "knee": "RKNE", "hip": "RASI", "shoulder": "RSHO"}, 66.1),
     "landing": ("opensim-core/singleLegLanding.c3d", "-y", 2,
                 {"ankle": "R.Ankle", "knee": "R.Knee", "hip": "R.ASIS", "shoulder": "R.Shoulder"}, 76.0),
-    "walk": ("kineticstoolkit/walk.c3d", "+y", 4, {"ankle": "RANK", "knee": "RKNE", "hip": "RASI", "shoulder": "PELP"}, 82.6),
+    "walk": ("kineticstoolkit/walk.c3d", "+y", 4,
+             {"ankle": "RANK", "knee": "RKNE", "hip": "RASI", "shoulder": "PELP"}, 82.6),
 }
 
 
@@ -417,7 +423,8 @@ def test_seat_off_from_a_c3d_event(real, tmp_path, capsys):
     p.write_text(p.read_text().replace('context = "Right"', 'context = "Right", occurrence = 3'))
     assert main(["sts", "torques", str(d), "-o", str(tmp_path / "o2.csv")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "[lab] seat_off: " in err[0] and "has 2 event(s) 'Foot Strike' in context 'Right'" in err[0]
+    assert len(err) == 1 and "[lab] seat_off: " in err[0]
+    assert "has 2 event(s) 'Foot Strike' in context 'Right'" in err[0]
 
 
 def test_the_sit_to_stand_span_never_extrapolates(real, tmp_path):
@@ -431,7 +438,8 @@ def test_the_sit_to_stand_span_never_extrapolates(real, tmp_path):
                for w in tr.warnings)
 
 
-SEATED = {   # walking2 mapped so (RLFC, RHJC, C7 on plate 1) ends in the estimator's Cholesky: the lead's, issue 23's fit test
+# walking2 mapped so (RLFC, RHJC, C7, plate 1) ends in the estimator's Cholesky: for issue 23's fit test
+SEATED = {
     "walk": ("kineticstoolkit/walk.c3d", "-y", "RASI", {"knee": "RKNE", "hip": "RASI", "shoulder": "PELP"}, 4),
 }
 
@@ -492,8 +500,9 @@ def test_identify_guards_a_footrest_pushing_down(tmp_path, capsys):
 def test_messages_never_print_numpy_reprs(real, tmp_path):
     """Every refusal above formats its numbers: no np.float64(...) in any."""
     msgs = []
-    for bad in ({"forward": "+q"}, {"origin_m": [0, float("nan"), 0]}, {"markers": {"knee": "X", "hip": "X", "shoulder": "C7"}},
-                {"duplicates": {"T8": 0}}, {"footrest": {"plate": 1.5}}):
+    for bad in ({"forward": "+q"}, {"origin_m": [0, float("nan"), 0]},
+                {"markers": {"knee": "X", "hip": "X", "shoulder": "C7"}}, {"duplicates": {"T8": 0}},
+                {"footrest": {"plate": 1.5}}):
         with pytest.raises(TrialError) as e:
             _lab(tmp_path, **bad)
         msgs.append(_one_line(e))

@@ -47,7 +47,8 @@ def plate_direction(name: str, F_up) -> str | None:
     return None
 
 
-def weight_agreement(F_up_total, mass_kg: float, *, what: str = "the plates", margin: float = WEIGHT_MARGIN) -> str | None:
+def weight_agreement(F_up_total, mass_kg: float, *, what: str = "the plates",
+                     margin: float = WEIGHT_MARGIN) -> str | None:
     """A problem if the mean of the total vertical force on the body (N,
     samples (k,) while standing; NaN ignored) differs from the weight
     ``mass_kg`` g by more than ``margin`` of it."""

@@ -72,7 +72,8 @@ def _sts_torques(args, trial) -> None:
     if an.seat_off is not None:
         how = {"seat plate": f": vertical load below 5 % of body weight, {an.report['weight_N']:.0f} N)",
                "C3D event": f" {trial.lab.seat_off_label!r})" if trial.lab is not None else ")"}
-        say(f"seat-off at {an.seat_off:.3f} s (from the {an.seat_off_from}" + how.get(an.seat_off_from, ": the hip's rise)"))
+        say(f"seat-off at {an.seat_off:.3f} s (from the {an.seat_off_from}"
+            + how.get(an.seat_off_from, ": the hip's rise)"))
     else:
         say("seat-off not found (" + ("the seat plate never unloads" if an.seat_off_from == "seat plate"
                                        else "the hip never rises 1 cm") + "): the whole trial is analysed")

@@ -82,6 +82,7 @@ class C3DData:
     warnings: tuple[str, ...]
 
     def get(self, group: str, name: str) -> Param | None:
+        """The parameter GROUP:NAME, or None."""
         return self.params.get(group, {}).get(name)
 
     def strings(self, group: str, name: str) -> tuple[str, ...]:

@@ -426,7 +426,8 @@ def map_markers(rec: LabRecording, lab, roles) -> MappedMarkers:
         if f.note:
             notes.append(f"{rec.path}: {f.note}")
         if vis[role].seen == 0:
-            raise TrialError(f"{rec.path}: marker {f.label!r}", f"never seen (mapped as {role}): no sample has a position")
+            raise TrialError(f"{rec.path}: marker {f.label!r}",
+                             f"never seen (mapped as {role}): no sample has a position")
     _check_scale(rec, labels, points)
     firsts = [v.first_s for v in vis.values()]
     lasts = [v.last_s for v in vis.values()]
@@ -628,6 +629,7 @@ class LabTrial:
 
     @property
     def events(self) -> tuple[Event, ...]:
+        """The recording's C3D events ((context, label, time_s), recording clock)."""
         return self.recording.events if self.recording is not None else ()
 
 

@@ -95,6 +95,7 @@ class PlatformReading:
 
     @property
     def n_unloaded(self) -> int:
+        """Samples left empty because the plate carried less than UNLOADED_N."""
         return int(self.unloaded.sum())
 
 
@@ -236,7 +237,8 @@ def _factors(d, n: int, kind: int, chans: tuple[int, ...], length_m: float) -> t
         return (1.0, 1.0, 1.0, length_m, length_m, length_m)
     out = []
     for c, unit, role in zip(chans, u, _ROLES[kind]):
-        get, default, what = {"F": (force_factor, 1.0, "a force (N)"), "M": (moment_factor, length_m, "a moment (N mm)"),
+        get, default, what = {"F": (force_factor, 1.0, "a force (N)"),
+                              "M": (moment_factor, length_m, "a moment (N mm)"),
                               "L": (length_factor, length_m, "a length (mm)")}[role]
         f = default if unit.strip() == "" else get(unit)
         if f is None:

@@ -82,6 +82,8 @@ class StsTrial:
 
 
 def load_sts_trial(directory) -> StsTrial:
+    """Read and validate a sit-to-stand trial folder (FORMATS.md; a lab
+    recording through ``[lab]``, docs/lab.md); raises TrialError."""
     d = Path(directory)
     if not d.is_dir():
         raise TrialError(d, "no such trial directory")

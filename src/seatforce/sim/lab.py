@@ -212,6 +212,21 @@ def simulate_sts_lab(opts: StsLabOptions = StsLabOptions()):
         p = joints[:, j] + rng.normal(0, opts.marker_sd_m, (n, 2))
         markers[STS_LABELS[role]] = opts.frame.to_lab(p[:, 0], p[:, 1])
     _, _, _, _, _, copf, feetf, seatf = out["force"]
+    analog = _sts_analog(opts, rng, copf, feetf, seatf, floor_y)
+    truth = {"time": t}
+    for k in range(3):
+        truth[f"phi{k + 1}"] = phi[:, k]
+    for k in range(3):
+        truth[f"T{k + 1}"] = T[:, k]
+    truth["GRF_x"], truth["GRF_y"], truth["COP_x"] = grf[:, 0], grf[:, 1], cop
+    truth["seat_off"] = np.full(n, so)
+    return t, markers, analog, truth
+
+
+def _sts_analog(opts: StsLabOptions, rng, copf, feetf, seatf, floor_y: float) -> dict:
+    """The plates' channels at the force rate: feet force Fx1..Fz1 (N) and
+    CoP Cx1..Cz1 (m, on the floor), seat force Fx2..Fz2 (N), all on the body
+    in lab axes, with their noise."""
     fr = opts.frame
     _, _, u_ax, _, lat = fr.axes()
 
@@ -222,21 +237,10 @@ def simulate_sts_lab(opts: StsLabOptions = StsLabOptions()):
     fv, sv = vec(feetf), vec(seatf)
     cv = fr.to_lab(copf + rng.normal(0, opts.cop_sd_m, copf.shape), np.full(copf.size, floor_y))
     cv[:, u_ax] = 0.0                                # on the floor
-    analog = {}
-    for k, ax in enumerate("xyz"):
-        analog[f"F{ax}1"] = fv[:, k]
-    for k, ax in enumerate("xyz"):
-        analog[f"C{ax}1"] = cv[:, k]
-    for k, ax in enumerate("xyz"):
-        analog[f"F{ax}2"] = sv[:, k]
-    truth = {"time": t}
-    for k in range(3):
-        truth[f"phi{k + 1}"] = phi[:, k]
-    for k in range(3):
-        truth[f"T{k + 1}"] = T[:, k]
-    truth["GRF_x"], truth["GRF_y"], truth["COP_x"] = grf[:, 0], grf[:, 1], cop
-    truth["seat_off"] = np.full(n, so)
-    return t, markers, analog, truth
+    analog = {f"F{ax}1": fv[:, k] for k, ax in enumerate("xyz")}
+    analog.update({f"C{ax}1": cv[:, k] for k, ax in enumerate("xyz")})
+    analog.update({f"F{ax}2": sv[:, k] for k, ax in enumerate("xyz")})
+    return analog
 
 
 def _ramp(t, t0, t1):
