@@ -249,3 +249,33 @@ def test_a_positive_origin_is_read_as_the_sensor_below_the_surface(tmp_path):
         _write(tmp_path / name, 2, w, corners_mm=_CORNERS, origin_mm=o, units=["N"] * 3 + ["Nmm"] * 3)
     a, b = read_c3d(tmp_path / "neg.c3d").platform(1), read_c3d(tmp_path / "pos.c3d").platform(1)
     np.testing.assert_array_equal(a.cop, b.cop)
+
+
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(edits=st.lists(st.tuples(st.integers(0, 4 * 512), st.integers(0, 255)), min_size=1, max_size=4),
+       cut=st.one_of(st.none(), st.integers(0, 6000)))
+def test_any_mangled_c3d_gives_a_clean_error(tmp_path, edits, cut):
+    """Bytes of a C3D with a force platform changed (header, parameters) or
+    cut: read, or one TrialError line naming the file; never another error."""
+    from seatforce.errors import TrialError
+
+    src = tmp_path / "src.c3d"
+    if not src.exists():
+        F, cop, _ = _load(k=40, seed=5)
+        w = np.concatenate([F, np.cross(cop + [0, 0, 40], F)], 1)
+        _write(src, 2, w, corners_mm=_CORNERS, origin_mm=[0, 0, -40], units=["N"] * 3 + ["Nmm"] * 3)
+    data = bytearray(src.read_bytes())
+    for pos, byte in edits:
+        data[pos % len(data)] = byte
+    p = tmp_path / "m.c3d"
+    p.write_bytes(bytes(data[:cut] if cut is not None else data))
+    try:
+        rec = read_c3d(p)
+    except TrialError as exc:
+        assert "\n" not in str(exc) and str(p) in str(exc)
+    else:
+        for n in rec.platforms:
+            assert rec.platform(n).force.shape[1] == 3

@@ -207,7 +207,7 @@ def _parameters(path: str, data: bytes, processor: str) -> dict[str, dict[str, P
         name_end = pos + 2 + abs(nlen)
         if name_end + 2 > end:
             raise TrialError(f"{path}: parameter section byte {pos - start}", "entry runs past the section")
-        name = data[pos + 2:name_end].decode("latin-1").strip().upper()
+        name = "".join(ch if ch.isprintable() else "?" for ch in data[pos + 2:name_end].decode("latin-1")).strip().upper()
         step = int(_ints(data[name_end:name_end + 2], processor, "i2")[0])
         if gid < 0:
             groups[-gid] = name
@@ -229,6 +229,8 @@ def _param(path: str, data: bytes, pos: int, end: int, processor: str, name: str
     if kind not in (-1, 1, 2, 4):
         raise TrialError(f"{path}: parameter {name}", f"data type {kind}, expected -1, 1, 2 or 4")
     dims = tuple(int(x) for x in data[pos + 2:pos + 2 + ndim])
+    if ndim > 7:                    # C3D parameters have at most 7 dimensions
+        raise TrialError(f"{path}: parameter {name}", f"{ndim} dimensions, at most 7 expected")
     size = abs(kind) * math.prod(dims)
     raw = data[pos + 2 + ndim:pos + 2 + ndim + size]
     if len(raw) < size:

@@ -220,6 +220,9 @@ def read_c3d(path, *, platforms=()) -> LabRecording:
     markers, dups = split_duplicates(columns)
     specs, problems = platform_specs(d, scale) if "FORCE_PLATFORM" in d.params else ({}, {})
     plates = {n: read_platform(sp, d.analogs, d.analog_rate) for n, sp in specs.items()}
+    n_scaled = min(d.numbers("ANALOG", "SCALE").size, d.numbers("ANALOG", "OFFSET").size)
+    warnings += [f"{d.path}: force platform {n}: channels beyond ANALOG:SCALE / OFFSET ({n_scaled} values) read "
+                 "with scale 1, offset 0" for n, sp in specs.items() if max(sp.channels) >= n_scaled]
     rec = LabRecording(str(path), np.arange(d.points.shape[0]) / d.rate, markers, _analog_signals(d, warnings),
                        _system(d), d.header.first_frame, d.rate, unit, "parameter POINT:UNITS",
                        _events(d, warnings), dups, outputs, beyond, plates, problems, tuple(warnings))
@@ -555,13 +558,24 @@ def check_force(t: np.ndarray, F: np.ndarray, where: str, *, peak: tuple[float, 
 class LabForce:
     """A mapped force: ``t`` (k,) s; ``force`` (k, 3) N on the body, lab axes;
     ``cop`` (k, 3) m lab or None; ``unloaded`` (k,) bool (a plate below
-    :data:`UNLOADED_N`) or None for channels; ``source`` for messages."""
+    :data:`UNLOADED_N`) or None for channels; ``source`` for messages;
+    ``notes``: what to say (channels read without their ANALOG:SCALE)."""
 
     t: np.ndarray
     force: np.ndarray
     cop: np.ndarray | None
     unloaded: np.ndarray | None
     source: str
+    notes: tuple[str, ...] = ()
+
+
+def unscaled_note(sig: Signals, labels) -> tuple[str, ...]:
+    """The note for mapped C3D channels that ANALOG:SCALE / OFFSET do not
+    cover (read with scale 1, offset 0), or ()."""
+    hit = [ch.lstrip("-") for ch in labels if ch and ch.lstrip("-") in sig.unscaled]
+    if not hit:
+        return ()
+    return (f"{sig.path}: channels {', '.join(hit)} lie beyond ANALOG:SCALE / OFFSET: read with scale 1, offset 0",)
 
 
 def mapped_force(rec: LabRecording | None, storage: Signals | None, fmap, lab, name: str) -> LabForce:
@@ -577,13 +591,14 @@ def mapped_force(rec: LabRecording | None, storage: Signals | None, fmap, lab, n
     src = f"{sig.path}: channels {', '.join(ch.lstrip('-') for ch in fmap.force)}"
     check_force(sig.t, F, src)
     cop = None
+    notes = unscaled_note(sig, list(fmap.force) + list(fmap.cop or ()))
     if fmap.cop is not None:
         cop = np.stack([length_channel(sig, ch, default=fmap.cop_unit or "m") for ch in fmap.cop], 1)
         far = float(np.nanmax(np.abs(cop))) if np.isfinite(cop).any() else 0.0
         if far > MAX_LAB_M:
             raise TrialError(f"{sig.path}: channels {', '.join(fmap.cop)}", f"a centre of pressure {far:.4g} m from "
                              "the lab's origin: millimetres? (say cop_unit = \"mm\" in [lab])")
-    return LabForce(sig.t, F, cop, None, src)
+    return LabForce(sig.t, F, cop, None, src, notes)
 
 
 def chair_forces(rec: LabRecording | None, storage: Signals | None, lab, footrest_deg: float) -> Table:
@@ -653,6 +668,8 @@ def read_lab_trial(d, cfg, roles=("knee", "hip", "shoulder")) -> LabTrial:
     if "footrest" in lab.forces:
         footrest = chair_forces(rec, storage, lab, cfg.chair.footrest)
         fm = lab.forces["footrest"]
+        if fm.plate is None:
+            notes += unscaled_note(_source(rec, storage, lab.where), fm.force or (fm.F_aN, fm.F_aT))
         if fm.plate is not None and rec.platform(fm.plate).n_unloaded:
             pl = rec.platform(fm.plate)
             notes.append(f"{rec.path}: force platform {fm.plate} (footrest): {pl.n_unloaded} of {pl.t.size} samples "

@@ -209,12 +209,14 @@ def _spec(d, n: int, length_m: float) -> PlatformSpec:
                          f"platform {n} uses analog channel {int(chans.max()) + 1 if chans.max() >= n_an else 0}, "
                          f"the file has 1 to {n_an}")
     corners = _plate_param(d, "CORNERS", n, (3, 4)).T * length_m
-    if np.linalg.norm(np.cross(corners[0] - corners[1], corners[0] - corners[3])) <= 0:
+    if not np.linalg.norm(np.cross(corners[0] - corners[1], corners[0] - corners[3])) > 0:
         raise TrialError(f"{d.path}: parameter FORCE_PLATFORM:CORNERS", f"platform {n}'s corners span no surface")
     origin = _plate_param(d, "ORIGIN", n, (3,)) * length_m
     if origin[2] > 0:
         origin = origin * np.array([1.0, 1.0, -1.0]) if kind == 3 else -origin
     cal = _plate_param(d, "CAL_MATRIX", n, (6, 6)) if kind == 4 else None
+    if not (np.isfinite(origin).all() and (cal is None or np.isfinite(cal).all())):
+        raise TrialError(f"{d.path}: force platform {n}", "FORCE_PLATFORM:ORIGIN or CAL_MATRIX is not finite")
     factors = _factors(d, n, kind, tuple(int(c) for c in chans), length_m)
     return PlatformSpec(n, kind, tuple(int(c) for c in chans), factors, corners, origin, cal)
 

@@ -213,6 +213,7 @@ def _plate(rec, storage, lab: LabMap, name: str, origin, warnings: list) -> Plat
     if rec is None and storage is None:
         raise TrialError(f"{lab.where}: [lab] {name}", "no analog channels or mot file to read the plate from")
     lf = mapped_force(rec, storage, fm, lab, name)
+    warnings += lf.notes
     if lf.unloaded is not None and lf.unloaded.any():
         warnings.append(f"{lf.source} ({name}): {int(lf.unloaded.sum())} of {lf.t.size} samples unloaded "
                         f"(below {UNLOADED_N:g} N), left empty")
