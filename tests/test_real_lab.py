@@ -438,9 +438,9 @@ def test_the_sit_to_stand_span_never_extrapolates(real, tmp_path):
                for w in tr.warnings)
 
 
-# walking2 mapped so (RLFC, RHJC, C7, plate 1) ends in the estimator's Cholesky: for issue 23's fit test
 SEATED = {
     "walk": ("kineticstoolkit/walk.c3d", "-y", "RASI", {"knee": "RKNE", "hip": "RASI", "shoulder": "PELP"}, 4),
+    "walking2": ("opensim-core/walking2.c3d", "-x", "RHJC", {"knee": "RLFC", "hip": "RHJC", "shoulder": "C7"}, 1),
 }
 
 
@@ -457,23 +457,25 @@ def _seated_trial(real, d, key):
     return d
 
 
-def test_seated_mapping_of_a_gait_refused(real, tmp_path, capsys):
-    """A gait mapped as a seated trial (knee, hip and a pelvis point; the plate
-    under the foot as the footrest): the paper's method finds that the chain
-    cannot close on the chair; export-opensim identifies it with the default
-    estimator and finds torques no body makes.  Both one line, nothing written."""
-    d = _seated_trial(real, tmp_path / "walk", "walk")
+@pytest.mark.parametrize("key", list(SEATED))
+def test_seated_mappings_of_a_gait_refused(real, tmp_path, capsys, key):
+    """A gait mapped as a seated trial (knee, hip, a pelvis point or C7; the
+    plate under the foot as the footrest): the segments do not fit the chair
+    (the fit test, over the analysed span), or the torques are beyond any
+    body (the guards): identify and export-opensim refuse in one line, and
+    write nothing."""
+    d = _seated_trial(real, tmp_path / key, key)
     f = tmp_path / "f.csv"
-    for cmd, why in ((["identify", str(d), "-o", str(f), "--method", "exact", "--smoother", "poly4"],
-                      "the chain cannot close at"),
-                     (["export-opensim", str(d), "-o", str(tmp_path / "s")],
-                      "joint torque tau_h reaches")):
+    for cmd in (["identify", str(d), "-o", str(f)], ["export-opensim", str(d), "-o", str(tmp_path / "s")]):
         assert main(cmd) == 2
         err = capsys.readouterr().err
         _clean(err)
         lines = [ln for ln in err.splitlines() if "error" in ln]
-        assert len(lines) == 1 and why in lines[0], lines
-    assert "(939 N m for 62.6 kg)" in lines[0] and not f.exists() and not (tmp_path / "s").exists()
+        assert len(lines) == 1, lines
+        assert "off by more than 25%" in lines[0] or "beyond 15 N m per kg of body mass" in lines[0], lines
+    assert not f.exists() and not (tmp_path / "s").exists()
+    if key == "walking2":        # the fit test measured the span where all markers are seen
+        assert "(median over 414 frames)" in lines[0]
 
 
 def test_identify_guards_a_footrest_pushing_down(tmp_path, capsys):
