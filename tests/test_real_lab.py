@@ -502,11 +502,10 @@ def test_identify_guards_a_footrest_pushing_down(tmp_path, capsys):
 def test_messages_never_print_numpy_reprs(real, tmp_path):
     """Every refusal above formats its numbers: no np.float64(...) in any."""
     msgs = []
-    for bad in ({"forward": "+q"}, {"origin_m": [0, float("nan"), 0]},
-                {"markers": {"knee": "X", "hip": "X", "shoulder": "C7"}}, {"duplicates": {"T8": 0}},
-                {"footrest": {"plate": 1.5}}):
+    for bad in ({"forward": "+q"}, {"origin_m": [0, float("nan"), 0]}, {"seat_off": {"event": 3}},
+                {"duplicates": {"T8": 0}}, {"footrest": {"plate": 1.5}}):
         with pytest.raises(TrialError) as e:
             _lab(tmp_path, **bad)
         msgs.append(_one_line(e))
-    assert "two roles cannot share one marker" in msgs[2]
+    assert "[lab] seat_off: unknown key" in msgs[2]          # seated trials take no seat-off event
     assert not any(re.search(r"np\.|float64|array\(", m) for m in msgs)

@@ -602,11 +602,6 @@ def _markers(r: "_Reader", t: dict, roles, need_markers: bool) -> dict[str, str]
     for role in roles:
         if role not in mk and need_markers:
             raise TrialError(r.where, f"missing key {role} in [lab] markers")
-    seen: dict[str, str] = {}
-    for k, v in mk.items():
-        if v in seen:
-            r.fail(f"[lab] markers.{k}", f"{v!r} is already the {seen[v]} marker: two roles cannot share one marker")
-        seen[v] = k
     return dict(mk)
 
 
