@@ -332,6 +332,15 @@ def test_millimetres_labelled_metres_in_a_trc(real, tmp_path):
     with pytest.raises(TrialError) as e:
         map_markers(rec, lab, ("knee", "hip", "shoulder"))
     assert "line 3, Units: says 'm', but marker" in _one_line(e) and "are its coordinates millimetres?" in str(e.value)
+    text = real("opencap/walk.trc").read_text()
+    (tmp_path / "mm.trc").write_text(text.replace("\tm\t", "\tmm\t", 1))          # metres labelled millimetres
+    lab = parse_lab(_Reader("t"), {"forward": "+x", "up": "+y", "origin": "RHip",
+                                   "markers": {"knee": "RKnee", "hip": "RHip", "shoulder": "RShoulder"}},
+                    roles=("knee", "hip", "shoulder"), forces=())
+    with pytest.raises(TrialError) as e:
+        map_markers(read_trc(tmp_path / "mm.trc"), lab, ("knee", "hip", "shoulder"))
+    assert "line 3, Units: says 'mm', but markers 'RKnee' (knee) and 'RHip' (hip) are 0.000" in _one_line(e)
+    assert "every mapped segment as short: are the coordinates metres?" in str(e.value)
 
 
 def test_visibility_and_the_common_span(real, tmp_path):

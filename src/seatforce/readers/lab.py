@@ -60,7 +60,7 @@ MAX_LAB_M = 50.0
 MAX_GAP_S = 0.5
 """A mapped marker missing for longer than this (s) inside the analysed span is refused, not bridged."""
 MIN_SEGMENT_M = 0.02
-"""Mapped markers of one segment closer than this (median, m) are a unit slip (metres read as millimetres)."""
+"""Every mapped segment shorter than this (median, m) is a unit slip (metres read as millimetres)."""
 OUTPUT_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
 """POINT groups of model outputs when a file names no POINT:TYPE_GROUPS."""
 
@@ -446,12 +446,14 @@ def _check_scale(rec: LabRecording, labels: dict, points: dict) -> None:
             raise TrialError(f"{rec.path}: {rec.unit_where}", f"says {rec.unit!r}, but marker {labels[role]!r} lies "
                              f"{far:.4g} m from the lab's origin: are its coordinates millimetres?")
     roles = list(points)
-    for a, b in zip(roles, roles[1:]):
-        dist = np.linalg.norm(points[a] - points[b], axis=1)
-        if np.isfinite(dist).any() and float(np.nanmedian(dist)) < MIN_SEGMENT_M:
-            raise TrialError(f"{rec.path}: {rec.unit_where}",
-                             f"says {rec.unit!r}, but markers {labels[a]!r} ({a}) and {labels[b]!r} ({b}) are "
-                             f"{float(np.nanmedian(dist)):.3g} m apart: are the coordinates metres?")
+    pairs = [(a, b) for a, b in zip(roles, roles[1:]) if labels[a] != labels[b]]    # one marker twice: the fit test's
+    dist = [np.linalg.norm(points[a] - points[b], axis=1) for a, b in pairs]
+    med = [float(np.median(d[np.isfinite(d)])) if np.isfinite(d).any() else np.inf for d in dist]
+    if pairs and all(m < MIN_SEGMENT_M for m in med):      # a unit slip shrinks every segment alike
+        (a, b), m = pairs[0], med[0]
+        raise TrialError(f"{rec.path}: {rec.unit_where}",
+                         f"says {rec.unit!r}, but markers {labels[a]!r} ({a}) and {labels[b]!r} ({b}) are "
+                         f"{m:.3g} m apart, and every mapped segment as short: are the coordinates metres?")
 
 
 def analysed_rows(rec: LabRecording, mapped: MappedMarkers) -> tuple[np.ndarray, str | None]:
