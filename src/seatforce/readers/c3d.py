@@ -145,13 +145,11 @@ def _floats(buf: bytes, processor: str) -> np.ndarray:
     """32-bit floats as float64: IEEE little-endian (Intel), big-endian (MIPS),
     or VAX F floats (DEC: the two 16-bit halves swapped and the exponent
     biased by 2 more than IEEE's, i.e. the IEEE reading divided by 4)."""
-    if processor == "MIPS":
-        return np.frombuffer(buf, dtype=">f4").astype(float)
-    if processor == "Intel":
-        return np.frombuffer(buf, dtype="<f4").astype(float)
-    b = np.frombuffer(buf, dtype=np.uint8).reshape(-1, 4)
-    swapped = np.ascontiguousarray(b[:, [2, 3, 0, 1]])
-    with np.errstate(over="ignore", invalid="ignore"):
+    with np.errstate(over="ignore", invalid="ignore"):      # a signalling NaN in the file stays a NaN
+        if processor in ("MIPS", "Intel"):
+            return np.frombuffer(buf, dtype=">f4" if processor == "MIPS" else "<f4").astype(float)
+        b = np.frombuffer(buf, dtype=np.uint8).reshape(-1, 4)
+        swapped = np.ascontiguousarray(b[:, [2, 3, 0, 1]])
         return swapped.view("<f4").ravel().astype(float) / 4.0
 
 
