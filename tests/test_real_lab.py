@@ -426,8 +426,13 @@ def test_seat_off_from_a_c3d_event(real, tmp_path, capsys):
     d = _sts_trial(real, tmp_path / "j", "jogging", 'seat_off = { event = "Foot Strike", context = "Right" }\n')
     tr = load_sts_trial(d)
     assert tr.lab.seat_off_event == pytest.approx(0.37, abs=1e-6) and tr.lab.events[0].label == "Foot Strike"
-    assert main(["sts", "torques", str(d), "-o", str(tmp_path / "o.csv"), "--allow-implausible"]) == 0
+    rep = tmp_path / "r.json"
+    assert main(["sts", "torques", str(d), "-o", str(tmp_path / "o.csv"), "--allow-implausible", "--report",
+                 str(rep)]) == 0
     assert "seat-off at 0.370 s (from the C3D event 'Foot Strike')" in capsys.readouterr().err
+    import json
+    events = json.loads(rep.read_text())["lab_events"]        # the recording's events, reported with the trial
+    assert [(e[0], e[1], e[2]) for e in events] == [(e.context, e.label, pytest.approx(e.time_s)) for e in tr.lab.events]
     p = d / "trial.toml"
     p.write_text(p.read_text().replace('context = "Right"', 'context = "Right", occurrence = 3'))
     assert main(["sts", "torques", str(d), "-o", str(tmp_path / "o2.csv")]) == 2

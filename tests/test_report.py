@@ -129,7 +129,7 @@ def test_sts_torques_report(tmp_path, sts_trial_dir):
     assert main(["sts", "torques", str(sts_trial_dir), "-o", str(out), "--report", str(rep)]) == 0
     d = json.loads(rep.read_text())
     keys = {"trial", "frames", "phase_frames", "whole_trial", "seat_off_s", "seat_off_from", "kinematics", "cost_J",
-            "mean_abs_torque_Nm", "feet_plate_residual", "plates", "band_share", "warnings", "version"}
+            "mean_abs_torque_Nm", "feet_plate_residual", "plates", "band_share", "warnings", "version", "lab_events"}
     assert set(d) == keys
     rows = len(out.read_text().splitlines()) - 1
     assert d["frames"] == rows and 0 < d["phase_frames"] <= rows

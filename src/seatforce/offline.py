@@ -243,7 +243,7 @@ def _report(trial, est: Estimator, mot: RecordingMotion, estimate, core: Measure
         friction=estimate.friction, contacts=counts,
         band_share=estimate.band_share() if estimate.lo is not None else None,
         unsolved_frames=int(np.isnan(x).any(1).sum()), F_aN_rmse_vs_measured=rmse, warnings=tuple(warnings),
-        version=__version__, windows=windows)
+        version=__version__, windows=windows, lab_events=tuple(meas.events))
 
 
 def run_summary(x, seat_mask, measured: MeasuredForces, contacts, *, has_F_aN: bool):

@@ -90,6 +90,8 @@ class IdentifyReport:
     windows: dict | None = None
     events: tuple | None = None
     """The extensor thrusts (seatforce.events.ThrustEvent), when asked for (``identify --report``)."""
+    lab_events: tuple = ()
+    """A lab recording's own events (C3D EVENT group): (context, label, time_s)."""
 
     def force(self, name: str) -> ForceDataReport | None:
         return next((f for f in self.forces if f.quantity == name), None)
@@ -116,6 +118,8 @@ class StsTorquesReport:
     band_share: dict | None = None
     warnings: tuple[str, ...] = ()
     version: str = ""
+    lab_events: tuple = ()
+    """A lab recording's own events (C3D EVENT group): (context, label, time_s)."""
 
 
 @dataclasses.dataclass(frozen=True)

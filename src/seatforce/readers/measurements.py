@@ -47,7 +47,8 @@ class Measurements:
     positions (m) when the kinematics came from markers; plate : the decoded
     CAN log, if any; video_frames_missing : frames a video's header declares
     that could not be read; notes : what the readers said about the data
-    (warnings for the report).
+    (warnings for the report); events : a lab recording's events
+    ((context, label, time_s), the recording's clock), empty without.
     """
 
     t: np.ndarray
@@ -59,6 +60,7 @@ class Measurements:
     plate: object | None = None         # ForcePlateSamples when decoded from a CAN log
     video_frames_missing: int | None = None
     notes: tuple[str, ...] = ()
+    events: tuple = ()
 
     def samples_of(self, name: str) -> ForceSamples | None:
         return next((s for s in self.forces if s.name == name), None)

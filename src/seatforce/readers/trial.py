@@ -64,8 +64,8 @@ class TrialFolder:
         recording's reader said (its span, matched names, unloaded plate
         samples) is in the notes."""
         meas = self._measurements(progress)
-        if self.lab is not None and self.lab.notes:
-            meas = replace(meas, notes=meas.notes + self.lab.notes)
+        if self.lab is not None:
+            meas = replace(meas, notes=meas.notes + tuple(self.lab.notes), events=tuple(self.lab.events))
         return meas
 
     def _measurements(self, progress: bool) -> Measurements:

@@ -54,4 +54,5 @@ def torques_report(trial: StsTrial, tq, an, *, whole_trial: bool):
     return StsTorquesReport(trial.name, int(tq.t.size), int(an.phase.sum()), bool(whole_trial),
                             an.seat_off, an.seat_off_from, kin, float(an.measured.J),
                             float(an.measured.mean_abs_T), an.residual, plates, rep.get("band_share"),
-                            tuple(trial.warnings), __version__)
+                            tuple(trial.warnings), __version__,
+                            tuple(getattr(trial.lab, "events", ()) or ()) if trial.lab is not None else ())
