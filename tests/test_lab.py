@@ -1,6 +1,8 @@
 """Lab recordings: C3D, TRC and MOT readers, [lab] mapping, round trips."""
 import math
 
+import json
+
 import numpy as np
 import pytest
 
@@ -285,3 +287,25 @@ def test_footrest_from_a_c3d_force_platform(tmp_path):
 
     with pytest.raises(TrialError, match="force platform 2: not in the file"):
         load_trial(tmp_path / "t")
+
+
+def test_rows_outside_the_analysed_span_are_empty_never_extrapolated(tmp_path, capsys):
+    """Markers out of the volume at the start and end (as walking2's): the rows there are written
+    empty, the span between is identified, and stderr and the report say so."""
+    from seatforce.sim.lab import c3d_held, write_lab_trial
+    sim = c3d_held(simulate(SimOptions(kind="thrust", fps=100.0, seed=5, markers=True)))
+    for v in sim.markers.values():
+        v[:25] = np.nan
+        v[-30:] = np.nan
+    write_lab_trial(sim, tmp_path / "t", fmt="c3d")
+    out, rep = tmp_path / "f.csv", tmp_path / "r.json"
+    assert main(["identify", str(tmp_path / "t"), "-o", str(out), "--report", str(rep)]) == 0
+    f = np.genfromtxt(out, delimiter=",", names=True)
+    n = sim.t_frames[sim.t_frames >= 0].size
+    assert f.size == n
+    empty = ~np.isfinite(f["F_BN"])
+    assert empty[:25].all() and empty[-30:].all() and not empty[25:-30].any()
+    assert not np.isfinite(f["theta1"][:25]).any()          # the kinematics are not invented either
+    r = json.loads(rep.read_text())
+    assert r["frames"] == n and any("outside the analysed span" in w for w in r["warnings"])
+    assert "55 of" in capsys.readouterr().err

@@ -55,6 +55,9 @@ def identify(trial, *, method: Method | str = Method.QP, smoother: Smoother | st
     use_all_angles : with three angles and a per-angle smoother, use all (case 1) or one (case 2).
     kin_noise : (process density (d,), measurement sd) to fix the Kalman smoother's noise.
     """
+    if trial.measurements.span is not None:
+        return _over_span(trial, method=method, smoother=smoother, bands=bands, window=window, client=client,
+                          options=options, use_all_angles=use_all_angles, kin_noise=kin_noise)
     clock = time.perf_counter
     t_start = clock()
     method, smoother = method_of(method), smoother_of(smoother)
@@ -82,6 +85,43 @@ def identify(trial, *, method: Method | str = Method.QP, smoother: Smoother | st
     ident = _assemble(trial, est, mot, parts, friction, windows)
     timings["total"] = clock() - t_start
     return replace(ident, report=replace(ident.report, timings_s=timings))
+
+
+def _over_span(trial, **kw) -> Identification:
+    """A lab recording seen whole only over a span: identified there, every
+    other output row left empty (never extrapolated), and said."""
+    meas = trial.measurements
+    ident = identify(replace(trial, measurements=meas.within_span()), **kw)
+    t_all = meas.t[meas.output_rows()]
+    at = np.searchsorted(t_all, ident.time - 1e-9)
+    n = t_all.size
+
+    def full(a):
+        if a is None:
+            return None
+        a = np.asarray(a)
+        fill = np.nan if a.dtype.kind == "f" else (False if a.dtype.kind == "b" else ("" if a.dtype.kind == "O" else 0))
+        out = np.full((n,) + a.shape[1:], fill, dtype=a.dtype)
+        out[at] = a
+        return out
+
+    e = ident.estimate
+    contacts = None if e.contacts is None else ContactDiagnostics(full(e.contacts.slip_B), full(e.contacts.slip_C),
+                                                                  full(e.contacts.active))
+    estimate = replace(e, t=t_all, x=full(e.x), lo=full(e.lo), hi=full(e.hi), sd=full(e.sd), contacts=contacts,
+                       contributions={k: full(v) for k, v in e.contributions.items()})
+    m = ident.measured
+    var = full(m.var)
+    var[np.isnan(var)] = np.inf
+    outside = n - ident.time.size
+    note = (f"{outside} of {n} rows outside the analysed span {meas.span[0]:.3f}-{meas.span[1]:.3f} s "
+            "(where every mapped marker is seen) left empty")
+    rep = replace(ident.report, frames=n, unsolved_frames=ident.report.unsolved_frames + outside,
+                  warnings=ident.report.warnings + ((note,) if outside else ()))
+    return replace(ident, time=t_all, x=estimate.x, lo=full(ident.lo), hi=full(ident.hi),
+                   state=type(ident.state)(*(full(v) for v in ident.state)),
+                   measured=MeasuredForces(full(m.y), var, full(m.count)), seat_on=full(ident.seat_on),
+                   estimate=estimate, report=rep, smoothed=None)
 
 
 def _windows(window: Windows | None, n_rows: int, client) -> Windows | None:

@@ -633,7 +633,9 @@ def chair_forces(rec: LabRecording | None, storage: Signals | None, lab, footres
 @dataclass(frozen=True)
 class LabTrial:
     """What a seated trial's lab files give: ``markers`` (markers.csv in
-    memory, the analysed span's rows) and ``footrest`` (footrest.csv), each or None; the
+    memory, every frame: NaN where a marker is not seen) and ``footrest``
+    (footrest.csv), each or None; ``span``: (first_s, last_s) of the analysed
+    span (every mapped marker seen: :func:`analysed_rows`), or None; the
     ``recording``; the ``mapped`` markers (their visibility and common
     span); ``notes``: everything to say on stderr and in the report (the
     readers' warnings, how names were matched, unloaded plate samples)."""
@@ -643,6 +645,7 @@ class LabTrial:
     recording: LabRecording | None
     mapped: MappedMarkers | None
     notes: tuple[str, ...]
+    span: tuple[float, float] | None = None
 
     @property
     def events(self) -> tuple[Event, ...]:
@@ -652,21 +655,21 @@ class LabTrial:
 
 def read_lab_trial(d, cfg, roles=("knee", "hip", "shoulder")) -> LabTrial:
     """The lab files of a seated trial (``cfg``: its TrialConfig with
-    ``[lab]``), mapped to the chair frame; the markers over the frames of
-    :func:`analysed_rows` only (the span where all are seen)."""
+    ``[lab]``), mapped to the chair frame; the analysed span is that of
+    :func:`analysed_rows` (where all are seen: nothing is estimated outside it)."""
     lab, files = cfg.lab, cfg.files
     if lab is None:
         return LabTrial(None, None, None, None, ())
     rec, storage, notes = _lab_files(d, cfg.path, files, lab)
     notes = list(notes)
-    mapped = markers = footrest = None
+    mapped = markers = footrest = span = None
     if rec is not None:
         mapped = map_markers(rec, lab, roles)
         notes += mapped.notes
         rows, note = analysed_rows(rec, mapped)
         notes += [note] if note else []
-        tab = chair_markers(rec, lab, roles, mapped=mapped)
-        markers = Table(tab.path, {k: v[rows] for k, v in tab.columns.items()})
+        markers = chair_markers(rec, lab, roles, mapped=mapped)
+        span = (float(rec.t_markers[rows][0]), float(rec.t_markers[rows][-1]))
     if "footrest" in lab.forces:
         footrest = chair_forces(rec, storage, lab, cfg.chair.footrest)
         fm = lab.forces["footrest"]
@@ -676,4 +679,4 @@ def read_lab_trial(d, cfg, roles=("knee", "hip", "shoulder")) -> LabTrial:
             pl = rec.platform(fm.plate)
             notes.append(f"{rec.path}: force platform {fm.plate} (footrest): {pl.n_unloaded} of {pl.t.size} samples "
                          f"unloaded (below {UNLOADED_N:g} N), left empty")
-    return LabTrial(markers, footrest, rec, mapped, tuple(notes))
+    return LabTrial(markers, footrest, rec, mapped, tuple(notes), span)

@@ -48,7 +48,9 @@ class Measurements:
     CAN log, if any; video_frames_missing : frames a video's header declares
     that could not be read; notes : what the readers said about the data
     (warnings for the report); events : a lab recording's events
-    ((context, label, time_s), the recording's clock), empty without.
+    ((context, label, time_s), the recording's clock), empty without;
+    span : (first_s, last_s), the analysed span where a lab recording sees
+    every mapped marker (None: all samples): nothing is estimated outside it.
     """
 
     t: np.ndarray
@@ -61,6 +63,7 @@ class Measurements:
     video_frames_missing: int | None = None
     notes: tuple[str, ...] = ()
     events: tuple = ()
+    span: tuple[float, float] | None = None
 
     def samples_of(self, name: str) -> ForceSamples | None:
         return next((s for s in self.forces if s.name == name), None)
@@ -76,6 +79,15 @@ class Measurements:
         if self.markers is None:
             return None
         return np.concatenate([self.markers[nm] for nm in BODY_MARKERS], 1)
+
+    def within_span(self) -> "Measurements":
+        """The measurements of the analysed span only (the kinematic samples inside it; forces as they are)."""
+        if self.span is None:
+            return self
+        from dataclasses import replace
+        keep = (self.t >= self.span[0] - 1e-9) & (self.t <= self.span[1] + 1e-9)
+        markers = None if self.markers is None else {k: v[keep] for k, v in self.markers.items()}
+        return replace(self, t=self.t[keep], angles=self.angles[keep], markers=markers, span=None)
 
     def output_rows(self) -> np.ndarray:
         """Rows of forces.csv: kinematic samples from time zero to the end of the force recording."""

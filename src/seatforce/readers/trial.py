@@ -65,7 +65,8 @@ class TrialFolder:
         samples) is in the notes."""
         meas = self._measurements(progress)
         if self.lab is not None:
-            meas = replace(meas, notes=meas.notes + tuple(self.lab.notes), events=tuple(self.lab.events))
+            meas = replace(meas, notes=meas.notes + tuple(self.lab.notes), events=tuple(self.lab.events),
+                           span=self.lab.span)
         return meas
 
     def _measurements(self, progress: bool) -> Measurements:
