@@ -354,8 +354,11 @@ def test_visibility_and_the_common_span(real, tmp_path):
     assert v["knee"].first_s == 1.692 and v["knee"].gaps == 0 and lt.mapped.span == (1.692, 3.344)
     rec = lt.recording
     assert np.isnan(rec.markers["RLFC"][:423]).all() and lt.mapped.in_span(rec.t_markers).sum() == 414
-    t = lt.markers.time                     # markers.csv in memory: the span's rows, nothing extrapolated
-    assert (t[0], t[-1], t.size) == (1.692, 3.344, 414) and np.isfinite(lt.markers.columns["knee_x"]).all()
+    t = lt.markers.time                     # markers.csv in memory: every frame, NaN where not seen, nothing filled
+    assert lt.span == (1.692, 3.344) and t.size == 1249
+    inside = (t >= 1.692 - 1e-9) & (t <= 3.344 + 1e-9)
+    assert inside.sum() == 414 and np.isfinite(lt.markers.columns["knee_x"][inside]).all()
+    assert not np.isfinite(lt.markers.columns["knee_x"][t < 1.6]).any()
     assert "analysed 1.692 to 3.344 s, where every mapped marker is seen (414 of 1249 frames)" in lt.notes[0]
     assert "force platform 1 (footrest): 8852 of 9992 samples unloaded (below 20 N), left empty" in lt.notes[1]
     F = lt.footrest.columns["F_aN"]
