@@ -138,6 +138,13 @@ def window_option(args, *, progress: bool):
         raise TrialError("--workers" if args.workers is not None else "--window-frames", str(exc)) from None
 
 
+def say_session(files: dict, folder, coordinates: str) -> None:
+    """What an OpenSim export wrote, its coordinates' meaning, and how to run its inverse dynamics."""
+    say(f"OpenSim coordinates: {coordinates}")
+    say(f"wrote {', '.join(p.name for k, p in files.items() if k != 'output')} in {folder}; "
+        f"run {files['setup'].name} with OpenSim's InverseDynamicsTool to get {files['output'].name}")
+
+
 def open_bus(interface, channel):
     import can
     try:

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 
-from .common import say, seated_guards, session_folder, session_outputs
+from .common import say_session, say, seated_guards, session_folder, session_outputs
 
 
 def _paired_forces(path, trial):
@@ -45,10 +45,8 @@ def _export_opensim(args) -> int:
         say(f"warning: {w}")
     files = export_seated(args.output, trial.config, cols)
     say(f"{trial.name}: {len(cols['time'])} frames, loads from {src}")
-    say("OpenSim coordinates: ankle_angle = theta1, knee_angle = theta2 - theta1, hip_angle = theta3 - theta2; "
-         "knee_angle_moment = tau_k, hip_angle_moment = tau_h (ground = the chair frame)")
-    say(f"wrote {', '.join(p.name for k, p in files.items() if k != 'output')} in {args.output}; "
-         f"run {files['setup'].name} with OpenSim's InverseDynamicsTool to get {files['output'].name}")
+    say_session(files, args.output, "ankle_angle = theta1, knee_angle = theta2 - theta1, hip_angle = theta3 - "
+                "theta2; knee_angle_moment = tau_k, hip_angle_moment = tau_h (ground = the chair frame)")
     return 0
 
 

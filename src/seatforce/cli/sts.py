@@ -4,15 +4,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import (Parser, ranged, say, session_folder, session_outputs, sts_inputs)
+from .common import Parser, ranged, say, say_session, session_folder, session_outputs, sts_inputs
 
 
 def _sts(args) -> int:
+    from .. import sts
     from ..writers.atomic import check_outputs
 
-    from ..readers.sts import load_sts_trial
-
-    trial = load_sts_trial(args.trial)
+    trial = sts.load_trial(args.trial)
     outputs = {"-o": args.output}
     if args.sts_command == "torques":
         outputs["--report"] = args.report
@@ -24,48 +23,47 @@ def _sts(args) -> int:
         say(f"warning: {w}")
     if args.sts_command == "torques":
         _sts_torques(args, trial)
-    elif args.sts_command == "learn":
-        from tqdm import tqdm
-        from ..control.qlearning import QLearningOptions
-        from ..control.run import run_learn
-        total = args.episodes if args.episodes is not None else QLearningOptions().episodes
-        with tqdm(total=total, desc="Q-learning", unit="episode", disable=not sys.stderr.isatty()) as bar:
-            motion, meas = run_learn(trial, args.output, episodes=args.episodes, seed=args.seed,
-                                     progress=bar.update)
-        say(f"learned: J {motion.J:.4g} (measured {meas.J:.4g}), mean |T| {motion.mean_abs_T:.1f} N m "
-             f"(measured {meas.mean_abs_T:.1f})")
     else:
-        from tqdm import tqdm
-        from ..control.run import run_optimal
-        with tqdm(desc="optimising", unit="iteration", disable=not sys.stderr.isatty()) as bar:
-            motion, meas = run_optimal(trial, args.output, progress=lambda: bar.update(1))
-        say(f"optimal: J {motion.J:.4g} (measured {meas.J:.4g}), mean |T| {motion.mean_abs_T:.1f} N m "
-             f"(measured {meas.mean_abs_T:.1f})")
+        _controller(args, trial)
     say(f"wrote {args.output}")
     return 0
 
 
+def _controller(args, trial) -> None:
+    """``sts learn`` and ``sts optimal``: result.json and its trajectory."""
+    from tqdm import tqdm
+    from .. import sts
+    from ..control.qlearning import QLearningOptions
+    from ..control.run import write_result
+    tty = sys.stderr.isatty()
+    if args.sts_command == "learn":
+        total = args.episodes if args.episodes is not None else QLearningOptions().episodes
+        with tqdm(total=total, desc="Q-learning", unit="episode", disable=not tty) as bar:
+            res = sts.learn(trial, episodes=args.episodes, seed=args.seed, progress=bar.update)
+        extra = {"method": res.method, "learning": res.details}
+    else:
+        with tqdm(desc="optimising", unit="iteration", disable=not tty) as bar:
+            res = sts.optimal(trial, progress=lambda: bar.update(1))
+        extra = {"method": res.method, "optimisation": res.details}
+    write_result(args.output, res.motion, res.measured, res.target, extra)
+    word = "learned" if args.sts_command == "learn" else "optimal"
+    say(f"{word}: J {res.motion.J:.4g} (measured {res.measured.J:.4g}), mean |T| {res.motion.mean_abs_T:.1f} N m "
+        f"(measured {res.measured.mean_abs_T:.1f})")
+
+
 def _sts_torques(args, trial) -> None:
-    from ..control.run import measured_motion
-    from ..control.standing import standing_phase
-    from ..writers.csv import write_table
-
-    from ..writers.sts import torques_columns
-
+    from .. import sts
     from ..writers.atomic import OutputSet
-
-    tq, _, _, _, _ = measured_motion(trial)
-    an = standing_phase(trial, tq, whole_trial=args.whole_trial)
+    from ..writers.csv import write_table
+    res = sts.torques(trial, whole_trial=args.whole_trial)
+    tq, an = res.torques, res.analysis
     for w in sts_guards(trial, tq, an, override=args.allow_implausible):
         say(f"warning: {w}")
     with OutputSet() as out:     # torques.csv and the report appear together
-        write_table(out.path(args.output), torques_columns(trial, tq, an))
+        write_table(out.path(args.output), res.columns())
         if args.report:
             from ..writers.forces import write_report
-
-            from ..writers.sts import torques_report
-
-            write_report(out.path(args.report), torques_report(trial, tq, an, whole_trial=args.whole_trial))
+            write_report(out.path(args.report), res.report)
     if args.report:
         say(f"wrote {args.report}")
     rep = tq.report
@@ -141,10 +139,8 @@ def _sts_export(args) -> int:
                        time_range=(float(t[rows[0]]), float(t[rows[-1]])))
     say(f"{trial.name}: {t.size} frames; inverse dynamics over {t[rows[0]]:.3f}..{t[rows[-1]]:.3f} s"
          + (f" (from seat-off, {an.seat_off_from})" if an.seat_off is not None and not args.whole_trial else ""))
-    say("OpenSim coordinates: ankle_angle = phi1, knee_angle = phi2 - phi1, hip_angle = phi3 - phi2; "
-         "ankle/knee/hip_angle_moment = T1/T2/T3 (ground: x forward, y up, origin at the ankle)")
-    say(f"wrote {', '.join(p.name for k, p in files.items() if k != 'output')} in {args.output}; "
-         f"run {files['setup'].name} with OpenSim's InverseDynamicsTool to get {files['output'].name}")
+    say_session(files, args.output, "ankle_angle = phi1, knee_angle = phi2 - phi1, hip_angle = phi3 - phi2; "
+                "ankle/knee/hip_angle_moment = T1/T2/T3 (ground: x forward, y up, origin at the ankle)")
     return 0
 
 
