@@ -37,7 +37,7 @@ Estimation (docs/kinematics.md gives the reasons):
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
@@ -394,223 +394,338 @@ def _side_runs(q, mirror):
     return [(int(a), int(b)) for a, b in zip(starts, stops) if side[a] != 0]
 
 
-def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, covariance, tune_tol, smoothest,
-            reweight_iterations=8):
-    """The smoother for one coupled problem with noise levels sd (m,) fixed."""
+# -- the smoother's steps: named pure functions over an explicit state --------------------------
+#
+# ``_Setup`` is what one smoothing problem fixes (data, model, noise, bounds, prior covariance,
+# options); ``_State`` is what the iterations carry (postures, the last Gauss-Newton iterate, the
+# prior mean, counts).  Every step takes them and returns a new state; none keeps anything of its
+# own (the ``_Problem`` caches its matrices per process density, a memo of a pure function).
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What one smoothing problem fixes.
+
+    pb : the scaled state-space problem; model : the measurement model; y :
+    (n, m) measurements; sd : (m,) their noise levels; bounds : (lo, hi) of
+    theta1's physical postures or None; P0, P0i : the prior covariance of the
+    first state and its inverse; step_tol : Gauss-Newton's convergence step
+    (rad or m); the rest are :func:`smooth_chain`'s options."""
+
+    pb: _Problem
+    model: object
+    y: np.ndarray
+    sd: np.ndarray
+    bounds: tuple | None
+    P0: np.ndarray
+    P0i: np.ndarray
+    step_tol: float
+    outlier_z: float
+    max_iter: int
+    tune: bool
+    tune_tol: float
+    smoothest: bool
+    reweight_iterations: int
+
+
+@dataclass(frozen=True)
+class _State:
+    """What the smoother's iterations carry.
+
+    zq : (n, d) postures (the independent coordinates q); x : (n, s) the last
+    Gauss-Newton iterate, the whole scaled state (None before the first); m0 :
+    (s,) the prior mean of the first state; iters : Gauss-Newton steps so far;
+    ml_prev : the last maximum-likelihood log density (one dof; the next
+    search starts there) or None."""
+
+    zq: np.ndarray
+    x: np.ndarray | None
+    m0: np.ndarray
+    iters: int = 0
+    ml_prev: float | None = None
+
+
+def _setup(t, y, model, sd, *, order, init, **opts) -> tuple[_Setup, _State]:
+    """The problem's fixed parts and its first state (postures from ``init`` or the data, clipped)."""
     tau = float(np.median(np.diff(t)))
     pb = _Problem(t, y, model, order, tau)
-    d = pb.d
     sd = np.asarray(sd, float)
-    qc = np.broadcast_to(np.asarray(1e3 if q_c is None else q_c, float), (d,)).copy()
-    weights = np.where(pb.missing, 0.0, 1.0)
     zq = _initial_q(y, model, t, sd) if init is None else np.array(init, float)
     bounds = model.physical_range(np.nanmedian(zq[:, 0])) if hasattr(model, "physical_range") else None
     if bounds is not None:
         zq[:, 0] = np.clip(zq[:, 0], *bounds)
     pb.set_coupling(zq)
     m0, P0 = pb.prior(zq[0])
-    iters = 0
-    step_tol = 2e-3 * float(np.min(sd))
+    s = _Setup(pb, model, y, sd, bounds, P0, np.linalg.inv(P0), 2e-3 * float(np.min(sd)), **opts)
+    return s, _State(zq, None, m0)
 
-    def solve(qc_, lin, w_):
-        F, Q, Qi, ld = pb.matrices(qc_)
-        H, ylin, _ = lin
-        return batch_smooth(F, Q, H, w_ / sd**2, ylin, m0, P0, Qi=Qi, logdet_Q=ld)
 
-    P0i = np.linalg.inv(P0)
-    x_last = None       # the last Gauss-Newton iterate, the whole (scaled) state (n, s)
+def _solve(s: _Setup, m0, qc, lin, w):
+    """The linearised MAP trajectory (banded solve) at process densities qc and weights w (n, m)."""
+    F, Q, Qi, ld = s.pb.matrices(qc)
+    H, ylin, _ = lin
+    return batch_smooth(F, Q, H, w / s.sd**2, ylin, m0, s.P0, Qi=Qi, logdet_Q=ld)
 
-    def objective(xz, qc_, w_, prior=True):
-        """The nonlinear MAP objective of the scaled state xz: prior (of the
-        first state, unless ``prior`` is False), process and the measurements
-        through the chain (the weights w_)."""
-        F, _, Qi, _ = pb.matrices(qc_)
-        r0 = (xz[0] - m0) if prior else np.zeros(pb.s)
-        wk = xz[1:] - np.einsum("nij,nj->ni", F, xz[:-1])
-        hq, _ = model(xz[:, pb.pos])
-        v = np.nan_to_num(model.residual(y, hq)) / sd
-        return float(r0 @ P0i @ r0 + np.einsum("ni,nij,nj->", wk, Qi, wk) + np.sum(w_ * v**2))
 
-    def project(xz):
-        if bounds is not None:
-            # projected Gauss-Newton: the posture stays where the chain closes physically
-            xz[:, pb.pos[0]] = np.clip(xz[:, pb.pos[0]], *bounds)
-        return xz
+def _objective(s: _Setup, m0, xz, qc, w, prior: bool = True) -> float:
+    """The nonlinear MAP objective of the scaled state xz: prior (of the first
+    state, unless ``prior`` is False), process and the measurements through the
+    chain (the weights w)."""
+    pb = s.pb
+    F, _, Qi, _ = pb.matrices(qc)
+    r0 = (xz[0] - m0) if prior else np.zeros(pb.s)
+    wk = xz[1:] - np.einsum("nij,nj->ni", F, xz[:-1])
+    hq, _ = s.model(xz[:, pb.pos])
+    v = np.nan_to_num(s.model.residual(s.y, hq)) / s.sd
+    return float(r0 @ s.P0i @ r0 + np.einsum("ni,nij,nj->", wk, Qi, wk) + np.sum(w * v**2))
 
-    def gauss_newton(qc_, zq_, w_, its=max_iter):
-        """Gauss-Newton from the postures zq_ (and the last iterate's whole
-        state): each step the linearised MAP solution, shortened (halving) until
-        the nonlinear objective does not rise, so that near an extremum of the
-        measured angle, where the linearisation says little, the state does not
-        jump to a worse, mirrored posture."""
-        nonlocal iters, x_last
-        res = None
-        cur = None if x_last is None else x_last.copy()
-        for _ in range(its):
-            iters += 1
-            res = solve(qc_, pb.linearise(zq_), w_)
-            new = project(res.mean.copy())
-            if cur is not None:
-                f0 = objective(cur, qc_, w_)
-                alpha = 1.0
-                while True:
-                    cand = project(cur + alpha * (new - cur))
-                    if objective(cand, qc_, w_) <= f0 * (1 + 1e-12) + 1e-12 or alpha < 1 / 64:
-                        break
-                    alpha *= 0.5
-                new = cand
-            step = np.max(np.abs(new[:, pb.pos] - zq_))
-            zq_, cur = new[:, pb.pos], new
-            # converged far below the noise: the normal equations of the stiff
-            # white-snap model carry ~1e-5 rad of rounding
-            if step < step_tol:
-                break
-        x_last = cur
-        return zq_, res
 
-    def branch_search(qc_, zq_, w_, *, rounds: int = 2, tries: int = 4):
-        """One measured angle with an extremum inside the physical postures (theta2
-        near a horizontal thigh): a run of samples may sit on the mirror side of
-        the extremum (at rest the angle cannot tell), from where Gauss-Newton
-        does not come back.  Each of the longest runs on one side is flipped to
-        its mirror postures (when they lie more than MIRROR_MIN_RAD away) and
-        refitted; the fit of the lowest objective
-        (process and measurements) is kept, a few rounds."""
-        nonlocal x_last, m0
-        if bounds is None or y.shape[1] != 1 or d != 1 or x_last is None:
-            return zq_
-        best = (objective(x_last, qc_, w_, prior=False), zq_, x_last, m0)
-        for _ in range(rounds):
-            mirror = _mirror_postures(model, best[1][:, 0], bounds)[0]
-            runs = _side_runs(best[1][:, 0], mirror)
-            if len(runs) < 2:
-                break
-            improved = False
-            # runs whose mirror lies near (wandering across the extremum at rest) change nothing
-            far = [r for r in runs if np.max(np.abs(best[1][r[0]:r[1], 0] - mirror[r[0]:r[1]])) > MIRROR_MIN_RAD]
-            for a, b in sorted(far, key=lambda r: r[0] - r[1])[:tries]:
-                z_try = best[1].copy()
-                z_try[a:b, 0] = mirror[a:b]
-                x_last, m0 = None, pb.prior(z_try[0])[0]
-                z_new, _ = gauss_newton(qc_, z_try, w_, its=10)
-                f = objective(x_last, qc_, w_, prior=False)
-                if f < best[0] - 1e-6 * max(1.0, abs(best[0])):
-                    best, improved = (f, z_new, x_last, m0), True
-            if not improved:
-                break
-        changed = best[1] is not zq_
-        _, zq_, x_last, m0 = best
-        if changed:
-            zq_, _ = gauss_newton(qc_, zq_, w_)
-        return zq_
+def _project(s: _Setup, xz):
+    """xz with the posture kept where the chain closes physically (projected Gauss-Newton); in place."""
+    if s.bounds is not None:
+        xz[:, s.pb.pos[0]] = np.clip(xz[:, s.pb.pos[0]], *s.bounds)
+    return xz
 
-    ml_prev = None      # the previous maximum-likelihood log density (one dof): the next search starts there
 
-    def tune_q(qc_, zq_, w_):
-        nonlocal ml_prev
-        if not tune:
-            return qc_
-        lin = pb.linearise(zq_)
-        def nll(lx):
-            try:
-                return -solve(np.exp(lx), lin, w_).loglik
-            except np.linalg.LinAlgError:
-                # a density so small that the banded precision is not numerically
-                # positive definite (its process part ~1/q_c swamps the data): no fit
-                return np.inf
-        if d == 1:
-            full = (np.log(1e-6), np.log(1e12))
-            lo_b, hi_b = full if ml_prev is None else (max(full[0], ml_prev - 3.0), min(full[1], ml_prev + 3.0))
-            r = minimize_scalar(lambda v: nll(np.array([v])), bounds=(lo_b, hi_b),
-                                method="bounded", options={"xatol": tune_tol})
-            if ml_prev is not None and min(r.x - lo_b, hi_b - r.x) < 10 * tune_tol:   # at an edge: search it all
-                r = minimize_scalar(lambda v: nll(np.array([v])), bounds=full,
-                                    method="bounded", options={"xatol": tune_tol})
-            ml_prev = float(r.x)
-            lx, best = np.array([r.x]), r.fun
-        else:
-            r = minimize(nll, np.log(qc_), method="Nelder-Mead",
-                         options={"xatol": tune_tol, "fatol": 1e-4, "maxiter": 400})
-            lx, best = r.x, r.fun
-        if smoothest:
-            # the likelihood is flat over a range of process densities that differ in how rough
-            # the accelerations are: take the smoothest within its 95 % profile interval
-            # (log-likelihood within 1.92 of the maximum), scaling all densities together
-            lo, hi = -np.log(1e3), 0.0
-            inside = lambda a: nll(lx + a) <= best + 1.92  # noqa: E731
-            if not inside(lo):
-                for _ in range(12):
-                    mid = 0.5 * (lo + hi)
-                    lo, hi = (lo, mid) if inside(mid) else (mid, hi)
-                lx = lx + hi
-            else:
-                lx = lx + lo
-        return np.exp(lx)
+def _line_search(s: _Setup, m0, cur, new, qc, w):
+    """The step from cur towards new, halved until the nonlinear objective does not rise (at most 6 times)."""
+    f0 = _objective(s, m0, cur, qc, w)
+    alpha = 1.0
+    while True:
+        cand = _project(s, cur + alpha * (new - cur))
+        if _objective(s, m0, cand, qc, w) <= f0 * (1 + 1e-12) + 1e-12 or alpha < 1 / 64:
+            return cand
+        alpha *= 0.5
 
-    def reject(zq_):
-        hq, _ = model(zq_)
-        r = np.abs(np.nan_to_num(model.residual(y, hq))) / sd
-        rej = (~pb.missing) & (r > outlier_z)
-        return rej, np.where(pb.missing | rej, 0.0, 1.0)
 
-    # 1. a first fit without the samples that stand out of their running median,
-    # then reweighting against glitches (Student-t, nu = 4)
-    weights = np.where(_stand_out(y, sd, outlier_z), 0.0, weights)
-    zq, res = gauss_newton(qc, zq, weights)
-    if q_c is None:
-        qc = tune_q(qc, zq, weights)
-        zq, res = gauss_newton(qc, zq, weights)
-    zq = branch_search(qc, zq, weights)
-    nu = 4.0
-    hq, _ = model(zq)
-    clean = np.nanmax(np.abs(model.residual(y, hq)) / sd) < outlier_z if np.isfinite(y).any() else True
-    for _ in range(0 if clean else reweight_iterations):
-        hq, _ = model(zq)
-        r = model.residual(y, hq) / sd
-        new_w = np.where(pb.missing, 0.0, (nu + 1.0) / (nu + np.nan_to_num(r) ** 2))
-        if np.max(np.abs(new_w - weights)) < 1e-3:
+def _gauss_newton(s: _Setup, st: _State, qc, w, its: int | None = None) -> _State:
+    """Gauss-Newton from the postures st.zq (and the last iterate's whole
+    state): each step the linearised MAP solution, shortened (halving) until
+    the nonlinear objective does not rise, so that near an extremum of the
+    measured angle, where the linearisation says little, the state does not
+    jump to a worse, mirrored posture."""
+    pb = s.pb
+    zq, iters = st.zq, st.iters
+    cur = None if st.x is None else st.x.copy()
+    for _ in range(s.max_iter if its is None else its):
+        iters += 1
+        res = _solve(s, st.m0, qc, pb.linearise(zq), w)
+        new = _project(s, res.mean.copy())
+        if cur is not None:
+            new = _line_search(s, st.m0, cur, new, qc, w)
+        step = np.max(np.abs(new[:, pb.pos] - zq))
+        zq, cur = new[:, pb.pos], new
+        # converged far below the noise: the normal equations of the stiff
+        # white-snap model carry ~1e-5 rad of rounding
+        if step < s.step_tol:
             break
-        weights = new_w
-        zq, res = gauss_newton(qc, zq, weights, its=10)
-    # 2. reject glitches outright, then tune on the clean samples
-    rejected, weights = reject(zq)
+    return replace(st, zq=zq, x=cur, iters=iters)
+
+
+def _flip_runs(s: _Setup, best: _State, f_best: float, iters: int, qc, w, tries: int):
+    """One round of the branch search: each of the longest runs of samples on
+    one side of the extremum flipped to its mirror postures and refitted.
+    Returns (best state, its objective, Gauss-Newton steps so far, improved)."""
+    mirror = _mirror_postures(s.model, best.zq[:, 0], s.bounds)[0]
+    runs = _side_runs(best.zq[:, 0], mirror)
+    if len(runs) < 2:
+        return best, f_best, iters, False
+    improved = False
+    # runs whose mirror lies near (wandering across the extremum at rest) change nothing
+    far = [r for r in runs if np.max(np.abs(best.zq[r[0]:r[1], 0] - mirror[r[0]:r[1]])) > MIRROR_MIN_RAD]
+    for a, b in sorted(far, key=lambda r: r[0] - r[1])[:tries]:
+        z_try = best.zq.copy()
+        z_try[a:b, 0] = mirror[a:b]
+        tried = _gauss_newton(s, replace(best, zq=z_try, x=None, m0=s.pb.prior(z_try[0])[0], iters=iters), qc, w,
+                              its=10)
+        iters = tried.iters
+        f = _objective(s, tried.m0, tried.x, qc, w, prior=False)
+        if f < f_best - 1e-6 * max(1.0, abs(f_best)):
+            best, f_best, improved = tried, f, True
+    return best, f_best, iters, improved
+
+
+def _branch_search(s: _Setup, st: _State, qc, w, *, rounds: int = 2, tries: int = 4) -> _State:
+    """One measured angle with an extremum inside the physical postures (theta2
+    near a horizontal thigh): a run of samples may sit on the mirror side of
+    the extremum (at rest the angle cannot tell), from where Gauss-Newton
+    does not come back.  Each of the longest runs on one side is flipped to
+    its mirror postures (when they lie more than MIRROR_MIN_RAD away) and
+    refitted; the fit of the lowest objective (process and measurements) is
+    kept, a few rounds."""
+    if s.bounds is None or s.y.shape[1] != 1 or s.pb.d != 1 or st.x is None:
+        return st
+    best, f_best, iters, changed = st, _objective(s, st.m0, st.x, qc, w, prior=False), st.iters, False
+    for _ in range(rounds):
+        best, f_best, iters, improved = _flip_runs(s, best, f_best, iters, qc, w, tries)
+        changed = changed or improved
+        if not improved:
+            break
+    best = replace(best, iters=iters)
+    return _gauss_newton(s, best, qc, w) if changed else best
+
+
+def _nll(s: _Setup, m0, lin, w):
+    """The negative log-likelihood of log process densities (the linearised model at ``lin``)."""
+    def nll(lx):
+        try:
+            return -_solve(s, m0, np.exp(lx), lin, w).loglik
+        except np.linalg.LinAlgError:
+            # a density so small that the banded precision is not numerically
+            # positive definite (its process part ~1/q_c swamps the data): no fit
+            return np.inf
+    return nll
+
+
+def _ml_density(s: _Setup, nll, qc, ml_prev):
+    """The maximum-likelihood log densities (d,) and their nll; one dof: a
+    bounded search near the previous one (all of it when it ends at an edge)."""
+    if s.pb.d != 1:
+        r = minimize(nll, np.log(qc), method="Nelder-Mead",
+                     options={"xatol": s.tune_tol, "fatol": 1e-4, "maxiter": 400})
+        return r.x, r.fun, ml_prev
+    full = (np.log(1e-6), np.log(1e12))
+    lo_b, hi_b = full if ml_prev is None else (max(full[0], ml_prev - 3.0), min(full[1], ml_prev + 3.0))
+    r = minimize_scalar(lambda v: nll(np.array([v])), bounds=(lo_b, hi_b), method="bounded",
+                        options={"xatol": s.tune_tol})
+    if ml_prev is not None and min(r.x - lo_b, hi_b - r.x) < 10 * s.tune_tol:   # at an edge: search it all
+        r = minimize_scalar(lambda v: nll(np.array([v])), bounds=full, method="bounded",
+                            options={"xatol": s.tune_tol})
+    return np.array([r.x]), r.fun, float(r.x)
+
+
+def _smoothest_within(nll, lx, best):
+    """The likelihood is flat over a range of process densities that differ in
+    how rough the accelerations are: the smoothest within its 95 % profile
+    interval (log-likelihood within 1.92 of the maximum), all densities scaled together."""
+    lo, hi = -np.log(1e3), 0.0
+    inside = lambda a: nll(lx + a) <= best + 1.92  # noqa: E731
+    if inside(lo):
+        return lx + lo
+    for _ in range(12):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if inside(mid) else (mid, hi)
+    return lx + hi
+
+
+def _tune_q(s: _Setup, st: _State, qc, w):
+    """Process densities by maximum likelihood at the postures st.zq (then the
+    smoothest the data cannot tell from it, with ``smoothest``); returns
+    (q_c (d,), the state with the search's last log density)."""
+    if not s.tune:
+        return qc, st
+    nll = _nll(s, st.m0, s.pb.linearise(st.zq), w)
+    lx, best, ml_prev = _ml_density(s, nll, qc, st.ml_prev)
+    if s.smoothest:
+        lx = _smoothest_within(nll, lx, best)
+    return np.exp(lx), replace(st, ml_prev=ml_prev)
+
+
+def _reject(s: _Setup, zq):
+    """Samples whose residual exceeds outlier_z sigmas (n, m), and the weights without them."""
+    hq, _ = s.model(zq)
+    r = np.abs(np.nan_to_num(s.model.residual(s.y, hq))) / s.sd
+    rej = (~s.pb.missing) & (r > s.outlier_z)
+    return rej, np.where(s.pb.missing | rej, 0.0, 1.0)
+
+
+def _is_clean(s: _Setup, zq) -> bool:
+    """No residual beyond outlier_z sigmas: nothing to reweight."""
+    if not np.isfinite(s.y).any():
+        return True
+    hq, _ = s.model(zq)
+    return np.nanmax(np.abs(s.model.residual(s.y, hq)) / s.sd) < s.outlier_z
+
+
+def _reweight(s: _Setup, st: _State, qc, w, *, nu: float = 4.0):
+    """Iteratively reweighted fits with Student-t weights (nu) against glitches,
+    at most reweight_iterations passes; returns (state, weights)."""
+    for _ in range(s.reweight_iterations):
+        hq, _ = s.model(st.zq)
+        r = s.model.residual(s.y, hq) / s.sd
+        new_w = np.where(s.pb.missing, 0.0, (nu + 1.0) / (nu + np.nan_to_num(r) ** 2))
+        if np.max(np.abs(new_w - w)) < 1e-3:
+            break
+        w = new_w
+        st = _gauss_newton(s, st, qc, w, its=10)
+    return st, w
+
+
+def _robust_fit(s: _Setup, st: _State, qc, q_c_given: bool):
+    """Steps 1-2 of the module docstring: a first fit without the samples that
+    stand out of their running median (tuned when no q_c is given), reweighting
+    against glitches, outright rejection, then tuning on the clean samples.
+    Returns (state, q_c, weights, rejected)."""
+    w = np.where(s.pb.missing, 0.0, 1.0)
+    w = np.where(_stand_out(s.y, s.sd, s.outlier_z), 0.0, w)
+    st = _gauss_newton(s, st, qc, w)
+    if not q_c_given:
+        qc, st = _tune_q(s, st, qc, w)
+        st = _gauss_newton(s, st, qc, w)
+    st = _branch_search(s, st, qc, w)
+    clean = _is_clean(s, st.zq)
+    if not clean:
+        st, w = _reweight(s, st, qc, w)
+    rejected, w = _reject(s, st.zq)
     if not clean or rejected.any():
-        zq, res = gauss_newton(qc, zq, weights)
-    if q_c is None and tune:
-        qc = tune_q(qc, zq, weights)
-        zq, res = gauss_newton(qc, zq, weights)
-        rejected, weights = reject(zq)
-        zq, res = gauss_newton(qc, zq, weights)
-    zq = branch_search(qc, zq, weights)
-    # 3. means and covariances of the final linearised model
-    H, ylin, _ = pb.linearise(zq)
+        st = _gauss_newton(s, st, qc, w)
+    if not q_c_given and s.tune:
+        qc, st = _tune_q(s, st, qc, w)
+        st = _gauss_newton(s, st, qc, w)
+        rejected, w = _reject(s, st.zq)
+        st = _gauss_newton(s, st, qc, w)
+    return _branch_search(s, st, qc, w), qc, w, rejected
+
+
+def _moments(s: _Setup, st: _State, qc, w, covariance: str):
+    """Step 5: means (n, s) and covariances (n, s, s) of the scaled state of
+    the final linearised model, and its log-likelihood."""
+    pb = s.pb
+    H, ylin, _ = pb.linearise(st.zq)
     if covariance == "rts":
         F, Q, _, _ = pb.matrices(qc)
-        R = np.where(weights > 0, 1.0, np.inf) * sd**2
-        yv = np.where(weights > 0, ylin, np.nan)
-        rts = rts_smooth(F, Q, H, R, yv, m0, P0)
+        R = np.where(w > 0, 1.0, np.inf) * s.sd**2
+        yv = np.where(w > 0, ylin, np.nan)
+        rts = rts_smooth(F, Q, H, R, yv, st.m0, s.P0)
         mean_z, cov_z, loglik = rts.mean, rts.cov, rts.loglik
     elif covariance in ("banded", "batch"):
-        res = solve(qc, (H, ylin, None), weights)
+        res = _solve(s, st.m0, qc, (H, ylin, None), w)
         mean_z, cov_z, loglik = res.mean, res.marginals(), res.loglik
     else:
         raise ValueError(f"covariance must be 'banded' or 'rts', not {covariance!r}")
-    if x_last is not None:
-        # the last Gauss-Newton iterate (the final linear solve's mean when converged)
-        mean_z = x_last
+    # the last Gauss-Newton iterate (the final linear solve's mean when converged)
+    return (mean_z if st.x is None else st.x), cov_z, loglik
+
+
+def _unscaled(s: _Setup, mean_z, cov_z, order: int):
+    """Unscaled q, dq, ddq (n, d) each, their covariance (n, 3d, 3d) in that
+    order, and its part exempt from calibration (or None): postures clipped to
+    the physical ones, one measured angle's band widened to its mirror."""
+    pb, d, p = s.pb, s.pb.d, order
     x = mean_z * pb.D
     Px = cov_z * pb.D[None, :, None] * pb.D[None, None, :]
     exempt = None
-    if bounds is not None:
-        x[:, 0] = np.clip(x[:, 0], *bounds)
-        if y.shape[1] == 1 and d == 1:
-            extra, frac = _mirror_variance(model, x[:, 0], Px[:, 0, 0], bounds)
+    if s.bounds is not None:
+        x[:, 0] = np.clip(x[:, 0], *s.bounds)
+        if s.y.shape[1] == 1 and d == 1:
+            extra, frac = _mirror_variance(s.model, x[:, 0], Px[:, 0, 0], s.bounds)
             Px[:, 0, 0] += extra
             exempt = frac[:, None, None] * Px
-    p = order
     idx = np.concatenate([np.arange(d) * p + j for j in range(3)])   # (q.., dq.., ddq..)
-    return {"q": x[:, np.arange(d) * p], "dq": x[:, np.arange(d) * p + 1], "ddq": x[:, np.arange(d) * p + 2],
-            "cov": Px[:, idx][:, :, idx], "rejected": rejected,
-            "cov_exempt": None if exempt is None else exempt[:, idx][:, :, idx], "missing": pb.missing, "q_c": qc,
-            "loglik": float(loglik), "iterations": iters,
-            "bridged": int(np.sum(pb.missing | rejected))}
+    q = [x[:, np.arange(d) * p + j] for j in range(3)]
+    return q, Px[:, idx][:, :, idx], None if exempt is None else exempt[:, idx][:, :, idx]
+
+
+def _smooth(t, y, model, sd, *, order, q_c, outlier_z, max_iter, tune, init, covariance, tune_tol, smoothest,
+            reweight_iterations=8):
+    """The smoother for one coupled problem with noise levels sd (m,) fixed
+    (steps 2-5 of the module docstring)."""
+    s, st = _setup(t, y, model, sd, order=order, init=init, outlier_z=outlier_z, max_iter=max_iter, tune=tune,
+                   tune_tol=tune_tol, smoothest=smoothest, reweight_iterations=reweight_iterations)
+    qc = np.broadcast_to(np.asarray(1e3 if q_c is None else q_c, float), (s.pb.d,)).copy()
+    st, qc, w, rejected = _robust_fit(s, st, qc, q_c is not None)
+    mean_z, cov_z, loglik = _moments(s, st, qc, w, covariance)
+    (q, dq, ddq), cov, exempt = _unscaled(s, mean_z, cov_z, order)
+    return {"q": q, "dq": dq, "ddq": ddq, "cov": cov, "rejected": rejected, "cov_exempt": exempt,
+            "missing": s.pb.missing, "q_c": qc, "loglik": float(loglik), "iterations": st.iters,
+            "bridged": int(np.sum(s.pb.missing | rejected))}
