@@ -95,18 +95,41 @@ class MarkerMeasurement(_ChainMeasurement):
     columns = (0, 1, 2)
 
     def __call__(self, q):
-        th, J = dependent_angles(q, self.body, self.chair, seat_on=self.seat_on)
-        L = self.body.L
-        u = np.stack([np.cos(th), np.sin(th)], -1)          # (n, 3, 2)
-        up = np.stack([-np.sin(th), np.cos(th)], -1)
-        K = self.chair.A + L[0] * u[:, 0]
-        H = K + L[1] * u[:, 1]
-        S = H + L[2] * u[:, 2]
-        # d(point)/dq = sum_i L_i up_i dtheta_i/dq
-        dK = L[0] * up[:, 0, :, None] * J[:, None, 0, :]
-        dH = dK + L[1] * up[:, 1, :, None] * J[:, None, 1, :]
-        dS = dH + L[2] * up[:, 2, :, None] * J[:, None, 2, :]
-        return np.concatenate([K, H, S], 1), np.concatenate([dK, dH, dS], 1)
+        """h(q): (n, 6) knee, hip, shoulder (x, y) and the Jacobian (n, 6, d).
+
+        The closed chain written out for the points and their first
+        derivatives only (MODEL.md's closure: theta2 = atan2(-K_y, -K_x) with
+        the seat contact on, theta3 = atan2(C - H)); the same numbers as
+        :func:`seatforce.model.chain.dependent_angles` at a sixth of the cost
+        (the smoother calls it a dozen times per live window)."""
+        q = np.atleast_2d(np.asarray(q, float))
+        n, d = q.shape
+        L1, L2, L3 = (float(v) for v in self.body.L)
+        (Ax, Ay), (Cx, Cy) = self.chair.A, self.chair.C
+        c1, s1 = np.cos(q[:, 0]), np.sin(q[:, 0])
+        Kx, Ky = Ax + L1 * c1, Ay + L1 * s1
+        th2 = np.arctan2(-Ky, -Kx) if self.seat_on else q[:, 1]
+        c2, s2 = np.cos(th2), np.sin(th2)
+        Hx, Hy = Kx + L2 * c2, Ky + L2 * s2
+        Px, Py = Cx - Hx, Cy - Hy
+        th3 = np.arctan2(Py, Px)
+        c3, s3 = np.cos(th3), np.sin(th3)
+        h = np.empty((n, 6))
+        h[:, 0], h[:, 1], h[:, 2], h[:, 3], h[:, 4], h[:, 5] = Kx, Ky, Hx, Hy, Hx + L3 * c3, Hy + L3 * s3
+        J = np.empty((n, 6, d))
+        r2K, r2P = Kx * Kx + Ky * Ky, Px * Px + Py * Py
+        for j in range(d):
+            d1 = 1.0 if j == 0 else 0.0                  # d theta1 / d q_j
+            dKx, dKy = L1 * -s1 * d1, L1 * c1 * d1
+            # d theta2 / d q_j: (K x dK) / |K|^2 closed at B; else q_2 itself
+            d2 = (Kx * dKy - Ky * dKx) / r2K if self.seat_on else (1.0 if j == 1 else 0.0)
+            # (P x dP) / |P|^2 with dP = -dH (products grouped as chain_state groups them: the same bits)
+            d3 = (Px * -(dKy + L2 * d2 * c2) + Py * (dKx + L2 * d2 * -s2)) / r2P
+            Jj = J[:, :, j]
+            Jj[:, 0], Jj[:, 1] = dKx, dKy
+            Jj[:, 2], Jj[:, 3] = dKx + L2 * -s2 * d2, dKy + L2 * c2 * d2
+            Jj[:, 4], Jj[:, 5] = Jj[:, 2] + L3 * -s3 * d3, Jj[:, 3] + L3 * c3 * d3
+        return h, J
 
     def residual(self, y, hq):
         return y - hq
