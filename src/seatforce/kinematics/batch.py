@@ -35,7 +35,7 @@ class BatchResult(NamedTuple):
         return self.factor.inverse_blocks()
 
 
-def batch_smooth(F, Q, H, W, y, m0, P0, *, Qi=None, logdet_Q=None) -> BatchResult:
+def batch_smooth(F, Q, H, W, y, m0, P0, *, Qi=None, logdet_Q=None, P0i=None, loglik: bool = True) -> BatchResult:
     """MAP trajectory and exact log-likelihood of the linear model.
 
     Parameters
@@ -43,13 +43,17 @@ def batch_smooth(F, Q, H, W, y, m0, P0, *, Qi=None, logdet_Q=None) -> BatchResul
     F, Q : (n-1, s, s); H : (n, m, s); W : (n, m) measurement precisions
         (1/variance; 0 for a missing or rejected sample); y : (n, m) (NaN
         allowed where W is 0); m0, P0 : prior of x_0.
-    Qi, logdet_Q : the inverses and log-determinants of Q, if known.
+    Qi, logdet_Q, P0i : the inverses and log-determinants of Q and the
+        inverse of P0, if known.
+    loglik : False leaves out the objective and the likelihood (NaN): a
+        Gauss-Newton step needs the mean only.
     """
     n, m, s = H.shape
     y0 = np.where(W > 0, y, 0.0)
     if Qi is None:
         Qi = np.linalg.inv(Q)
-    P0i = np.linalg.inv(P0)
+    if P0i is None:
+        P0i = np.linalg.inv(P0)
     HtW = np.transpose(H, (0, 2, 1)) * W[:, None, :]
     D = HtW @ H
     eta = np.einsum("nsm,nm->ns", HtW, y0)
@@ -62,6 +66,8 @@ def batch_smooth(F, Q, H, W, y, m0, P0, *, Qi=None, logdet_Q=None) -> BatchResul
     fac = cholesky(D, O)
     # iterative refinement: the white-snap model is stiff (cond ~ 1e11)
     x = fac.solve(eta, refine=2)
+    if not loglik:
+        return BatchResult(x, float("nan"), fac, float("nan"), D, O)
     # objective and likelihood
     r0 = x[0] - m0
     w = x[1:] - np.einsum("nij,nj->ni", F, x[:-1])

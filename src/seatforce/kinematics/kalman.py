@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import minimize, minimize_scalar
@@ -165,6 +166,22 @@ def robust_noise_sd(y) -> float:
     return float(np.median(sd)) if sd.size else float("nan")
 
 
+@lru_cache(maxsize=16)
+def _unit_model(dts: bytes, p: int, d: int, D: bytes):
+    """Scaled transitions, unit process noise, its inverse and log-determinants
+    for the steps ``dts`` (float64 bytes) and scaling D (x = D z): the same
+    for every live window of a session, so built once (read-only arrays)."""
+    dts_, D_ = np.frombuffer(dts), np.frombuffer(D)
+    F, Q1 = block_model(dts_, p, np.ones(d))
+    Di = 1.0 / D_
+    Fz = Di[None, :, None] * F * D_[None, None, :]
+    Qz1 = Di[None, :, None] * Q1 * Di[None, None, :]
+    out = (Fz, Qz1, np.linalg.inv(Qz1), np.linalg.slogdet(Qz1)[1])
+    for a in out:
+        a.flags.writeable = False
+    return out
+
+
 class _Problem:
     def __init__(self, t, y, model, order, tau):
         self.t, self.y, self.h, self.p = t, y, model, order
@@ -191,11 +208,7 @@ class _Problem:
         if getattr(self, "_key", None) == key:
             return self._mats
         if getattr(self, "_unit", None) is None:
-            F, Q1 = block_model(self.dts, self.p, np.ones(self.d))
-            Di = 1.0 / self.D
-            Fz = Di[None, :, None] * F * self.D[None, None, :]
-            Qz1 = Di[None, :, None] * Q1 * Di[None, None, :]
-            self._unit = (Fz, Qz1, np.linalg.inv(Qz1), np.linalg.slogdet(Qz1)[1])
+            self._unit = _unit_model(self.dts.tobytes(), self.p, self.d, self.D.tobytes())
         Fz, Qz1, Qi1, ld1 = self._unit
         p, d = self.p, self.d
         U, Ui = Qz1[:, :p, :p], Qi1[:, :p, :p]                   # the same unit block for every dof
@@ -233,6 +246,20 @@ def _initial_q(y, model, t, sd=None) -> np.ndarray:
     return q
 
 
+def _running_median(y, half: int):
+    """The median of each sample's 2 half + 1 neighbours (edges repeated), NaN
+    ignored (NaN where all are missing): np.nanmedian over the sliding windows,
+    the same numbers, from one sort (nanmedian's masked path cost a live window
+    a seventh of its smoothing)."""
+    pad = np.pad(y, ((half, half), (0, 0)), mode="edge")
+    win = np.sort(np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1, axis=0), axis=-1)   # NaN last
+    cnt = np.isfinite(win).sum(-1)
+    hi = np.take_along_axis(win, np.maximum(cnt // 2, 0)[..., None], -1)[..., 0]
+    lo = np.take_along_axis(win, np.maximum((cnt - 1) // 2, 0)[..., None], -1)[..., 0]
+    med = np.where(cnt % 2 == 1, hi, (lo + hi) / 2.0)
+    return np.where(cnt > 0, med, np.nan)
+
+
 def _stand_out(y, sd, z, *, half: int = 3):
     """Samples farther than z sigmas from the median of their 2 half + 1
     neighbours (a first guess of tracking glitches: a smooth motion stays
@@ -240,11 +267,7 @@ def _stand_out(y, sd, z, *, half: int = 3):
     n = y.shape[0]
     if n < 2 * half + 1:
         return np.zeros(y.shape, bool)
-    pad = np.pad(y, ((half, half), (0, 0)), mode="edge")
-    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1, axis=0)   # (n, m, w)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)     # all-NaN windows inside long gaps
-        med = np.nanmedian(win, axis=-1)
+    med = _running_median(y, half)
     return np.abs(np.nan_to_num(y - med)) > z * sd
 
 
@@ -460,11 +483,12 @@ def _setup(t, y, model, sd, *, order, init, **opts) -> tuple[_Setup, _State]:
     return s, _State(zq, None, m0)
 
 
-def _solve(s: _Setup, m0, qc, lin, w):
-    """The linearised MAP trajectory (banded solve) at process densities qc and weights w (n, m)."""
+def _solve(s: _Setup, m0, qc, lin, w, *, loglik: bool = True):
+    """The linearised MAP trajectory (banded solve) at process densities qc and
+    weights w (n, m); with ``loglik`` also its objective and likelihood."""
     F, Q, Qi, ld = s.pb.matrices(qc)
     H, ylin, _ = lin
-    return batch_smooth(F, Q, H, w / s.sd**2, ylin, m0, s.P0, Qi=Qi, logdet_Q=ld)
+    return batch_smooth(F, Q, H, w / s.sd**2, ylin, m0, s.P0, Qi=Qi, logdet_Q=ld, P0i=s.P0i, loglik=loglik)
 
 
 def _objective(s: _Setup, m0, xz, qc, w, prior: bool = True) -> float:
@@ -509,7 +533,7 @@ def _gauss_newton(s: _Setup, st: _State, qc, w, its: int | None = None) -> _Stat
     cur = None if st.x is None else st.x.copy()
     for _ in range(s.max_iter if its is None else its):
         iters += 1
-        res = _solve(s, st.m0, qc, pb.linearise(zq), w)
+        res = _solve(s, st.m0, qc, pb.linearise(zq), w, loglik=False)
         new = _project(s, res.mean.copy())
         if cur is not None:
             new = _line_search(s, st.m0, cur, new, qc, w)
