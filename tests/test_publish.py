@@ -1,5 +1,6 @@
-"""The forces on the CAN bus: the shipped DBC, and a receiver decoding it with
-cantools gets one SeatForces (and SeatForceBands) frame per row with forces,
+"""The forces on the CAN bus: the shipped DBC (SeatForces and SeatForceBands
+CAN FD frames of 16 bytes carrying the row's full time, SeatStatus classic),
+and a receiver decoding it with cantools gets one SeatForces (and SeatForceBands) frame per row with forces,
 equal to the row within the DBC's rounding, a SeatStatus per row without
 forces and per thrust event, continuous counters; values out of range
 clipped and counted, never wrapped; no frame from a partial row.  In one
@@ -22,14 +23,14 @@ import seatforce
 from seatforce import QUANTITIES
 from seatforce.events import ThrustDetector, weight_of
 from seatforce.live.publish import (PUBLISHED, ROW_FORCES, ROW_MISSING, ROW_SKIPPED, ROW_UNSOLVED, SeatPublisher,
-                                    default_dbc, full_time_ms)
+                                    default_dbc, open_bus)
 from seatforce.sim import SimOptions, simulate
 
 can = pytest.importorskip("can")
 cantools = pytest.importorskip("cantools")
 HELPERS = Path(__file__).parent / "helpers"
 SHARED = Path(__file__).resolve().parents[2] / "shared"
-SCALE = {"F_BN": 0.5, "F_CN": 0.5, "tau_k": 0.1, "tau_h": 0.1}
+SCALE = {"F_BN": 0.1, "F_CN": 0.1, "tau_k": 0.02, "tau_h": 0.02}
 
 
 def session_rows(seed=0, duration=12.0):
@@ -50,16 +51,11 @@ def session_rows(seed=0, duration=12.0):
 
 
 def decode(frames, db):
-    """Decoded frames by message name, in order; SeatForces' and bands'
-    TimeMs unwrapped with the last SeatStatus before them (a receiver's recipe)."""
+    """Decoded frames by message name, in order (every frame carries its row's full TimeMs)."""
     out = {m.name: [] for m in db.messages}
-    ref = None
     for name, sig in frames:
         sig = dict(sig)
-        if name == "SeatStatus":
-            ref = sig["TimeMs"]
-        else:
-            sig["time_ms"] = full_time_ms(sig["TimeMs"], ref)
+        sig["time_ms"] = sig["TimeMs"]
         out[name].append(sig)
     return out
 
@@ -69,7 +65,8 @@ def check_session(dec, t, x, lo, hi, status, *, complete=True):
     fraction of rows with forces whose SeatForces frame arrived."""
     for name, recs in dec.items():
         c = np.array([r["Counter"] for r in recs])
-        assert (np.diff(c) % 16 == 1).all(), f"{name} counter not continuous"
+        wrap = 16 if name == "SeatStatus" else 256
+        assert (np.diff(c) % wrap == 1).all(), f"{name} counter not continuous"
         assert c.size == 0 or c[0] == 0
     ms = np.round(t * 1000).astype(int)
     row = {m: i for i, m in enumerate(ms)}
@@ -102,17 +99,26 @@ def test_the_shipped_dbc():
     assert ids == {0x300, 0x301, 0x302} and not ids & {m.frame_id for m in plate.messages}
     assert min(ids) > 0x120                       # the force plate's frames keep the bus's priority
     for m in db.messages:
-        assert m.length == 8 and not m.is_extended_frame and m.frame_id < 0x800
+        assert not m.is_extended_frame and m.frame_id < 0x800
         assert all(s.byte_order == "little_endian" for s in m.signals)
-        assert m.get_signal_by_name("Counter").length == 4
+        # the row's full session time in every frame (FORMATS.md: TimeMs = round(time x 1000))
+        assert m.get_signal_by_name("TimeMs").length == 32 and m.get_signal_by_name("TimeMs").start % 8 == 0
+    st = db.get_message_by_name("SeatStatus")
+    assert st.length == 8 and not st.is_fd and st.get_signal_by_name("Counter").length == 4
+    for name in ("SeatForces", "SeatForceBands"):
+        m = db.get_message_by_name(name)
+        assert m.is_fd and m.length == 16 and m.get_signal_by_name("Counter").length == 8
     f = db.get_message_by_name("SeatForces")
     assert [s.name for s in f.signals] == ["Counter", "TimeMs", "F_BN", "F_CN", "tau_k", "tau_h"]
     for q in PUBLISHED:
         s = f.get_signal_by_name(q)
         assert s.scale == SCALE[q] and s.scale <= (0.5 if q.startswith("F") else 0.1)
-        # any plausible seated load: 2000 N on seat and back (x 2 a 100 kg person's weight), 200 N m at the joints
-        assert (s.minimum, s.maximum) == ((0.0, 2047.5) if q.startswith("F") else (-204.8, 204.7))
-    assert db.get_message_by_name("SeatStatus").get_signal_by_name("TimeMs").length == 32
+        # any plausible seated load: 6500 N on seat and back (x 6 a 100 kg person's weight), 650 N m at the joints
+        assert (s.minimum, s.maximum) == ((0.0, 6553.5) if q.startswith("F") else (-655.36, 655.34))
+    # cantools encodes and decodes them: the largest time and the range ends survive
+    sig = {"Counter": 255, "TimeMs": 2**32 - 1, "F_BN": 6553.5, "F_CN": 0.0, "tau_k": -655.36, "tau_h": 655.34}
+    back = f.decode(f.encode(sig))
+    assert len(f.encode(sig)) == 16 and all(abs(back[k] - v) < 1e-6 for k, v in sig.items())
 
 
 def _virtual_session(rows, blocks, **kw):
@@ -172,13 +178,13 @@ def test_out_of_range_values_are_clipped_and_counted_never_wrapped():
     t = np.arange(4) / 60.0
     x = np.zeros((4, 12))
     k = {q: QUANTITIES.index(q) for q in PUBLISHED}
-    x[0, k["F_BN"]], x[1, k["F_CN"]], x[2, k["tau_k"]], x[3, k["tau_h"]] = 5000.0, -12.0, 250.0, -1e4
-    x[1, k["F_BN"]] = 4000.0
+    x[0, k["F_BN"]], x[1, k["F_CN"]], x[2, k["tau_k"]], x[3, k["tau_h"]] = 9000.0, -12.0, 700.0, -1e4
+    x[1, k["F_BN"]] = 7000.0
     say = _Say()
     dec, pub, _, _ = _virtual_session((t, x, x - 1.0, x + 1.0, np.zeros(4, int), 600.0), [4], say=say)
     f = dec["SeatForces"]
-    assert [r["F_BN"] for r in f] == [2047.5, 2047.5, 0.0, 0.0]
-    assert f[1]["F_CN"] == 0.0 and f[2]["tau_k"] == pytest.approx(204.7) and f[3]["tau_h"] == pytest.approx(-204.8)
+    assert [r["F_BN"] for r in f] == [6553.5, 6553.5, 0.0, 0.0]
+    assert f[1]["F_CN"] == 0.0 and f[2]["tau_k"] == pytest.approx(655.34) and f[3]["tau_h"] == pytest.approx(-655.36)
     assert pub.stats.clipped == {"SeatForces.F_BN": 2, "SeatForces.F_CN": 1, "SeatForces.tau_k": 1,
                                  "SeatForces.tau_h": 1}
     assert len(say) == 4 and all("clipped" in s for s in say)      # said once per signal
@@ -221,7 +227,7 @@ def test_refused_frames_are_counted_and_seen_as_lost():
     assert len(say) == 1 and "refused" in say[0]
     db = cantools.database.load_file(str(default_dbc()))
     c = [db.decode_message(m.arbitration_id, m.data)["Counter"] for m in bus.sent if m.arbitration_id == 0x301]
-    assert len(c) < 30 and (np.diff(c) % 16 >= 1).all() and (np.diff(c) % 16 > 1).any()   # the gaps show
+    assert len(c) < 30 and (np.diff(c) % 256 >= 1).all() and (np.diff(c) % 256 > 1).any()   # the gaps show
 
 
 def test_bad_inputs():
@@ -230,7 +236,6 @@ def test_bad_inputs():
         pub.publish(np.zeros(2), np.zeros((2, 4)))
     with pytest.raises(ValueError, match="RowState"):
         pub.publish(np.zeros(2), np.zeros((2, 12)), status=np.array([0, 7]))
-    assert full_time_ms(5, 8190) == 8197 and full_time_ms(4095, 0) == 4095
     with pytest.raises(ValueError, match="no message SeatForceBands, SeatForces, SeatStatus"):
         SeatPublisher(_FlakyBus(), dbc=SHARED / "spec" / "forceplate.dbc")
 
@@ -288,8 +293,8 @@ def _received(rx, tmp_path):
     assert rx.returncode == 0, err
     recs = [json.loads(line) for line in (tmp_path / "frames.jsonl").read_text().splitlines()]
     ours = [r for r in recs if r["id"] in (0x300, 0x301, 0x302)]
-    assert ours and all(r["dlc"] == 8 and not r["ext"] and "error" not in r for r in ours), \
-        [r for r in ours if "error" in r][:3]
+    assert ours and all(r["dlc"] == (8 if r["id"] == 0x300 else 16) and r["fd"] == (r["id"] != 0x300)
+                        and not r["ext"] and "error" not in r for r in ours), [r for r in ours if "error" in r][:3]
     db = cantools.database.load_file(str(default_dbc()))
     return decode([(r["name"], r["sig"]) for r in ours], db)
 

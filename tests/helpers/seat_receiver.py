@@ -13,7 +13,7 @@ import cantools
 dbc, interface, channel, out, idle, deadline = sys.argv[1:4] + [sys.argv[4], float(sys.argv[5]), float(sys.argv[6])]
 db = cantools.database.load_file(dbc)
 ids = {m.frame_id: m for m in db.messages}
-bus = can.Bus(interface=interface, channel=channel)
+bus = can.Bus(interface=interface, channel=channel, fd=True)      # SeatForces are CAN FD frames
 print("ready", flush=True)
 frames, last, t_end = [], None, time.monotonic() + deadline
 while time.monotonic() < t_end and (last is None or time.monotonic() - last < idle):
@@ -21,7 +21,7 @@ while time.monotonic() < t_end and (last is None or time.monotonic() - last < id
     if msg is None:
         continue
     last = time.monotonic()
-    rec = {"id": msg.arbitration_id, "dlc": len(msg.data), "ext": msg.is_extended_id}
+    rec = {"id": msg.arbitration_id, "dlc": len(msg.data), "ext": msg.is_extended_id, "fd": bool(msg.is_fd)}
     if msg.arbitration_id in ids and not msg.is_extended_id:
         try:
             rec["name"] = ids[msg.arbitration_id].name

@@ -7,16 +7,15 @@ import json
 import sys
 import time
 
-import can
 import numpy as np
 
 from seatforce.events import ThrustDetector
-from seatforce.live.publish import SeatPublisher
+from seatforce.live.publish import SeatPublisher, open_bus
 
 rows, interface, channel, block, pace = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), float(sys.argv[5])
 d = np.load(rows)
 t, x, lo, hi, status = d["t"], d["x"], d["lo"], d["hi"], d["status"]
-bus = can.Bus(interface=interface, channel=channel)
+bus = open_bus(interface, channel)
 pub = SeatPublisher(bus, say=lambda line: print(line, file=sys.stderr, flush=True))
 det = ThrustDetector(weight_N=float(d["weight_N"]))
 print("publishing", flush=True)

@@ -1,7 +1,8 @@
 """The forces on the CAN bus, for a seat controller (``seatforce/data/seatforces.dbc``).
 
-Per row with forces one ``SeatForces`` frame (F_BN, F_CN, tau_k, tau_h) and
-one ``SeatForceBands`` frame (their 95 % band half-widths); a ``SeatStatus``
+Per row with forces one ``SeatForces`` frame (its full session time in ms,
+F_BN, F_CN, tau_k, tau_h) and one ``SeatForceBands`` frame (their 95 % band
+half-widths), both CAN FD frames of 16 bytes; a classic ``SeatStatus``
 frame per row without forces, per row at which a thrust's onset or end
 became known, on the first row and at least once a second (sent before the
 row's other frames).  Frames are
@@ -37,17 +38,13 @@ def default_dbc() -> Path:
     return Path(str(resources.files("seatforce") / "data" / "seatforces.dbc"))
 
 
-def full_time_ms(low: int, reference_ms: int, *, modulus: int = 4096) -> int:
-    """A receiver's unwrapping of SeatForces' ``TimeMs`` (the session time
-    modulo ``modulus`` ms): the time at or after ``reference_ms`` (the last
-    SeatStatus ``TimeMs``, at most a second old) whose residue is ``low``.
-
-    Examples
-    --------
-    >>> full_time_ms(904, 12_000)          # 12 000 ms is 3808 mod 4096: the next 904 is at 3 x 4096 + 904
-    13192
-    """
-    return reference_ms + (int(low) - reference_ms) % modulus
+def open_bus(interface: str, channel: str, **kwargs):
+    """A python-can bus for the seat's frames, opened with CAN FD enabled
+    (``fd=True``: socketcan refuses a frame longer than 8 bytes on a bus
+    opened without it; udp_multicast and virtual carry FD frames anyway).
+    A receiver opens its bus the same way."""
+    import can
+    return can.Bus(interface=interface, channel=channel, fd=True, **kwargs)
 
 
 @dataclass(frozen=True)
@@ -86,9 +83,9 @@ class SeatPublisher:
     ----------
     bus : python-can ``BusABC`` (anything with ``send(msg, timeout)``).
     dbc : path of the DBC; None: :func:`default_dbc`.
-    status_every_s : a SeatStatus frame at least this often (row time, s),
-        which carries the full session time for receivers to unwrap
-        SeatForces' 12-bit ``TimeMs``.
+    status_every_s : a SeatStatus frame at least this often (row time, s):
+        the session's heartbeat (a receiver that hears none for longer knows
+        the estimator has stopped).
     send_timeout_s : ``bus.send``'s timeout (s); a frame it refuses is counted.
     say : callable taking one line (a warning), e.g. the session's stderr
         printer; told the first time a signal is clipped or a send fails.
@@ -104,8 +101,13 @@ class SeatPublisher:
             raise ValueError(f"{path}: no message {', '.join(sorted(set(MESSAGES) - names))}")
         self._msgs = {m: db.get_message_by_name(m) for m in MESSAGES}
         for m in self._msgs.values():
-            if m.length != 8 or m.is_extended_frame:
-                raise ValueError(f"{path}: {m.name} must be a standard frame of 8 bytes")
+            if m.is_extended_frame:
+                raise ValueError(f"{path}: {m.name} must be a standard (11-bit id) frame")
+        if self._msgs["SeatStatus"].length != 8 or self._msgs["SeatStatus"].is_fd:
+            raise ValueError(f"{path}: SeatStatus must be a classic frame of 8 bytes")
+        for m in ("SeatForces", "SeatForceBands"):
+            if self._msgs[m].get_signal_by_name("TimeMs").length < 32:
+                raise ValueError(f"{path}: {m}.TimeMs must carry the full time (32 bits)")
         if not status_every_s > 0:
             raise ValueError(f"status_every_s must be positive, not {status_every_s!r}")
         self._modulus = {m: 1 << self._msgs[m].get_signal_by_name("Counter").length for m in MESSAGES}
@@ -185,15 +187,15 @@ class SeatPublisher:
                 "EventAgeMs": round(1000.0 * fl.age_s) if (fl.onset or fl.end) else 0}))
             self._last_status = t
         if state == ROW_FORCES:
-            frames.append(self._encode("SeatForces", {"TimeMs": ms % 4096, **dict(zip(PUBLISHED, vals))}))
+            frames.append(self._encode("SeatForces", {"TimeMs": ms, **dict(zip(PUBLISHED, vals))}))
             if hw is not None and np.isfinite(hw).all():
                 frames.append(self._encode("SeatForceBands",
-                                           {"TimeMs": ms % 4096, **{f"{q}_hw": v for q, v in zip(PUBLISHED, hw)}}))
+                                           {"TimeMs": ms, **{f"{q}_hw": v for q, v in zip(PUBLISHED, hw)}}))
             else:
                 self._bands_missing += 1
         return frames
 
-    def _encode(self, name: str, data: dict) -> tuple[int, bytes, str]:
+    def _encode(self, name: str, data: dict) -> tuple[int, bytes, str, bool]:
         """One frame: the message's Counter (then advanced, wrapping at its
         modulus) and the values, each clipped to its signal's range."""
         msg = self._msgs[name]
@@ -201,7 +203,7 @@ class SeatPublisher:
         out = {sig.name: self._clip(name, sig, float(data[sig.name])) for sig in msg.signals}
         self._counter[name] = (self._counter[name] + 1) % self._modulus[name]
         # in range by construction: cantools' own range check (strict) would only cost time
-        return msg.frame_id, msg.encode(out, scaling=True, strict=False), name
+        return msg.frame_id, msg.encode(out, scaling=True, strict=False), name, bool(msg.is_fd)
 
     def _clip(self, name: str, sig, value: float) -> float:
         v = min(max(value, sig.minimum), sig.maximum)
@@ -216,10 +218,10 @@ class SeatPublisher:
     def _send(self, frames) -> int:
         import can
         sent = 0
-        for frame_id, data, name in frames:
+        for frame_id, data, name, fd in frames:
             try:
-                self._bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False),
-                               timeout=self._timeout)
+                self._bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False, is_fd=fd,
+                                           bitrate_switch=fd), timeout=self._timeout)
             except can.CanError as exc:
                 self._send_errors += 1
                 if self._send_errors == 1:
