@@ -153,14 +153,15 @@ class FakeBus:
 
 
 def _session(d, tmp_path, *, cost=0.0, opts=LiveOptions(), stalls=None, gaps=None, extra=(), name="live.csv",
-             bus_delay=0.002):
+             bus_delay=0.002, seat_bus=None):
     cfg = load_config(d / "trial.toml")
     clock = FakeClock()
     cam = FakeCamera(d / "video.avi", cfg, clock, stalls=stalls)
     k_led = 9
     bus = FakeBus(d / "forceplate.log", clock, k_led / cam.fps + bus_delay, gaps=gaps, extra=extra)
     said = []
-    sess = LiveSession(cfg, d / "trial.toml", cam, bus, tmp_path / name, opts=opts, say=said.append, clock=clock)
+    sess = LiveSession(cfg, d / "trial.toml", cam, bus, tmp_path / name, opts=opts, say=said.append, clock=clock,
+                       seat_bus=seat_bus)
     if cost:   # each window costs this much time on the test's clock: a slow machine
         import seatforce.live.core as core
         real = core.WindowEstimator.estimate
@@ -180,10 +181,11 @@ def _session(d, tmp_path, *, cost=0.0, opts=LiveOptions(), stalls=None, gaps=Non
 
 
 def _lines_without_latency(path):
+    """live.csv's lines without its timing columns (latency_s, delay_s: the last two)."""
     lines = Path(path).read_text().splitlines()
     head = lines[0].split(",")
-    assert head[-1] == "latency_s"
-    return [ln.rsplit(",", 1)[0] for ln in lines]
+    assert head[-2:] == ["latency_s", "delay_s"]
+    return [ln.rsplit(",", 2)[0] for ln in lines]
 
 
 def test_live_rows_equal_the_same_core_offline(raw, tmp_path):
@@ -195,7 +197,7 @@ def test_live_rows_equal_the_same_core_offline(raw, tmp_path):
     res, fps, _ = track_video(raw / "video.avi", cfg)
     xy = np.stack([res.xy[m] for m in MARKERS], 1)
     plate = read_plate(raw / "forceplate.log", cfg.forceplate)
-    w = ForcesRowWriter(tmp_path / "offline.csv")
+    w = ForcesRowWriter(tmp_path / "offline.csv", extra=("latency_s", "delay_s"))
     n = offline_rows(cfg, fps, xy, res.k_led, plate, w)
     w.close()
     live = _lines_without_latency(tmp_path / "live.csv")
@@ -212,6 +214,93 @@ def test_live_rows_equal_the_same_core_offline(raw, tmp_path):
     # 5 ms, for the force samples after the video's end)
     lat = cols["latency_s"]
     assert np.all(lat[:-6] == 0.0) and lat.max() <= 0.005 + 1e-12
+
+
+@pytest.mark.parametrize("lag", [6, 0])
+def test_delay_is_counted_from_each_rows_own_frame(raw, tmp_path, lag):
+    """delay_s = when the row was written - when its own frame arrived: the
+    smoother's lag and the block's wait included (latency_s counts from the
+    newest sample used only).  On the fake clock, frame k arrives at k / fps
+    and, with a lag of 6, the force plate's samples of a block before frame
+    j1 + lag, so a block j0..j1 is written when that frame arrives (plus its
+    latency): delay_j = latency + (j1 + lag - j) / fps.  Without lag the force
+    plate comes last, and latency counts from it: delay_j = delay_j1 + (j1 - j) / fps
+    still, and delay_j1 >= latency."""
+    opts = LiveOptions(lag=lag)
+    st, sess, _ = _session(raw, tmp_path, opts=opts, cost=0.003)
+    cols = _read(tmp_path / "live.csv")
+    fps, stride, k_led = 30.0, opts.stride_at(30.0), 9
+    j = np.arange(cols["time"].size) + k_led
+    j1 = k_led + ((j - k_led) // stride) * stride + stride - 1
+    body = j1 + lag <= j[-1] - stride           # the blocks before the video's end
+    delay, lat = cols["delay_s"], cols["latency_s"]
+    last = {int(k): float(dv) for k, dv in zip(j, delay) if k in set(j1)}          # delay of each block's j1
+    np.testing.assert_allclose(delay[body], np.array([last[k] for k in j1[body]]) + (j1 - j)[body] / fps,
+                               atol=2e-6)                                          # the CSV's 6 digits
+    assert (delay[body] >= lat[body] + lag / fps - 2e-6).all() and (delay >= lat - 2e-6).all()
+    assert np.isfinite(delay).all()
+    if lag:
+        np.testing.assert_allclose(delay[body], (lat + (j1 + lag - j) / fps)[body], atol=2e-6)
+        assert np.allclose(lat[body], 0.003, atol=1e-6)          # one window's cost on the fake clock
+    assert len(st.delays) == st.rows and st.stages["write"]
+
+
+def test_rows_on_the_seat_bus_equal_live_csv_and_thrusts_are_flagged(raw, tmp_path):
+    """LiveCore publishing: a receiver on the session's seat bus (python-can's
+    virtual bus) decodes, with cantools and the shipped DBC, one SeatForces
+    frame per row with forces, equal to live.csv's row within half a step of
+    the DBC's resolution, with its full TimeMs; rows without forces get a
+    SeatStatus saying why; the trial's thrust is flagged there (onset, end)
+    and is the event `detect_thrusts` finds on live.csv offline."""
+    import uuid
+    cantools = pytest.importorskip("cantools")
+    from seatforce.events import detect_thrusts, weight_of
+    from seatforce.live.publish import PUBLISHED, ROW_FORCES, default_dbc
+    ch = f"seat-{uuid.uuid4().hex[:8]}"
+    tx, rx = can.Bus(interface="virtual", channel=ch), can.Bus(interface="virtual", channel=ch)
+    try:
+        st, sess, said = _session(raw, tmp_path, seat_bus=tx, cost=0.036,
+                                  opts=LiveOptions(stride=1, max_delay_s=0.04))
+        got = []
+        while (m := rx.recv(0)) is not None:
+            got.append(m)
+    finally:
+        tx.shutdown(); rx.shutdown()
+    db = cantools.database.load_file(str(default_dbc()))
+    dec = {"SeatForces": [], "SeatForceBands": [], "SeatStatus": []}
+    for m in got:
+        msg = db.get_message_by_frame_id(m.arbitration_id)
+        assert m.is_fd == msg.is_fd and len(m.data) == msg.length
+        dec[msg.name].append(msg.decode(m.data, decode_choices=False))
+    cols = _read(tmp_path / "live.csv")
+    ms = np.round(cols["time"] * 1000).astype(int)
+    with_forces = np.isfinite(np.stack([cols[q] for q in PUBLISHED], 1)).all(1)
+    assert 0 < st.skipped and (~with_forces).sum() == st.skipped          # a slow machine: some skipped
+    assert [r["TimeMs"] for r in dec["SeatForces"]] == list(ms[with_forces])
+    half = {"F_BN": 0.05, "F_CN": 0.05, "tau_k": 0.01, "tau_h": 0.01}
+    for r, i in zip(dec["SeatForces"], np.flatnonzero(with_forces)):
+        for q in PUBLISHED:
+            assert abs(r[q] - cols[q][i]) <= half[q] + 1e-4, (q, r[q], cols[q][i])   # + the CSV's rounding
+    for r, i in zip(dec["SeatForceBands"], np.flatnonzero(with_forces)):
+        assert r["TimeMs"] == ms[i]
+        assert abs(r["F_CN_hw"] - (cols["F_CN_hi"][i] - cols["F_CN_lo"][i]) / 2) <= 0.05 + 1e-4
+    states = {r["TimeMs"]: r["RowState"] for r in dec["SeatStatus"]}
+    assert all(states[t] == 1 for t in ms[~with_forces])                # skipped, said so
+    assert set(states.values()) <= {ROW_FORCES, 1}
+    # the thrust: live's detector = the offline rule on live.csv; flagged on the bus at its confirmation and end
+    x = np.stack([cols[q] for q in QUANTITIES], 1)
+    lo = np.stack([cols[f"{q}_lo"] for q in QUANTITIES], 1)
+    hi = np.stack([cols[f"{q}_hi"] for q in QUANTITIES], 1)
+    off = detect_thrusts(cols["time"], x, lo, hi, weight_N=weight_of(load_config(raw / "trial.toml").body))
+    assert len(st.events) == len(off) == 1
+    assert st.events[0].onset_s == pytest.approx(off[0].onset_s, abs=1e-5)
+    assert st.events[0].peak_F_CN == pytest.approx(off[0].peak_F_CN, abs=1e-5)
+    onset = [r for r in dec["SeatStatus"] if r["ThrustOnset"]]
+    end = [r for r in dec["SeatStatus"] if r["ThrustEnd"]]
+    assert [r["TimeMs"] for r in onset] == [round(1000 * st.events[0].detected_s)]
+    assert [r["TimeMs"] for r in end] == [round(1000 * st.events[0].closed_s)]
+    assert abs(onset[0]["EventAgeMs"] - 1000 * (st.events[0].detected_s - st.events[0].onset_s)) <= 1
+    assert sess.seat.stats.frames["SeatForces"] == with_forces.sum() and sess.seat.stats.send_errors == 0
 
 
 def test_a_slow_machine_skips_rows_and_latency_stays_bounded(raw, tmp_path):
@@ -403,6 +492,8 @@ def test_a_recording_killed_with_sigkill_is_a_trial(long_raw, tmp_path, when):
 
 
 
+THRUST_SHADE = "#fff1d6"          # rgba(255, 165, 0, 0.16) over the plots' white
+THRUST_LINE = "#c05800"
 CURVES = {"F_aN": "#d62728", "F_BN": "#1f77b4", "F_CN": "#2ca02c", "tau_k": "#9400d3", "tau_h": "#ff8c00"}
 
 
@@ -430,8 +521,9 @@ def test_operator_page_in_a_headless_browser(raw, tmp_path):
         pytest.skip("chromium is not installed (Debian: apt-get install chromium); the page's browser test needs it")
     import urllib.request
     from seatforce.live.camera import overlay
-    from seatforce.live.core import WindowRows
+    from seatforce.live.core import BlockOut, WindowRows
     from seatforce.live.page import PageServer, static_file
+    from seatforce.events import ThrustDetector, weight_of
     for name in ("index.html", "live.js", "live.css"):      # nothing from other hosts
         text = static_file(name).decode()
         assert "http:" not in text and "https:" not in text and "//cdn" not in text
@@ -448,11 +540,15 @@ def test_operator_page_in_a_headless_browser(raw, tmp_path):
     try:
         half = cols["time"].size // 2
 
+        det = ThrustDetector(weight_N=weight_of(load_config(raw / "trial.toml").body))
+
         def publish(a, b):
             for i in range(a, b):
-                srv.publish(WindowRows(cols["time"][i:i + 1], x[i:i + 1], lo[i:i + 1], hi[i:i + 1], None, 0, ""),
-                            0.004, {"frames": i + 10, "rows": i + 1, "skipped": 0, "lost": 3, "invalid": 1,
-                                    "malformed": 0})
+                up = det.update(cols["time"][i:i + 1], x[i:i + 1], lo[i:i + 1], hi[i:i + 1])
+                srv.publish(BlockOut(WindowRows(cols["time"][i:i + 1], x[i:i + 1], lo[i:i + 1], hi[i:i + 1], None, 0,
+                                                ""), np.zeros(1, int), 0.004, np.array([0.1 + 0.004]), up,
+                                     det.events, {"frames": i + 10, "rows": i + 1, "skipped": 0, "lost": 3,
+                                                  "invalid": 1, "malformed": 0}))
         publish(0, half)
         uv = np.array([[300.0, 300.0], [250.0, 200.0], [260.0, 100.0]])
         ok, jpg = cv2.imencode(".jpg", overlay(img, uv))
@@ -470,6 +566,12 @@ def test_operator_page_in_a_headless_browser(raw, tmp_path):
         shot2 = _chromium_screenshot(srv.url, tmp_path / "page2.png", tmp_path / "profile2")
         d = json.loads(urllib.request.urlopen(srv.url + f"data?after={half}", timeout=5).read())
         assert len(d["rows"]) == cols["time"].size - half and d["counters"]["lost"] == 3
+        assert d["delay_ms"]["p50"] == pytest.approx(104.0)
+        # the thrust of this trial, as the detector found it, with its peak values
+        ev = det.events
+        assert len(ev) == 1 and len(d["thrusts"]) == 1 and not d["thrusts"][0]["open"]
+        assert d["thrusts"][0]["onset_s"] == pytest.approx(ev[0].onset_s, abs=1e-5)
+        assert d["thrusts"][0]["peak_F_CN"] == pytest.approx(ev[0].peak_F_CN, abs=1e-4)
     finally:
         srv.close()
     for shot in (shot1, shot2):
@@ -478,6 +580,11 @@ def test_operator_page_in_a_headless_browser(raw, tmp_path):
             assert _colour_pixels(plots, col) > 80, q                # each curve drawn in the plots
         cam = shot[40:420, 800:1300].astype(int)
         assert cam.std() > 20                                        # the camera frame is shown
+    # the thrust: shaded in every plot from its onset (shot 1: still open at the half; shot 2: whole), its
+    # line and label in the thrust colour
+    for shot in (shot1, shot2):
+        assert _colour_pixels(shot[:, :800], THRUST_SHADE, tol=6) > 4000
+        assert _colour_pixels(shot[:, :800], THRUST_LINE, tol=40) > 60
 
 
 def test_seat_contact_auto_live(tmp_path):

@@ -126,7 +126,12 @@ class LiveReport:
     not keep up); unsolved : rows the QP left without forces; latency_s,
     window_cost_s : percentiles (p50, p99, max); force_plate : frames, lost,
     invalid, malformed, duplicates; force_timeouts : blocks estimated without
-    waiting longer for the force.
+    waiting longer for the force; delay_s : percentiles of the whole delay
+    (frame to row written); stages_s : per stage (decode, track, window,
+    write, publish, page) its cost's percentiles; thrusts : the extensor
+    thrusts found (docs/events.md; an open one at the end as incomplete);
+    seat_bus : the seat frames sent (frames per message, clipped, send
+    errors) or None; cadence : what the OS granted the processes.
     """
 
     config: str
@@ -143,6 +148,11 @@ class LiveReport:
     camera_error: str | None = None
     bus_error: str | None = None
     version: str = ""
+    delay_s: dict = dataclasses.field(default_factory=dict)
+    stages_s: dict = dataclasses.field(default_factory=dict)
+    thrusts: tuple = ()
+    seat_bus: dict | None = None
+    cadence: str = ""
 
 
 def percentiles(values) -> dict:

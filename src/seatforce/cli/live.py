@@ -31,12 +31,17 @@ def _live(args) -> int:
         for p in (args.config, camera_file, args.output, args.plot):
             if p and rec.exists() and Path(p).resolve().parent == rec.resolve():
                 raise TrialError(f"--record {args.record}", f"holds {p}, which the recording would overwrite")
+    if (args.publish_interface is None) != (args.publish_channel is None):
+        raise TrialError("--publish-interface/--publish-channel", "give both (the seat bus's interface and channel)")
     bus = open_bus(args.can_interface, args.can_channel)
+    seat_bus = None
     monitor = None
     try:
+        if args.publish_interface is not None:
+            seat_bus = _open_seat_bus(args.publish_interface, args.publish_channel)
         sess = LiveSession(cfg, args.config, args.camera, bus, args.output, record_dir=args.record,
-                           opts=LiveOptions(lag=args.lag, bands=not args.no_bands), say=say_plain,
-                           channel_name=str(args.can_channel)[:15], serve=serve)
+                           opts=LiveOptions(lag=args.lag, bands=not args.no_bands, priority=not args.no_priority),
+                           say=say_plain, channel_name=str(args.can_channel)[:15], serve=serve, seat_bus=seat_bus)
         if args.plot:   # the operator's figure, drawn by a separate process
             import subprocess
             monitor = subprocess.Popen([sys.executable, "-m", "seatforce.live.monitor", str(args.output),
@@ -44,6 +49,8 @@ def _live(args) -> int:
         sess.run()
     finally:
         bus.shutdown()
+        if seat_bus is not None:
+            seat_bus.shutdown()
         if monitor is not None:
             monitor.terminate()
             monitor.wait(timeout=10)
@@ -60,6 +67,16 @@ def _live(args) -> int:
         write_report(args.report, live_report(sess, config=args.config, recording=args.record))
         say(f"wrote {args.report}")
     return 0
+
+
+def _open_seat_bus(interface, channel):
+    """The seat's bus, CAN FD enabled (SeatForces are 16-byte FD frames)."""
+    from ..live.publish import open_bus as open_fd_bus
+    try:
+        return open_fd_bus(interface, channel)
+    except Exception as exc:   # python-can raises many kinds on a bad interface or channel
+        raise TrialError(f"--publish-interface {interface} --publish-channel {channel}",
+                         f"cannot open the seat bus (CAN FD): {exc}") from None
 
 
 def _replay(args) -> int:
@@ -102,6 +119,11 @@ def register(sub) -> None:
                     help="the session's facts as one JSON object, written at its end (also after Ctrl-C)")
     lv.add_argument("--serve", metavar="HOST:PORT", help="serve the operator's page at http://HOST:PORT/ "
                     "(e.g. 127.0.0.1:8765; default off)")
+    lv.add_argument("--publish-interface", metavar="IF", help="python-can interface of the seat's bus: each row's "
+                    "forces as seatforces.dbc's frames (CAN FD; default none)")
+    lv.add_argument("--publish-channel", metavar="CH", help="channel of the seat's bus (with --publish-interface)")
+    lv.add_argument("--no-priority", action="store_true", help="leave the OS's scheduling alone (by default the "
+                    "estimator and the camera ask for real-time priority and separate CPUs where permitted)")
     lv.set_defaults(func=_live)
 
     rp = sub.add_parser("replay", help="play a trial's forceplate.log onto a CAN bus at its own pace")

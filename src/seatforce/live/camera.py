@@ -49,58 +49,88 @@ def overlay(img, uv: np.ndarray, names=MARKERS):
     return out
 
 
-def _main(conn, src, config_path, video_path, jpeg_conn, jpeg_period, stop):
-    import signal
+def _start(conn, src, config_path, video_path):
+    """Open the source, the recording and the tracker; tell the parent (fps,
+    size) or the error.  Returns (capture, is_file, fps, (w, h), writer,
+    tracker), or None after an error."""
     import cv2
-    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the session's: it stops us through ``stop``
     from ..camera.track import MarkerTracker
     from ..readers.config import load_config
 
     from ..writers.video import MjpegAviWriter
-
     try:
         cfg = load_config(config_path)
         cap, fps, is_file = _open_capture(src)
         if cap is None:
             conn.send(("error", "cannot open this camera, stream or video file"))
-            return
+            return None
         w = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)) or 640
         h = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) or 480
         writer = MjpegAviWriter(video_path, fps, (w, h)) if video_path else None
         tracker = MarkerTracker.for_config(cfg)
     except Exception as exc:   # anything that stops the camera from starting: one line to the parent
         conn.send(("error", str(exc)))
+        return None
+    return cap, is_file, fps, (w, h), writer, tracker
+
+
+def _page_jpeg(img, UV, size, jpeg_conn):
+    """Send the page a 480-pixel JPEG of the frame with the markers drawn; the
+    pipe end, or None once the page has gone."""
+    import cv2
+    w, h = size
+    small = cv2.resize(overlay(img, UV), (480, int(round(480 * h / w))), interpolation=cv2.INTER_AREA)
+    ok, jpg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 70])
+    if ok:
+        try:
+            jpeg_conn.send_bytes(jpg.tobytes())
+        except OSError:
+            return None          # the page has gone: go on without it
+    return jpeg_conn
+
+
+def _run(conn, opened, jpeg_conn, jpeg_period, stop):
+    """Read, track, send, record until the source ends or ``stop``; each frame
+    sent with its decode and tracking times (s)."""
+    cap, is_file, fps, size, writer, tracker = opened
+    k, last_jpeg, t_start = 0, -np.inf, time.perf_counter()
+    while not stop.is_set():
+        t0 = time.perf_counter()
+        ok, img = cap.read()
+        t_read = time.perf_counter()
+        if not ok:
+            break
+        if is_file:   # deliver at the file's own frame rate, as a camera would
+            delay = t_start + k / fps - t_read
+            if delay > 0:
+                time.sleep(delay)
+        arrival = time.perf_counter()
+        uv, xy, led = tracker.process(img)
+        UV = np.array([uv[m] for m in MARKERS]); XY = np.array([xy[m] for m in MARKERS])
+        conn.send(("f", k, UV, XY, led, arrival, t_read - t0, time.perf_counter() - arrival))
+        if writer is not None:
+            writer.write(img)
+        if jpeg_conn is not None and arrival - last_jpeg >= jpeg_period:
+            last_jpeg = arrival
+            jpeg_conn = _page_jpeg(img, UV, size, jpeg_conn)
+        k += 1
+
+
+def _main(conn, src, config_path, video_path, jpeg_conn, jpeg_period, stop, priority=False):
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the session's: it stops us through ``stop``
+    cadence = "unchanged"
+    if priority:
+        from .cadence import protect
+        cadence = protect("camera")[0]
+    opened = _start(conn, src, config_path, video_path)
+    if opened is None:
         return
-    conn.send(("open", fps, w, h))
+    cap, _, fps, (w, h), writer, _ = opened
+    conn.send(("open", fps, w, h, cadence))
     error = None
-    k = 0
-    last_jpeg = -np.inf
-    t_start = time.perf_counter()
     try:
-        while not stop.is_set():
-            ok, img = cap.read()
-            if not ok:
-                break
-            if is_file:   # deliver at the file's own frame rate, as a camera would
-                delay = t_start + k / fps - time.perf_counter()
-                if delay > 0:
-                    time.sleep(delay)
-            arrival = time.perf_counter()
-            uv, xy, led = tracker.process(img)
-            UV = np.array([uv[m] for m in MARKERS]); XY = np.array([xy[m] for m in MARKERS])
-            conn.send(("f", k, UV, XY, led, arrival))
-            if writer is not None:
-                writer.write(img)
-            if jpeg_conn is not None and arrival - last_jpeg >= jpeg_period:
-                last_jpeg = arrival
-                small = cv2.resize(overlay(img, UV), (480, int(round(480 * h / w))), interpolation=cv2.INTER_AREA)
-                ok, jpg = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 70])
-                if ok:
-                    try:
-                        jpeg_conn.send_bytes(jpg.tobytes())
-                    except OSError:
-                        jpeg_conn = None     # the page has gone: go on without it
-            k += 1
+        _run(conn, opened, jpeg_conn, jpeg_period, stop)
     except KeyboardInterrupt:
         pass
     except Exception as exc:   # a camera that stops: say so, keep what was recorded
@@ -124,16 +154,18 @@ class CameraProcess:
     src : device index, stream URL or video file; config_path : trial.toml
     ([camera], [markers], body for the tracker's gate); video_path : the
     recording's video.avi or None; jpeg_conn : a pipe end to the page server
-    or None; jpeg_period : s between page frames.
+    or None; jpeg_period : s between page frames; priority : ask the OS to
+    protect the process's cadence (:mod:`.cadence`; ``cadence`` says what it got).
     """
 
-    def __init__(self, src, config_path, *, video_path=None, jpeg_conn=None, jpeg_period: float = 0.2):
+    def __init__(self, src, config_path, *, video_path=None, jpeg_conn=None, jpeg_period: float = 0.2,
+                 priority: bool = False):
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe(duplex=False)
         self._stop = ctx.Event()
         self._proc = ctx.Process(target=_main, name="seatforce-camera", daemon=True,
                                  args=(child, str(src), str(config_path), str(video_path) if video_path else None,
-                                       jpeg_conn, jpeg_period, self._stop))
+                                       jpeg_conn, jpeg_period, self._stop, priority))
         self._proc.start()
         child.close()
         self.error = None
@@ -145,7 +177,7 @@ class CameraProcess:
         if first[0] == "error":
             self._proc.join(timeout=5)
             raise TrialError(f"--camera {src}", first[1])
-        _, self.fps, w, h = first
+        _, self.fps, w, h, self.cadence = first
         self.size = (w, h)
 
     def get(self, timeout: float):
@@ -161,7 +193,7 @@ class CameraProcess:
             self.error = self.error or "the camera process ended unexpectedly"
             return END
         if m[0] == "f":
-            return TrackedFrame(m[1], m[2], m[3], m[4], m[5])
+            return TrackedFrame(m[1], m[2], m[3], m[4], m[5], m[6], m[7])
         self._ended = True
         self.error = m[1]
         return END

@@ -26,9 +26,11 @@ import numpy as np
 
 from ..camera.track import LedDetector
 from ..estimation.problem import MIN_SAMPLES_FOR_NOISE, ForceSamples, KinematicRows
+from ..events import ThrustDetector, weight_of
 from ..readers.forceplate import PlateDecoder
 
 from ..model.chain import chain_state
+from .publish import ROW_FORCES, ROW_MISSING, ROW_SKIPPED, ROW_UNSOLVED
 
 MARKERS = ("knee", "hip", "shoulder")
 END = "end"
@@ -55,7 +57,9 @@ class LiveOptions:
     max_delay_s : a block whose data have waited longer than this when its
     turn comes is not estimated (its rows are written without forces and
     counted), so latency stays bounded on a machine that cannot keep up;
-    bands : 95 % bands in the rows.
+    bands : 95 % bands in the rows; priority : ask the OS to protect the
+    session's cadence (:mod:`seatforce.live.cadence`: real-time scheduling
+    where permitted, the estimator and the camera on separate CPUs).
     """
 
     lag: int = 6
@@ -67,6 +71,7 @@ class LiveOptions:
     force_wait_s: float = 0.5
     max_delay_s: float = 0.04
     bands: bool = True
+    priority: bool = False
 
     def stride_at(self, fps: float) -> int:
         return self.stride or max(1, math.ceil(fps / 15.0 - 1e-9))
@@ -77,13 +82,16 @@ class TrackedFrame:
     """One camera frame after tracking: k (index from the camera's start),
     uv, xy : (3, 2) pixels and chair-frame metres of knee, hip, shoulder (NaN
     = not seen), led : the LED region's brightness, arrival : when the camera
-    delivered it (s, the session's clock)."""
+    delivered it (s, the session's clock); decode_s, track_s : what reading
+    (decoding) and tracking it cost the camera process (s; NaN: not measured)."""
 
     k: int
     uv: np.ndarray
     xy: np.ndarray
     led: float
     arrival: float
+    decode_s: float = float("nan")
+    track_s: float = float("nan")
 
 
 class _Store:
@@ -219,13 +227,37 @@ class WindowEstimator:
         return WindowRows(t_blk, res.x, lo, hi, state, f_arr, res.solver.status.value)
 
 
+@dataclass(frozen=True)
+class BlockOut:
+    """What one block of rows gives the session's outputs (the operator's
+    page, the seat's bus), after its rows are written to live.csv.
+
+    rows : the block's WindowRows; state : (m,) RowState codes
+    (:data:`seatforce.live.publish.ROW_FORCES`, ``ROW_SKIPPED``,
+    ``ROW_UNSOLVED``, ``ROW_MISSING``); latency_s : the block's latency (s,
+    from its newest sample); delay_s : (m,) each row's whole delay (s, from
+    its own frame's arrival); thrusts : the thrust detector's
+    :class:`~seatforce.events.ThrustUpdate` of these rows; events : every
+    complete thrust so far; counters : the page's counters."""
+
+    rows: WindowRows
+    state: np.ndarray
+    latency_s: float
+    delay_s: np.ndarray
+    thrusts: object
+    events: tuple
+    counters: dict
+
+
 @dataclass
 class LiveStats:
     """What a session counted: frames tracked, rows written, rows written
     without estimation (skipped: the machine could not keep up), blocks
     estimated without waiting longer for the force (force_timeouts), rows the
-    solver left unsolved, the latency of every row (s), what each window's
-    estimate cost (s) and a camera or bus error, if any."""
+    solver left unsolved, the latency and the whole delay of every row (s),
+    what each window's estimate cost (s), what each stage cost (s; per frame:
+    decode, track; per block: write and each output, e.g. publish, page), the thrusts found (complete ones,
+    and at the end an open one as incomplete) and a camera or bus error, if any."""
 
     frames: int = 0
     rows: int = 0
@@ -233,7 +265,10 @@ class LiveStats:
     force_timeouts: int = 0
     unsolved: int = 0
     latencies: list = field(default_factory=list)
+    delays: list = field(default_factory=list)
     window_s: list = field(default_factory=list)
+    stages: dict = field(default_factory=dict)
+    events: tuple = ()
     camera_error: str | None = None
     bus_error: str | None = None
 
@@ -245,20 +280,27 @@ class LiveCore:
     ----------
     cfg : TrialConfig; message : the DBC's FootrestForce; fps : camera rate;
     writer : a :class:`seatforce.writers.forces.ForcesRowWriter` (columns with
-    ``latency_s``); clock : () -> s, the only source of time; opts :
-    LiveOptions; say : one line to the operator (stderr); publish : called
-    with each block's rows (t, x, lo, hi, latency, counters) for the page.
+    ``latency_s`` and ``delay_s``); clock : () -> s, the only source of time;
+    opts : LiveOptions; say : one line to the operator (stderr); outputs :
+    (name, callable) pairs, each callable given every block's
+    :class:`BlockOut` once its rows are written (the seat's bus, the page);
+    what each costs is counted under its name (LiveStats.stages).
+
+    Every block's rows also go to the online thrust detector
+    (:class:`seatforce.events.ThrustDetector`, the rule ``seatforce events``
+    applies offline); :meth:`end` closes an open thrust as incomplete.
     """
 
     def __init__(self, cfg, message, fps: float, writer, clock: Callable[[], float], *,
-                 opts: LiveOptions = LiveOptions(), say=print, publish=None):
+                 opts: LiveOptions = LiveOptions(), say=print, outputs=()):
         self.cfg, self.fps, self.T = cfg, float(fps), 1.0 / float(fps)
         self.opts = opts
         self.stride = opts.stride_at(fps)
         self.writer = writer
         self.clock = clock
         self.say = say
-        self.publish = publish
+        self.outputs = tuple(outputs)
+        self.thrusts = ThrustDetector(weight_N=weight_of(cfg.body))
         self.frames = _Store(2 * len(MARKERS))
         self.led = LedDetector()
         self.plate = PlateDecoder(message, cfg.forceplate)
@@ -277,6 +319,9 @@ class LiveCore:
             raise ValueError(f"frame {f.k} arrived after frame {self.frames.n - 1}: frames must come in order")
         self.frames.add(np.asarray(f.xy, float).reshape(-1), f.arrival)
         self.stats.frames += 1
+        if math.isfinite(f.decode_s):
+            self._cost("decode", f.decode_s)
+            self._cost("track", f.track_s)
         if self.led.k_led is None and self.led.add(f.led) is not None:
             self.next_row = self.led.k_led
 
@@ -304,6 +349,10 @@ class LiveCore:
     def end(self) -> None:
         """The camera has ended (now, by the clock)."""
         self.ended_at = self.clock()
+
+    def close(self) -> None:
+        """The session is over: an open thrust is closed as incomplete (LiveStats.events)."""
+        self.stats.events = self.thrusts.finish()
 
     def poll(self, *, done: bool = False, wait: bool = True) -> int:
         """Write every row that can be written now; returns how many.
@@ -339,7 +388,7 @@ class LiveCore:
                 if res.status:
                     self.statuses[res.status] = self.statuses.get(res.status, 0) + 1
                 newest = max(frame_at, res.force_arrival)
-                self._write(res, newest)
+                self._write(res, newest, j0, self._states(res))
             self.next_row = j1 + 1
             written += j1 - j0 + 1
 
@@ -352,17 +401,37 @@ class LiveCore:
                      "(written without forces; the recording is complete)")
         nan = np.full((m, 12), np.nan)
         self._write(WindowRows((np.arange(j0, j1 + 1) - self.k_led) * self.T, nan, nan, nan, None, -np.inf, ""),
-                    newest)
+                    newest, j0, np.full(m, ROW_SKIPPED))
 
-    def _write(self, res: WindowRows, newest: float) -> None:
-        lat = self.clock() - newest
-        self.writer.write(res.t, res.x, res.lo, res.hi, res.state, latency_s=lat)
+    @staticmethod
+    def _states(res: WindowRows) -> np.ndarray:
+        """RowState of an estimated block's rows: forces, unsolved (the solver
+        gave no usable answer) or missing (no estimate: too few markers)."""
+        ok = np.isfinite(res.x).all(1)
+        return np.where(ok, ROW_FORCES, ROW_UNSOLVED if res.status else ROW_MISSING)
+
+    def _cost(self, stage: str, seconds: float) -> None:
+        self.stats.stages.setdefault(stage, []).append(seconds)
+
+    def _write(self, res: WindowRows, newest: float, j0: int, state: np.ndarray) -> None:
+        now = self.clock()
+        lat = now - newest
         m = res.t.size
+        delay = now - self.frames.arrival[j0:j0 + m]      # from each row's own frame: the smoother's lag included
+        self.writer.write(res.t, res.x, res.lo, res.hi, res.state, latency_s=lat, delay_s=delay)
+        self._cost("write", self.clock() - now)
         self.stats.rows += m
         self.stats.latencies.extend([lat] * m)
+        self.stats.delays.extend(delay.tolist())
         self.stats.unsolved = self.estimator.unsolved
-        if self.publish is not None:
-            self.publish(res, lat, self.counters())
+        # the rule as `seatforce events` applies it to live.csv: rows without forces (or bands) skipped
+        up = self.thrusts.update(res.t, res.x, res.lo if self.opts.bands else None, res.hi if self.opts.bands else None)
+        if self.outputs:
+            out = BlockOut(res, state, lat, delay, up, self.thrusts.events, self.counters())
+            for name, emit in self.outputs:
+                t0 = self.clock()
+                emit(out)
+                self._cost(name, self.clock() - t0)
 
     def counters(self) -> dict:
         """The numbers the operator's page shows."""
@@ -380,7 +449,7 @@ def offline_rows(cfg, fps: float, xy, k_led: int, plate: PlateDecoder, writer, *
     xy : (n, 3, 2) chair-frame markers of every frame (knee, hip, shoulder;
     e.g. from :func:`seatforce.readers.video.track_video`); k_led : time zero's
     frame; plate : a decoder fed the whole CAN log; writer : a ForcesRowWriter
-    (latency_s written empty).  Returns the rows written.
+    (latency_s and delay_s written empty).  Returns the rows written.
     """
     xy = np.asarray(xy, float).reshape(len(xy), -1)
     store = _Store(xy.shape[1])
@@ -397,11 +466,11 @@ def offline_rows(cfg, fps: float, xy, k_led: int, plate: PlateDecoder, writer, *
         else:
             j1 = hi_k = n - 1
         res = est.estimate(j0, j1, hi_k, k_led, store, plate)
-        writer.write(res.t, res.x, res.lo, res.hi, res.state, latency_s=np.nan)
+        writer.write(res.t, res.x, res.lo, res.hi, res.state, latency_s=np.nan, delay_s=np.nan)
         rows += res.t.size
         j0 = j1 + 1
     return rows
 
 
-__all__ = ["END", "LiveCore", "LiveOptions", "LiveStats", "TrackedFrame", "WindowEstimator", "WindowRows",
+__all__ = ["BlockOut", "END", "LiveCore", "LiveOptions", "LiveStats", "TrackedFrame", "WindowEstimator", "WindowRows",
            "offline_rows"]

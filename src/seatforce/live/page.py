@@ -9,7 +9,9 @@ ThreadingHTTPServer, at http://HOST:PORT/:
   their 95 % bands, shows the latest camera frame with the tracked markers
   drawn on it, and the session's counters;
 - ``/data?after=SEQ``: JSON of the rows after row SEQ (the last 12 s when the
-  page is new or reloaded), the counters and latency figures;
+  page is new or reloaded), the counters, latency and delay figures, and the
+  session's extensor thrusts (onset, end, peak values; an open one with its
+  onset only);
 - ``/frame.jpg``: the latest camera frame (JPEG, from the camera process).
 
 The page polls ``/data`` about 7 times a second, the frame (5 a second) when new.  The estimator
@@ -50,12 +52,27 @@ def _num(v):
     return round(v, 5) if math.isfinite(v) else None
 
 
+MAX_THRUSTS = 100
+"""Thrusts the page keeps (the newest)."""
+
+
+def thrust_dict(ev) -> dict:
+    """A ThrustEvent (complete) or ThrustOnset (still open) as the page's JSON object."""
+    keys = ("onset_s", "detected_s", "peak_s", "end_s", "peak_F_BN", "peak_F_BN_lo", "peak_F_BN_hi", "peak_F_CN",
+            "peak_F_CN_lo", "peak_F_CN_hi", "peak_tau_h", "peak_tau_h_lo", "peak_tau_h_hi")
+    out = {k: _num(getattr(ev, k)) if hasattr(ev, k) else None for k in keys}
+    out["open"] = not hasattr(ev, "end_s")
+    out["complete"] = bool(getattr(ev, "complete", False))
+    return out
+
+
 class _State:
     """What the page shows, shared by the server's threads."""
 
     def __init__(self):
         self.lock = threading.Lock()
-        self.rows = collections.deque()        # (seq, t, latency, x (12,), lo, hi)
+        self.rows = collections.deque()        # (seq, t, latency, delay, x (12,), lo, hi)
+        self.thrusts: list[dict] = []          # in onset order; an open one last
         self.seq = 0
         self.counters = {}
         self.jpeg = None
@@ -63,28 +80,44 @@ class _State:
         self.session = uuid.uuid4().hex[:12]
         self.ended = False
 
-    def add(self, t, x, lo, hi, lat, counters):
+    def add(self, t, x, lo, hi, lat, delay, counters, onsets=(), events=()):
         with self.lock:
             for i in range(len(t)):
                 self.seq += 1
-                self.rows.append((self.seq, float(t[i]), float(lat), x[i], lo[i], hi[i]))
+                self.rows.append((self.seq, float(t[i]), float(lat), float(delay[i]), x[i], lo[i], hi[i]))
             while self.rows and self.rows[0][1] < self.rows[-1][1] - HISTORY_S:
                 self.rows.popleft()
             self.counters = counters
+            for on in onsets:          # confirmed: shown open from its onset
+                self.thrusts.append(on)
+            for ev in events:          # its end known: the open one replaced by the whole event
+                self.thrusts = [d for d in self.thrusts if not (d["open"] and d["onset_s"] == ev["onset_s"])]
+                self.thrusts.append(ev)
+                self.thrusts.sort(key=lambda d: d["onset_s"] if d["onset_s"] is not None else math.inf)
+            del self.thrusts[:-MAX_THRUSTS]
 
     def data(self, after: int) -> bytes:
         with self.lock:
             rows = [r for r in self.rows if r[0] > after] if after >= 0 else list(self.rows)
             t_last = self.rows[-1][1] if self.rows else None
-            lat = np.array([r[2] for r in self.rows if t_last is not None and r[1] >= t_last - 10.0])
+            recent = [r for r in self.rows if t_last is not None and r[1] >= t_last - 10.0]
             body = {"session": self.session, "names": list(QUANTITIES), "ended": self.ended,
                     "counters": self.counters, "frame": self.jpeg_seq, "seq": self.seq,
-                    "latency_ms": {"last": _num(1000 * lat[-1]) if lat.size else None,
-                                   "p50": _num(1000 * np.percentile(lat, 50)) if lat.size else None,
-                                   "p99": _num(1000 * np.percentile(lat, 99)) if lat.size else None},
+                    "latency_ms": _figures([r[2] for r in recent]), "delay_ms": _figures([r[3] for r in recent]),
+                    "thrusts": list(self.thrusts),
                     "rows": [[seq, _num(t), _num(la), [_num(v) for v in x], [_num(v) for v in lo],
-                              [_num(v) for v in hi]] for seq, t, la, x, lo, hi in rows]}
+                              [_num(v) for v in hi], _num(de)] for seq, t, la, de, x, lo, hi in rows]}
         return json.dumps(body, allow_nan=False).encode()
+
+
+def _figures(values) -> dict:
+    """last, p50 and p99 (ms) of the last 10 s of a per-row figure (s), or None each."""
+    a = np.asarray(values, float)
+    a = a[np.isfinite(a)]
+    if not a.size:
+        return {"last": None, "p50": None, "p99": None}
+    return {"last": _num(1000 * a[-1]), "p50": _num(1000 * np.percentile(a, 50)),
+            "p99": _num(1000 * np.percentile(a, 99))}
 
 
 def _handler(state: _State):
@@ -135,10 +168,8 @@ def _serve_main(host, port, rows_conn, jpeg_conn, ready):
     import signal
     from http.server import ThreadingHTTPServer
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the session's: it ends us by closing the pipes
-    try:
-        os.nice(10)     # the page may lag; the estimator and the camera must not (2 cores)
-    except OSError:
-        pass
+    from .cadence import protect
+    protect("page")     # nice 10: the page may lag; the estimator and the camera must not (2 cores)
     state = _State()
     try:
         httpd = ThreadingHTTPServer((host, port), _handler(state))
@@ -206,13 +237,19 @@ class PageServer:
     def jpeg_sender(self):
         return self._jpeg_w
 
-    def publish(self, res, latency: float, counters: dict) -> None:
+    def publish(self, out) -> None:
+        """Send one block (:class:`seatforce.live.core.BlockOut`) to the page."""
+        res = out.rows
         m = res.t.size
         nan = np.full((m, 12), np.nan)
         lo = res.lo if self.bands and res.lo is not None else nan
         hi = res.hi if self.bands and res.hi is not None else nan
+        up = out.thrusts
+        onsets = [thrust_dict(o) for o in up.onsets] if up is not None else []
+        events = [thrust_dict(e) for e in up.events] if up is not None else []
         try:
-            self._rows.send((res.t, res.x, lo, hi, latency, counters))
+            self._rows.send((res.t, res.x, lo, hi, out.latency_s, np.asarray(out.delay_s, float), out.counters,
+                             onsets, events))
         except OSError:
             pass       # the page has gone: the session goes on
 

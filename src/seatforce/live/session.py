@@ -11,7 +11,14 @@ Processes (a 2-core PC: the interpreter must not be the bottleneck):
   thread feeds both to :class:`~seatforce.live.core.LiveCore`, which writes
   each row as soon as its data are complete;
 - with ``--serve``, the operator's page (:mod:`seatforce.live.page`) is
-  served by a third process.
+  served by a third process;
+- with a seat bus (``--publish-interface``), each row's forces go out as the
+  DBC's frames (:mod:`seatforce.live.publish`) as soon as the row is written.
+
+With ``LiveOptions.priority`` each process asks the OS to protect its
+cadence (:mod:`seatforce.live.cadence`: real-time scheduling where
+permitted, the estimator and the camera on separate CPUs, the page at low
+priority); the session says what it got.
 
 The recording is written by the camera process and the bus thread as the
 data arrive, so a slow estimator never loses data and a session killed at
@@ -26,6 +33,8 @@ import shutil
 import threading
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 from ..errors import TrialError
@@ -110,10 +119,12 @@ class LiveSession:
     clock : () -> s; the session's only source of time (default
         time.perf_counter, which the camera process shares).
     serve : (host, port) of the operator's page, or None.
+    seat_bus : a python-can bus (opened with CAN FD: :func:`.publish.open_bus`)
+        to publish each row's forces on, or None.
     """
 
     def __init__(self, cfg, config_path, camera, bus, out_path, *, record_dir=None, opts: LiveOptions = LiveOptions(),
-                 say=print, channel_name: str = "can0", clock=time.perf_counter, serve=None):
+                 say=print, channel_name: str = "can0", clock=time.perf_counter, serve=None, seat_bus=None):
         if cfg.camera is None or not cfg.markers:
             raise TrialError(cfg.path, "live tracking needs [camera] and [markers]")
         names = [m.name for m in cfg.markers]
@@ -132,6 +143,12 @@ class LiveSession:
         self.core: LiveCore | None = None
         self.page = None
         self.url = None
+        self.seat = None
+        if seat_bus is not None:
+            from .publish import SeatPublisher
+            self.seat = SeatPublisher(seat_bus, say=say)
+        self.cadence = "unchanged"
+        self._saved = None
 
     @property
     def stats(self) -> LiveStats:
@@ -168,7 +185,12 @@ class LiveSession:
             from .camera import CameraProcess
             frames = CameraProcess(self._camera_arg, self.config_path,
                                    video_path=self.record_dir / "video.avi" if self.record_dir else None,
-                                   jpeg_conn=self.page.jpeg_sender() if self.page else None)
+                                   jpeg_conn=self.page.jpeg_sender() if self.page else None,
+                                   priority=self.opts.priority)
+            if self.opts.priority:       # after the children started (they ask for their own), before the bus thread
+                from .cadence import protect
+                self.cadence, self._saved = protect("estimator")
+                self.cadence = f"estimator {self.cadence}; camera {frames.cadence}"
         if hasattr(self._bus_arg, "drain"):
             can_src = self._bus_arg
         else:
@@ -181,15 +203,16 @@ class LiveSession:
         writer = None
         try:
             frames, can_src = self._open()
-            writer = ForcesRowWriter(self.out_path, bands=self.opts.bands)
-            publish = self.page.publish if self.page is not None else None
+            writer = ForcesRowWriter(self.out_path, bands=self.opts.bands, extra=("latency_s", "delay_s"))
             self.core = core = LiveCore(self.cfg, self.msg, frames.fps, writer, self.clock, opts=self.opts,
-                                        say=self.say, publish=publish)
+                                        say=self.say, outputs=self._outputs())
             gc.collect()
             gc.freeze()          # what exists now is never collected again: shorter collector pauses
             self.say("ready")
             if self.url:
                 self.say(f"operator's page: {self.url}")
+            if self.opts.priority:
+                self.say(f"cadence: {self.cadence}")
             done = False
             try:
                 while not (done and core.finished):
@@ -212,6 +235,11 @@ class LiveSession:
                 core.end()
                 core.poll(done=True, wait=False)
         finally:
+            if self.core is not None:
+                self.core.close()
+            if self._saved is not None:
+                from .cadence import restore
+                restore(self._saved)
             if frames is not None:
                 frames.close()
                 if self.core is not None:
@@ -228,6 +256,21 @@ class LiveSession:
             self.say("warning: the sync LED never lit: no time zero, no rows")
         return self.core.stats
 
+    def _outputs(self) -> list:
+        """Where each block goes after live.csv: the seat's bus first (a controller waits for it), then the page."""
+        out = []
+        if self.seat is not None:
+            seat, bands = self.seat, self.opts.bands
+
+            def to_bus(b):
+                r = b.rows
+                seat.publish(r.t, r.x, r.lo if bands else None, r.hi if bands else None, status=b.state,
+                             events=b.thrusts)
+            out.append(("publish", to_bus))
+        if self.page is not None:
+            out.append(("page", self.page.publish))
+        return out
+
 
 def live_report(sess: LiveSession, *, config: str, recording: str | None = None):
     """The session's facts as a typed report (``live --report``)."""
@@ -237,33 +280,60 @@ def live_report(sess: LiveSession, *, config: str, recording: str | None = None)
     st, p = sess.stats, sess.plate
     plate = None if p is None else {"frames": int(p.frames), "lost": int(p.lost), "invalid": int(p.invalid),
                                     "malformed": int(p.malformed), "duplicates": int(p.duplicates)}
+    seat = None
+    if sess.seat is not None:
+        ps = sess.seat.stats
+        seat = {"rows": ps.rows, "frames": ps.frames, "clipped": ps.clipped, "bands_missing": ps.bands_missing,
+                "send_errors": ps.send_errors}
     return LiveReport(str(config), str(sess.out_path), st.frames, st.rows, st.skipped, st.unsolved,
                       percentiles(st.latencies), percentiles(st.window_s), plate, st.force_timeouts,
-                      None if recording is None else str(recording), st.camera_error, st.bus_error, __version__)
+                      None if recording is None else str(recording), st.camera_error, st.bus_error, __version__,
+                      percentiles(st.delays), {k: percentiles(v) for k, v in st.stages.items()}, tuple(st.events),
+                      seat, sess.cadence)
+
+
+def _ms(d: dict) -> str:
+    return f"p50 {1000 * d['p50']:.1f} ms, p99 {1000 * d['p99']:.1f} ms, max {1000 * d['max']:.1f} ms"
 
 
 def summary_lines(sess: LiveSession) -> list[str]:
     """What the command line says at the end of a session."""
     from ..report import percentiles
     st, p = sess.stats, sess.plate
-    lat, w = percentiles(st.latencies), percentiles(st.window_s)
+    lat, w, dl = percentiles(st.latencies), percentiles(st.window_s), percentiles(st.delays)
     out = [f"{st.frames} frames, {st.rows} rows written to {sess.out_path}"
-           + (f"; latency p50 {1000 * lat['p50']:.1f} ms, p99 {1000 * lat['p99']:.1f} ms, "
-              f"max {1000 * lat['max']:.1f} ms" if lat else "")
+           + (f"; latency {_ms(lat)}" if lat else "") + (f"; delay {_ms(dl)}" if dl else "")
            + (f"; estimation skipped for {st.skipped} rows (the machine could not keep up)" if st.skipped else "")]
     if w:
         out.append(f"{len(st.window_s)} windows estimated; cost per window p50 {1000 * w['p50']:.1f} ms, "
                    f"p99 {1000 * w['p99']:.1f} ms")
+    if st.stages:
+        out.append("stages (p50 / p99 ms): " + ", ".join(
+            f"{k} {1000 * np.percentile(v, 50):.2f} / {1000 * np.percentile(v, 99):.2f}" for k, v in st.stages.items()))
     if p is not None:
         out.append(f"force plate: {p.frames} frames, lost {p.lost}, invalid {p.invalid}"
                    + (f", malformed {p.malformed}" if p.malformed else "")
                    + (f", duplicates {p.duplicates}" if p.duplicates else "")
                    + (f"; {st.force_timeouts} blocks estimated without waiting longer for the force"
                       if st.force_timeouts else ""))
+    out += _thrust_lines(st.events)
+    if sess.seat is not None:
+        ps = sess.seat.stats
+        out.append("seat bus: " + ", ".join(f"{n} {c}" for n, c in ps.frames.items()) + " frames sent"
+                   + (f", {ps.send_errors} refused" if ps.send_errors else "")
+                   + (f", {sum(ps.clipped.values())} values clipped" if ps.clipped else ""))
     if st.unsolved:
         out.append(f"warning: {st.unsolved} rows left without forces: the QP solver did not converge")
     if st.camera_error:
         out.append(f"warning: the camera stopped: {st.camera_error}")
     if st.bus_error:
         out.append(f"warning: the bus failed: {st.bus_error}")
+    return out
+
+
+def _thrust_lines(events) -> list[str]:
+    out = [f"extensor thrusts: {len(events)}"]
+    for e in events:
+        out.append(f"  thrust {e.onset_s:.2f}-{e.end_s:.2f} s (peak at {e.peak_s:.2f} s: F_CN {e.peak_F_CN:.0f} N, "
+                   f"F_BN {e.peak_F_BN:.0f} N, tau_h {e.peak_tau_h:.1f} N m)" + ("" if e.complete else "; incomplete"))
     return out

@@ -1,7 +1,7 @@
 // The operator's page of `seatforce live --serve`: polls /data about seven
 // times a second (and /frame.jpg when a new frame is there) and draws the last 10 s of the twelve quantities with
-// their 95 % bands on <canvas> elements.  Plain JavaScript, nothing fetched
-// from other hosts.
+// their 95 % bands on <canvas> elements, each extensor thrust shaded from its onset to its end (an open one to
+// the newest row) with its peak marked and its values written.  Plain JavaScript, nothing fetched from other hosts.
 "use strict";
 const WINDOW_S = 10.0;
 const PANELS = [
@@ -19,6 +19,8 @@ const COLOURS = {
 let names = null, session = null, lastSeq = -1;
 let rows = [];            // [t, x[12], lo[12], hi[12]]
 let frameSeq = -1, lastOk = 0;
+let thrusts = [];         // {onset_s, detected_s, peak_s, end_s, peak_F_CN, ..., open, complete}
+const THRUST_FILL = "rgba(255, 165, 0, 0.16)", THRUST_LINE = "#c05800";
 
 function hexA(hex, a) {
   const n = parseInt(hex.slice(1), 16);
@@ -63,6 +65,7 @@ function draw(canvas, panel) {
   for (const v of niceTicks(t0, t1, 5)) ctx.fillText(v.toFixed(0) + " s", X(v), H - 6);
   ctx.strokeStyle = "#999"; ctx.strokeRect(L, T, pw, ph);
   ctx.save(); ctx.beginPath(); ctx.rect(L, T, pw, ph); ctx.clip();
+  drawThrusts(ctx, X, T, ph, t0, t1, panel === PANELS[0]);
   const vis = rows.filter(r => r[0] >= t0 - 0.1);
   panel.names.forEach((name, k) => {
     const j = idx[k], col = COLOURS[name];
@@ -104,6 +107,37 @@ function draw(canvas, panel) {
   }
 }
 
+function thrustLabel(e) {
+  const f = v => v === null || v === undefined ? "\u2013" : v.toFixed(0);
+  if (e.open) return `thrust since ${e.onset_s.toFixed(2)} s`;
+  return `thrust ${e.onset_s.toFixed(2)}\u2013${e.end_s.toFixed(2)} s: F_CN ${f(e.peak_F_CN)} N, ` +
+         `F_BN ${f(e.peak_F_BN)} N, tau_h ${f(e.peak_tau_h)} N m`;
+}
+
+// each thrust in view: a shaded band from onset to end (an open one to the newest row), a line at its peak;
+// in the first panel its label
+function drawThrusts(ctx, X, T, ph, t0, t1, label) {
+  for (const e of thrusts) {
+    if (e.onset_s === null) continue;
+    const a = e.onset_s, b = e.open ? t1 : e.end_s;
+    if (b < t0 || a > t1) continue;
+    ctx.fillStyle = THRUST_FILL;
+    ctx.fillRect(X(Math.max(a, t0)), T, X(Math.min(b, t1)) - X(Math.max(a, t0)), ph);
+    ctx.strokeStyle = THRUST_LINE; ctx.lineWidth = 1;
+    ctx.beginPath(); ctx.moveTo(X(a), T); ctx.lineTo(X(a), T + ph); ctx.stroke();
+    if (!e.open && e.peak_s !== null) {
+      ctx.setLineDash([4, 3]);
+      ctx.beginPath(); ctx.moveTo(X(e.peak_s), T); ctx.lineTo(X(e.peak_s), T + ph); ctx.stroke();
+      ctx.setLineDash([]);
+    }
+    if (label) {
+      ctx.fillStyle = THRUST_LINE; ctx.textAlign = "left"; ctx.font = "11px sans-serif";
+      ctx.fillText(thrustLabel(e), X(Math.max(a, t0)) + 3, T + 12);
+      ctx.font = "12px sans-serif";
+    }
+  }
+}
+
 function redraw() {
   PANELS.forEach((p, i) => draw(document.getElementById("p" + i), p));
 }
@@ -119,6 +153,11 @@ function setCounters(d) {
   el("c_skipped").textContent = c.skipped ?? "\u2013";
   const l = d.latency_ms || {}, f = v => v === null || v === undefined ? "\u2013" : v.toFixed(1);
   el("c_latency").textContent = `${f(l.last)} / ${f(l.p50)} / ${f(l.p99)} ms`;
+  const dl = d.delay_ms || {};
+  el("c_delay").textContent = `${f(dl.last)} / ${f(dl.p50)} / ${f(dl.p99)} ms`;
+  const open = thrusts.find(e => e.open), done = thrusts.filter(e => !e.open);
+  el("c_thrusts").textContent = `${thrusts.length}` + (open ? ` (open since ${open.onset_s.toFixed(2)} s)` : "");
+  el("c_last_thrust").textContent = done.length ? thrustLabel(done[done.length - 1]) : "\u2013";
 }
 
 async function poll() {
@@ -127,6 +166,7 @@ async function poll() {
     const d = await resp.json();
     if (d.session !== session) { session = d.session; rows = []; lastSeq = -1; }
     names = d.names;
+    thrusts = d.thrusts || [];
     for (const r of d.rows) { rows.push([r[1], r[3], r[4], r[5]]); lastSeq = r[0]; }
     if (rows.length) {
       const t0 = rows[rows.length - 1][0] - WINDOW_S - 1;
