@@ -6,10 +6,7 @@ simulated trials with known truth.
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -219,131 +216,13 @@ def bench_raw():
     return root
 
 
-LIVE_CACHE = Path(tempfile.gettempdir()) / "seatforce-bench-live"
-
-
-def _live_recording(fps: int, duration: float = 40.0) -> Path:
-    """A 640 x 480 MJPG recording with its CAN log and truth, rendered once and cached."""
-    from seatforce.sim import SimOptions
-    from seatforce.sim.raw import RawOptions, write_raw_trial
-    d = LIVE_CACHE / f"long-{duration:g}s-{fps}fps"
-    if not (d / "truth.csv").is_file():
-        print(f"rendering the {duration:g} s, {fps} fps recording once (cached in {d}) ...", flush=True)
-        tmp = d.with_name(d.name + ".partial")
-        shutil.rmtree(tmp, ignore_errors=True)
-        write_raw_trial(SimOptions(kind="long", seed=401, duration=duration, fps=fps), RawOptions(fps=fps, seed=8),
-                        tmp)
-        shutil.rmtree(d, ignore_errors=True)
-        tmp.rename(d)
-    return d
-
-
-def _percentiles(lat):
-    lat = lat[np.isfinite(lat)]
-    if lat.size == 0:
-        return "n/a"
-    return (f"p50 {1000 * np.percentile(lat, 50):.1f} p99 {1000 * np.percentile(lat, 99):.1f} "
-            f"max {1000 * lat.max():.1f} ms")
-
-
-def _live_run(d, ns, *, serve: bool):
-    """One `seatforce live` process and an independent CAN player on udp_multicast in
-    the network namespace ns; with serve, a headless Chromium keeps the page open."""
-    import re
-    import subprocess
-    import sys as _sys
-    from seatforce import QUANTITIES
-    ex = ["ip", "netns", "exec", ns]
-    helper = Path(__file__).resolve().parents[1] / "tests" / "helpers" / "can_player.py"
-    truth = np.genfromtxt(d / "truth.csv", delimiter=",", names=True)
-    fps = 1.0 / np.median(np.diff(truth["time"]))
-    out = d.parent / f"{d.name}-live{'-serve' if serve else ''}.csv"
-    player = subprocess.Popen(ex + [_sys.executable, str(helper), str(d / "forceplate.log"), "udp_multicast",
-                                    "239.74.163.2", str(9 / fps)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                              text=True)
-    player.stdout.readline()
-    cmd = ex + [_sys.executable, "-m", "seatforce", "live", "--config", str(d / "trial.toml"),
-                "--camera", str(d / "video.avi"), "--can-interface", "udp_multicast",
-                "--can-channel", "239.74.163.2", "-o", str(out)]
-    if serve:
-        cmd += ["--serve", "127.0.0.1:8765"]
-    load0 = os.getloadavg()
-    live = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
-    live.stderr.readline()
-    player.stdin.write("go\n"); player.stdin.flush()
-    browser = None
-    if serve:
-        live.stderr.readline()           # "operator's page: URL"
-        prof = tempfile.mkdtemp(prefix="seatforce-chromium-")
-        exe = shutil.which("chromium")
-        if exe:
-            browser = subprocess.Popen(ex + [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                                             "--no-first-run", "--disable-background-networking",
-                                             "--disable-component-update", "--disable-sync",
-                                             "--disable-dev-shm-usage", f"--user-data-dir={prof}",
-                                             "--remote-debugging-port=0", "--window-size=1300,900",
-                                             "http://127.0.0.1:8765/"],
-                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    shot = None
-    if browser is not None and os.environ.get("SEATFORCE_BENCH_SHOT"):
-        # what the operator sees 30 s into the session (a second browser starting costs the session rows)
-        time.sleep(30.0)
-        shot = d.parent / f"{d.name}-page.png"
-        subprocess.run(ex + [shutil.which("chromium"), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                             "--no-first-run", "--disable-background-networking", "--disable-component-update",
-                             "--disable-sync", "--disable-dev-shm-usage", f"--user-data-dir={prof}-shot",
-                             "--hide-scrollbars", "--window-size=1300,900", "--virtual-time-budget=2000",
-                             f"--screenshot={shot}", "http://127.0.0.1:8765/"], capture_output=True, timeout=120)
-    err = live.communicate(timeout=600)[1]
-    load1 = os.getloadavg()
-    player.communicate(timeout=30)
-    if browser is not None:
-        browser.terminate(); browser.wait(timeout=10)
-    cols = np.genfromtxt(out, delimiter=",", names=True)
-    x = np.stack([cols[q] for q in QUANTITIES], 1)
-    tr = {k: truth[k] for k in truth.dtype.names}
-    e, _ = nrmse(x, tr, truth["time"], cols["time"])
-    ok = np.isfinite(x).all(1)
-    e_est = nrmse(x[ok], tr, truth["time"], cols["time"][ok])[0] if ok.any() else np.nan
-    lat = cols["latency_s"]
-    t = cols["time"]
-    first, last = t < 10.0, t > t[-1] - 10.0
-    forces = np.isfinite(cols["F_aN"]).mean()
-    skipped = re.findall(r"estimation skipped for (\d+) rows \(", err)
-    complete = cols.size == truth["time"].size and np.allclose(cols["time"], truth["time"], atol=1e-9)
-    label = f"{fps:.0f} fps" + (", --serve + headless Chromium" if serve and browser else
-                                 ", --serve (no chromium: no browser)" if serve else "")
-    print(f"{label}: rows {cols.size} for {truth['time'].size} frames from time zero (all, in order: {complete}); "
-          f"forces in {100 * forces:.1f} % of rows (skipped {skipped[-1] if skipped else 0}); latency "
-          f"{_percentiles(lat)}; p99 first 10 s {1000 * np.percentile(lat[first], 99):.1f} ms, last 10 s "
-          f"{1000 * np.percentile(lat[last], 99):.1f} ms; nRMSE {e:.3f} (missing rows as full-range errors; "
-          f"{e_est:.3f} over the rows with forces); load average {load0[0]:.1f} -> "
-          f"{load1[0]:.1f} on {os.cpu_count()} cores")
-    if shot is not None and shot.exists():
-        print(f"    the page 30 s into the session: {shot}")
-    for line in err.splitlines():
-        if line.startswith("seatforce: force plate") or "windows estimated" in line or \
-                "warning" in line and "keep up" not in line:
-            print("   ", line)
-
-
 def bench_live():
-    """`seatforce live` in real time: a 40 s, 640 x 480 MJPG recording played at its
-    own rate, the CAN log from a separate process on udp_multicast, inside a private
-    network namespace (loopback only) so the multicast never leaves it."""
-    import subprocess
+    """`seatforce live` in real time (benchmarks/live.py: camera-like recordings, the page in Chromium,
+    the forces on a second bus, quiet and beside CPU-bound processes, lags 0-6)."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from test_live import _netns  # noqa: E402
-    print("\n== live: 40 s recordings played in real time; CAN from a separate process on udp_multicast ==")
-    ns = _netns()
-    if ns is None:
-        print("skipped (no network namespace here: needs root and iproute2)")
-        return
-    try:
-        for fps, serve in ((60, False), (120, False), (60, True)):
-            _live_run(_live_recording(fps), ns, serve=serve)
-    finally:
-        subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+    from live import bench_live as run  # noqa: E402
+    run(_netns)
 
 
 def bench_sts():

@@ -23,7 +23,7 @@ import seatforce
 from seatforce import QUANTITIES
 from seatforce.events import ThrustDetector, weight_of
 from seatforce.live.publish import (PUBLISHED, ROW_FORCES, ROW_MISSING, ROW_SKIPPED, ROW_UNSOLVED, SeatPublisher,
-                                    default_dbc, open_bus)
+                                    default_dbc)
 from seatforce.sim import SimOptions, simulate
 
 can = pytest.importorskip("can")

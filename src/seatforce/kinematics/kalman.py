@@ -36,7 +36,6 @@ Estimation (docs/kinematics.md gives the reasons):
 """
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, replace
 from functools import lru_cache
 

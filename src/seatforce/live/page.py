@@ -23,7 +23,6 @@ import collections
 import json
 import math
 import multiprocessing as mp
-import os
 import threading
 import time
 import uuid

@@ -36,5 +36,5 @@ def replay_log(path, bus, *, speed: float = 1.0, delay_s: float = 0.0, stop=None
                                  is_extended_id=msg.is_extended_id, timestamp=time.time()))
             sent += 1
     except can.CanError as exc:
-        raise TrialError(f"bus", f"sending failed: {exc}") from None
+        raise TrialError("bus", f"sending failed: {exc}") from None
     return sent

@@ -32,7 +32,12 @@ class RawOptions:
     """fps, k_led (frames before the LED lights), size (w, h); occlusions:
     [(marker, first frame, n frames)]; stray: [(marker colour, u, v, first
     frame, n frames)]; blur_substeps: exposure samples per frame (1 = sharp);
-    pixel_noise: grey levels; codec: "MJPG" (.avi) or "mp4v" (.mp4).
+    pixel_noise: grey levels; codec: "MJPG" (.avi) or "mp4v" (.mp4);
+    texture: grey levels of a camera-like background (a room's panels and a
+    fine grain, as a real scene has: 0 = the smooth background alone);
+    jpeg_quality: MJPG frames encoded at this JPEG quality (None: OpenCV's
+    writer; 90 with texture 12 and pixel_noise 4 gives 65-80 KB frames at
+    640 x 480, as a USB camera's).
     CAN: rate_hz, gain, offset, drop (sample slots lost), bad (Status 1),
     counter_start, jitter_s, force_noise_counts."""
 
@@ -44,6 +49,8 @@ class RawOptions:
     blur_substeps: int = 3
     pixel_noise: float = 3.0
     codec: str = "MJPG"
+    texture: float = 0.0
+    jpeg_quality: int | None = None
     rate_hz: float = 1000.0
     gain: float = 0.05
     offset: int = 1200
@@ -85,12 +92,22 @@ def _points(opts: SimOptions, t):
     return {"knee": st.knee, "hip": st.hip, "shoulder": S}, st, x, T
 
 
-def _background(w, h, rng):
+def _background(w, h, rng, texture: float = 0.0):
     import cv2
     base = rng.normal(0, 1, (h // 16 + 1, w // 16 + 1))
     base = cv2.resize(base, (w, h), interpolation=cv2.INTER_CUBIC)
     base = 120 + 25 * base / (np.abs(base).max() + 1e-9)
-    return np.repeat(base[..., None], 3, axis=2)
+    img = np.repeat(base[..., None], 3, axis=2)
+    if texture > 0:
+        # a room behind the chair: panels in greys and muted colours (saturation far below the markers'),
+        # then a fine grain (wallpaper, fabric)
+        for _ in range(14):
+            x0, y0 = int(rng.integers(0, w)), int(rng.integers(0, h))
+            x1, y1 = x0 + int(rng.integers(20, 200)), y0 + int(rng.integers(10, 160))
+            col = rng.uniform(70, 200) + rng.uniform(-8, 8, 3)
+            cv2.rectangle(img, (x0, y0), (x1, y1), col.tolist(), -1)
+        img += cv2.GaussianBlur(rng.normal(0, texture, (h, w)), (0, 0), 0.8)[..., None]
+    return img
 
 
 def render(opts: SimOptions, raw: RawOptions, path, *, progress=None) -> RawTruth:
@@ -108,17 +125,20 @@ def render(opts: SimOptions, raw: RawOptions, path, *, progress=None) -> RawTrut
     A = np.array([[opts.chair.A[0], opts.chair.A[1]]])
     C = np.array([[opts.chair.C[0], opts.chair.C[1]]])
     A_px, C_px, B_px = _to_pixel(A)[0], _to_pixel(C)[0], _to_pixel(np.zeros((1, 2)))[0]
-    bg = _background(w, h, rng)
+    bg = _background(w, h, rng, raw.texture)
     visible = {m: np.ones(n, bool) for m in MARKER_HSV}
     occl = {m: np.zeros(n, bool) for m in MARKER_HSV}
     for (m, k0, kn) in raw.occlusions:
         occl[m][k0:k0 + kn] = True
         visible[m][k0:k0 + kn] = False
-    fourcc = cv2.VideoWriter_fourcc(*raw.codec)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    vw = cv2.VideoWriter(str(path), fourcc, raw.fps, (w, h))
-    if not vw.isOpened():
-        raise RuntimeError(f"OpenCV cannot write {path} with codec {raw.codec}")
+    if raw.jpeg_quality is not None and raw.codec == "MJPG":
+        from ..writers.video import MjpegAviWriter
+        vw = MjpegAviWriter(path, raw.fps, (w, h), quality=raw.jpeg_quality)
+    else:
+        vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*raw.codec), raw.fps, (w, h))
+        if not vw.isOpened():
+            raise RuntimeError(f"OpenCV cannot write {path} with codec {raw.codec}")
     skin, dark = (170, 190, 225), (80, 85, 90)
     s = 8  # sub-pixel drawing shift (2^3)
     P = lambda q: (int(round(q[0] * s)), int(round(q[1] * s)))  # noqa: E731
@@ -151,7 +171,10 @@ def render(opts: SimOptions, raw: RawOptions, path, *, progress=None) -> RawTrut
             img = img + rng.normal(0, raw.pixel_noise, img.shape)
             vw.write(np.clip(img, 0, 255).astype(np.uint8))
     finally:
-        vw.release()
+        if hasattr(vw, "release"):
+            vw.release()
+        else:
+            vw.close()
     return RawTruth(t, uv_c, pts_c, visible, np.zeros(0), np.zeros(0, bool))
 
 
