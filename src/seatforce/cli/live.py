@@ -104,6 +104,7 @@ def _replay(args) -> int:
 
 def register(sub) -> None:
     """Add this group's commands to the ``seatforce`` parser."""
+    from ..live import DEFAULT_LAG
     lv = sub.add_parser("live", help="identify live from a camera and a CAN bus")
     lv.add_argument("--config", required=True, help="trial.toml of the session")
     lv.add_argument("--camera", required=True, help="device index, stream URL, or a video file (played at its rate)")
@@ -111,8 +112,9 @@ def register(sub) -> None:
     lv.add_argument("--can-channel", required=True, help="channel (can0, a multicast group, ...)")
     lv.add_argument("-o", "--output", required=True, help="live.csv, one row per frame as estimated")
     lv.add_argument("--record", metavar="DIR", help="save the session as a trial directory as it goes")
-    lv.add_argument("--lag", type=ranged(int, lo=0, hi=600), default=6,
-                    help="frames of fixed lag of the smoother, 0 to 600 (default 6)")
+    lv.add_argument("--lag", type=ranged(int, lo=0, hi=600), default=DEFAULT_LAG,
+                    help=f"frames of fixed lag of the smoother, 0 to 600 (default {DEFAULT_LAG}: each row "
+                    "waits that many frames for later evidence; fewer trade accuracy for delay)")
     lv.add_argument("--no-bands", action="store_true", help="leave out the _lo/_hi band columns")
     lv.add_argument("--plot", metavar="FILE.png", help="the operator's figure, redrawn every 2 s (scrolling)")
     lv.add_argument("--report", metavar="FILE.json",

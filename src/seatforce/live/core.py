@@ -30,6 +30,7 @@ from ..events import ThrustDetector, weight_of
 from ..readers.forceplate import PlateDecoder
 
 from ..model.chain import chain_state
+from . import DEFAULT_LAG
 from .publish import ROW_FORCES, ROW_MISSING, ROW_SKIPPED, ROW_UNSOLVED
 
 MARKERS = ("knee", "hip", "shoulder")
@@ -57,12 +58,18 @@ class LiveOptions:
     max_delay_s : a block whose data have waited longer than this when its
     turn comes is not estimated (its rows are written without forces and
     counted), so latency stays bounded on a machine that cannot keep up;
+    q_c_floor : the smallest process density (white jerk of theta1, rad^2
+    s^-5) the tuning may keep: a first window of a person sitting still gives
+    maximum-likelihood densities of 1e-5 to 1e-4, with which the fixed-lag
+    smoother cannot follow the onset of a thrust for the rest of the session
+    (nRMSE 0.040 on the 12 s benchmark recording against 0.009 at 30-100;
+    30 is the jerk of an 18 deg extension in half a second);
     bands : 95 % bands in the rows; priority : ask the OS to protect the
     session's cadence (:mod:`seatforce.live.cadence`: real-time scheduling
     where permitted, the estimator and the camera on separate CPUs).
     """
 
-    lag: int = 6
+    lag: int = DEFAULT_LAG
     window: int = 30
     smoother_iterations: int = 3
     reweight_iterations: int = 2
@@ -72,6 +79,7 @@ class LiveOptions:
     max_delay_s: float = 0.04
     bands: bool = True
     priority: bool = False
+    q_c_floor: float = 30.0
 
     def stride_at(self, fps: float) -> int:
         return self.stride or max(1, math.ceil(fps / 15.0 - 1e-9))
@@ -177,8 +185,8 @@ class WindowEstimator:
         est = self.estimator.window_motion(tt, Y, q_c=None if tune else (self.q_c or 10.0), init=init,
                                            iterations=o.smoother_iterations, reweight=o.reweight_iterations)
         self._prev = (lo_k, est.q)
-        if tune:
-            self.q_c = float(np.atleast_1d(est.q_c)[0])
+        if tune:      # kept for the session, never below what a thrust needs (LiveOptions.q_c_floor)
+            self.q_c = max(float(np.atleast_1d(est.q_c)[0]), o.q_c_floor)
         return est
 
     def _measured(self, t_rows, plate: PlateDecoder):
