@@ -498,7 +498,7 @@ def _objective(s: _Setup, m0, xz, qc, w, prior: bool = True) -> float:
     F, _, Qi, _ = pb.matrices(qc)
     r0 = (xz[0] - m0) if prior else np.zeros(pb.s)
     wk = xz[1:] - np.einsum("nij,nj->ni", F, xz[:-1])
-    hq, _ = s.model(xz[:, pb.pos])
+    hq = _points(s.model, xz[:, pb.pos])
     v = np.nan_to_num(s.model.residual(s.y, hq)) / s.sd
     return float(r0 @ s.P0i @ r0 + np.einsum("ni,nij,nj->", wk, Qi, wk) + np.sum(w * v**2))
 
@@ -644,9 +644,14 @@ def _tune_q(s: _Setup, st: _State, qc, w):
     return np.exp(lx), replace(st, ml_prev=ml_prev)
 
 
+def _points(model, q):
+    """h(q) without its Jacobian where the model offers that (markers), else from h itself."""
+    return model.points(q) if hasattr(model, "points") else model(q)[0]
+
+
 def _reject(s: _Setup, zq):
     """Samples whose residual exceeds outlier_z sigmas (n, m), and the weights without them."""
-    hq, _ = s.model(zq)
+    hq = _points(s.model, zq)
     r = np.abs(np.nan_to_num(s.model.residual(s.y, hq))) / s.sd
     rej = (~s.pb.missing) & (r > s.outlier_z)
     return rej, np.where(s.pb.missing | rej, 0.0, 1.0)
@@ -656,7 +661,7 @@ def _is_clean(s: _Setup, zq) -> bool:
     """No residual beyond outlier_z sigmas: nothing to reweight."""
     if not np.isfinite(s.y).any():
         return True
-    hq, _ = s.model(zq)
+    hq = _points(s.model, zq)
     return np.nanmax(np.abs(s.model.residual(s.y, hq)) / s.sd) < s.outlier_z
 
 
@@ -664,7 +669,7 @@ def _reweight(s: _Setup, st: _State, qc, w, *, nu: float = 4.0):
     """Iteratively reweighted fits with Student-t weights (nu) against glitches,
     at most reweight_iterations passes; returns (state, weights)."""
     for _ in range(s.reweight_iterations):
-        hq, _ = s.model(st.zq)
+        hq = _points(s.model, st.zq)
         r = s.model.residual(s.y, hq) / s.sd
         new_w = np.where(s.pb.missing, 0.0, (nu + 1.0) / (nu + np.nan_to_num(r) ** 2))
         if np.max(np.abs(new_w - w)) < 1e-3:

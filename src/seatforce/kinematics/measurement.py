@@ -105,17 +105,7 @@ class MarkerMeasurement(_ChainMeasurement):
         q = np.atleast_2d(np.asarray(q, float))
         n, d = q.shape
         L1, L2, L3 = (float(v) for v in self.body.L)
-        (Ax, Ay), (Cx, Cy) = self.chair.A, self.chair.C
-        c1, s1 = np.cos(q[:, 0]), np.sin(q[:, 0])
-        Kx, Ky = Ax + L1 * c1, Ay + L1 * s1
-        th2 = np.arctan2(-Ky, -Kx) if self.seat_on else q[:, 1]
-        c2, s2 = np.cos(th2), np.sin(th2)
-        Hx, Hy = Kx + L2 * c2, Ky + L2 * s2
-        Px, Py = Cx - Hx, Cy - Hy
-        th3 = np.arctan2(Py, Px)
-        c3, s3 = np.cos(th3), np.sin(th3)
-        h = np.empty((n, 6))
-        h[:, 0], h[:, 1], h[:, 2], h[:, 3], h[:, 4], h[:, 5] = Kx, Ky, Hx, Hy, Hx + L3 * c3, Hy + L3 * s3
+        h, (c1, s1, c2, s2, c3, s3, Kx, Ky, Px, Py) = self._points(q)
         J = np.empty((n, 6, d))
         r2K, r2P = Kx * Kx + Ky * Ky, Px * Px + Py * Py
         for j in range(d):
@@ -130,6 +120,26 @@ class MarkerMeasurement(_ChainMeasurement):
             Jj[:, 2], Jj[:, 3] = dKx + L2 * -s2 * d2, dKy + L2 * c2 * d2
             Jj[:, 4], Jj[:, 5] = Jj[:, 2] + L3 * -s3 * d3, Jj[:, 3] + L3 * c3 * d3
         return h, J
+
+    def points(self, q):
+        """h(q) alone (n, 6): the same numbers as ``self(q)[0]``, without the Jacobian."""
+        return self._points(np.atleast_2d(np.asarray(q, float)))[0]
+
+    def _points(self, q):
+        """The markers (n, 6) and the cosines, sines and vectors the Jacobian reuses."""
+        L1, L2, L3 = (float(v) for v in self.body.L)
+        (Ax, Ay), (Cx, Cy) = self.chair.A, self.chair.C
+        c1, s1 = np.cos(q[:, 0]), np.sin(q[:, 0])
+        Kx, Ky = Ax + L1 * c1, Ay + L1 * s1
+        th2 = np.arctan2(-Ky, -Kx) if self.seat_on else q[:, 1]
+        c2, s2 = np.cos(th2), np.sin(th2)
+        Hx, Hy = Kx + L2 * c2, Ky + L2 * s2
+        Px, Py = Cx - Hx, Cy - Hy
+        th3 = np.arctan2(Py, Px)
+        c3, s3 = np.cos(th3), np.sin(th3)
+        h = np.empty((q.shape[0], 6))
+        h[:, 0], h[:, 1], h[:, 2], h[:, 3], h[:, 4], h[:, 5] = Kx, Ky, Hx, Hy, Hx + L3 * c3, Hy + L3 * s3
+        return h, (c1, s1, c2, s2, c3, s3, Kx, Ky, Px, Py)
 
     def residual(self, y, hq):
         return y - hq
