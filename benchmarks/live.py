@@ -126,7 +126,7 @@ def _burners(n: int):
 
 
 def run_live(d: Path, ns: str, *, lag: int | None = None, burn: int = 0, serve: bool = True,
-             publish: bool = True, tag: str = "") -> dict:
+             publish: bool = True, tag: str = "", keep: bool = False) -> dict:
     """One real-time session; returns its figures (and prints one line)."""
     from seatforce import QUANTITIES
     ex = ["ip", "netns", "exec", ns]
@@ -134,7 +134,10 @@ def run_live(d: Path, ns: str, *, lag: int | None = None, burn: int = 0, serve: 
     fps = 1.0 / np.median(np.diff(truth["time"]))
     work = Path(tempfile.mkdtemp(prefix="seatforce-live-"))
     out, rep = work / "live.csv", work / "report.json"
-    player = subprocess.Popen(ex + [sys.executable, str(HELPERS / "can_player.py"), str(d / "forceplate.log"),
+    # the player stands in for the force plate's hardware, which never stalls: real-time priority where permitted,
+    # so that its delays under load are not counted as the session's
+    rt = ["chrt", "--rr", "30"] if shutil.which("chrt") and os.geteuid() == 0 else []
+    player = subprocess.Popen(ex + rt + [sys.executable, str(HELPERS / "can_player.py"), str(d / "forceplate.log"),
                                     "udp_multicast", CAN_IN, str(9 / fps)], stdin=subprocess.PIPE,
                               stdout=subprocess.PIPE, text=True)
     player.stdout.readline()
@@ -194,7 +197,10 @@ def run_live(d: Path, ns: str, *, lag: int | None = None, burn: int = 0, serve: 
            "load": f"{load0} -> {load1}", "report": report, "cpu": watch.shares(elapsed),
            "bus": _bus_check(frames, cols) if publish else None, "err": err,
            "thrusts": _thrust_check(report, truth, d)}
-    shutil.rmtree(work, ignore_errors=True)
+    if keep:
+        res["work"] = work
+    else:
+        shutil.rmtree(work, ignore_errors=True)
     return res
 
 

@@ -89,10 +89,15 @@ def _page_jpeg(img, UV, size, jpeg_conn):
     return jpeg_conn
 
 
-def _run(conn, opened, jpeg_conn, jpeg_period, stop):
+def _run(conn, opened, jpeg_conn, jpeg_period, stop, go):
     """Read, track, send, record until the source ends or ``stop``; each frame
-    sent with its decode and tracking times (s)."""
+    sent with its decode and tracking times (s).  A video file is played from
+    ``go`` on (the session is ready: its pace then runs on the session's
+    clock, as the CAN log's replay does); a camera runs from the start."""
     cap, is_file, fps, size, writer, tracker = opened
+    while is_file and not go.wait(0.05):
+        if stop.is_set():
+            return
     k, last_jpeg, t_start = 0, -np.inf, time.perf_counter()
     while not stop.is_set():
         t0 = time.perf_counter()
@@ -116,7 +121,7 @@ def _run(conn, opened, jpeg_conn, jpeg_period, stop):
         k += 1
 
 
-def _main(conn, src, config_path, video_path, jpeg_conn, jpeg_period, stop, priority=False):
+def _main(conn, src, config_path, video_path, jpeg_conn, jpeg_period, stop, go, priority=False):
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the session's: it stops us through ``stop``
     cadence = "unchanged"
@@ -130,7 +135,7 @@ def _main(conn, src, config_path, video_path, jpeg_conn, jpeg_period, stop, prio
     conn.send(("open", fps, w, h, cadence))
     error = None
     try:
-        _run(conn, opened, jpeg_conn, jpeg_period, stop)
+        _run(conn, opened, jpeg_conn, jpeg_period, stop, go)
     except KeyboardInterrupt:
         pass
     except Exception as exc:   # a camera that stops: say so, keep what was recorded
@@ -163,9 +168,10 @@ class CameraProcess:
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe(duplex=False)
         self._stop = ctx.Event()
+        self._go = ctx.Event()
         self._proc = ctx.Process(target=_main, name="seatforce-camera", daemon=True,
                                  args=(child, str(src), str(config_path), str(video_path) if video_path else None,
-                                       jpeg_conn, jpeg_period, self._stop, priority))
+                                       jpeg_conn, jpeg_period, self._stop, self._go, priority))
         self._proc.start()
         child.close()
         self.error = None
@@ -179,6 +185,10 @@ class CameraProcess:
             raise TrialError(f"--camera {src}", first[1])
         _, self.fps, w, h, self.cadence = first
         self.size = (w, h)
+
+    def start(self) -> None:
+        """The session is ready: a video file starts playing (a camera runs already)."""
+        self._go.set()
 
     def get(self, timeout: float):
         if self._ended:

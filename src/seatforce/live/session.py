@@ -208,6 +208,8 @@ class LiveSession:
                                         say=self.say, outputs=self._outputs())
             gc.collect()
             gc.freeze()          # what exists now is never collected again: shorter collector pauses
+            if hasattr(frames, "start"):
+                frames.start()   # a video file plays from now, on the session's clock
             self.say("ready")
             if self.url:
                 self.say(f"operator's page: {self.url}")
