@@ -143,7 +143,8 @@ def run_live(d: Path, ns: str, *, lag: int | None = None, burn: int = 0, serve: 
     player.stdout.readline()
     receiver = None
     if publish:
-        receiver = subprocess.Popen(ex + [sys.executable, str(HELPERS / "seat_receiver.py"),
+        # the receiver stands in for the seat controller, a device of its own: real-time priority too
+        receiver = subprocess.Popen(ex + rt + [sys.executable, str(HELPERS / "seat_receiver.py"),
                                           str(ROOT / "src" / "seatforce" / "data" / "seatforces.dbc"), "udp_multicast",
                                           CAN_OUT, str(work / "frames.jsonl"), "3.0", "300"],
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -252,12 +253,17 @@ def _p(a, q):
 def print_run(r: dict) -> None:
     lat, dl = r["lat"], r["delay"]
     bus = r["bus"]
+    sent = (r["report"].get("seat_bus") or {})
     bus_txt = (f"; seat bus: SeatForces for {100 * bus['share']:.1f} % of rows with forces, worst "
-               f"{bus['worst_steps']:.2f} steps, {bus['malformed']} malformed" if bus else "")
+               f"{bus['worst_steps']:.2f} steps, {bus['malformed']} malformed, {sent.get('send_errors')} refused "
+               "by the sender's bus" if bus else "")
     print(f"{r['tag']:34s} forces {100 * r['forces']:5.1f} %  latency p50 {_p(lat, 50):5.1f} p99 {_p(lat, 99):5.1f} "
           f"max {_p(lat, 100):6.1f} ms  delay p99 {_p(dl, 99):6.1f} ms  nRMSE {r['nrmse']:.3f} "
           f"({r['nrmse_est']:.3f} rows with forces)  load {r['load']}{bus_txt}")
-    print(f"{'':34s} {r['thrusts']}; cadence: {r['report'].get('cadence', '')}")
+    rep = r["report"]
+    fp = rep.get("force_plate") or {}
+    print(f"{'':34s} {r['thrusts']}; skipped {rep.get('skipped')} rows, {rep.get('force_timeouts')} blocks without "
+          f"waiting longer for the force, plate lost {fp.get('lost')}; cadence: {rep.get('cadence', '')}")
 
 
 def window_stages(d: Path) -> dict:

@@ -264,8 +264,9 @@ class LiveStats:
     estimated without waiting longer for the force (force_timeouts), rows the
     solver left unsolved, the latency and the whole delay of every row (s),
     what each window's estimate cost (s), what each stage cost (s; per frame:
-    decode, track; per block: write and each output, e.g. publish, page), the thrusts found (complete ones,
-    and at the end an open one as incomplete) and a camera or bus error, if any."""
+    decode, track; per block: write and each output, e.g. publish, page), the
+    thrusts found (complete ones, and at the end an open one as incomplete)
+    and a camera or bus error, if any."""
 
     frames: int = 0
     rows: int = 0
@@ -296,7 +297,7 @@ class LiveCore:
 
     Every block's rows also go to the online thrust detector
     (:class:`seatforce.events.ThrustDetector`, the rule ``seatforce events``
-    applies offline); :meth:`end` closes an open thrust as incomplete.
+    applies offline); :meth:`close` closes an open thrust as incomplete.
     """
 
     def __init__(self, cfg, message, fps: float, writer, clock: Callable[[], float], *,
@@ -433,7 +434,8 @@ class LiveCore:
         self.stats.delays.extend(delay.tolist())
         self.stats.unsolved = self.estimator.unsolved
         # the rule as `seatforce events` applies it to live.csv: rows without forces (or bands) skipped
-        up = self.thrusts.update(res.t, res.x, res.lo if self.opts.bands else None, res.hi if self.opts.bands else None)
+        bands = self.opts.bands
+        up = self.thrusts.update(res.t, res.x, res.lo if bands else None, res.hi if bands else None)
         if self.outputs:
             out = BlockOut(res, state, lat, delay, up, self.thrusts.events, self.counters())
             for name, emit in self.outputs:
