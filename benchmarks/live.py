@@ -66,6 +66,17 @@ def _load() -> str:
     return f"{os.getloadavg()[0]:.1f}"
 
 
+def _cpu_times() -> np.ndarray:
+    """/proc/stat's totals (user, nice, system, idle, iowait, irq, softirq, steal), in ticks."""
+    return np.array(Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9], float)
+
+
+def _steal(t0: np.ndarray, t1: np.ndarray) -> float:
+    """Share of the machine's time the hypervisor took from this VM between two _cpu_times (steal)."""
+    d = t1 - t0
+    return float(d[7] / d.sum()) if d.sum() > 0 else 0.0
+
+
 def _cpu_s(pid: int) -> float:
     """CPU seconds (user + system) of a process and its threads so far; NaN once gone."""
     try:
@@ -160,7 +171,7 @@ def run_live(d: Path, ns: str, *, lag: int | None = None, burn: int = 0, serve: 
         cmd += ["--publish-interface", "udp_multicast", "--publish-channel", CAN_OUT]
     burners = _burners(burn)
     time.sleep(0.5 if burn else 0.0)
-    load0 = _load()
+    load0, cpu0 = _load(), _cpu_times()
     live = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     live.stderr.readline()                      # ready
     player.stdin.write("go\n"); player.stdin.flush()
@@ -176,7 +187,7 @@ def run_live(d: Path, ns: str, *, lag: int | None = None, burn: int = 0, serve: 
         time.sleep(0.5)
     elapsed = time.perf_counter() - t_go
     err = live.stderr.read()
-    load1 = _load()
+    load1, steal = _load(), _steal(cpu0, _cpu_times())
     for p in burners:
         p.kill(); p.wait()
     player.communicate(timeout=30)
@@ -195,7 +206,7 @@ def run_live(d: Path, ns: str, *, lag: int | None = None, burn: int = 0, serve: 
     res = {"tag": tag, "fps": fps, "lag": 6 if lag is None else lag, "burn": burn, "rows": cols.size,
            "forces": float(np.isfinite(cols["F_aN"]).mean()), "lat": cols["latency_s"], "delay": cols["delay_s"],
            "nrmse": e, "nrmse_est": nrmse(x[ok], tr, truth["time"], cols["time"][ok])[0] if ok.any() else np.nan,
-           "load": f"{load0} -> {load1}", "report": report, "cpu": watch.shares(elapsed),
+           "load": f"{load0} -> {load1}, steal {100 * steal:.1f} %", "report": report, "cpu": watch.shares(elapsed),
            "bus": _bus_check(frames, cols) if publish else None, "err": err,
            "thrusts": _thrust_check(report, truth, d)}
     if keep:
