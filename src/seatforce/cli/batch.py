@@ -5,21 +5,36 @@ import sys
 from pathlib import Path
 
 from ..errors import TrialError
-from .common import (ranged, say, scheduler_address)
+from .common import (capped_workers, config_inputs, say, scheduler_address, workers_option)
+
+
+def _batch_outputs(root: Path, out: Path):
+    """(label, path) of every file batch may write, and every file its trials
+    may read (from each trial.toml; a broken one fails alone later)."""
+    from ..batch.run import OUTPUT_FILES, find_trials, trial_name
+    from ..readers.config import load_config
+
+    outputs, inputs = [("-o", out / "summary.csv")], []
+    for t in find_trials(root):
+        outputs += [("-o", out / trial_name(root, t) / f) for f in OUTPUT_FILES]
+        try:
+            inputs += config_inputs(t, load_config(t / "trial.toml"))
+        except TrialError:
+            inputs.append(t / "trial.toml")
+    return outputs, inputs
 
 
 def _batch(args) -> int:
-    from ..batch.run import find_trials, run_batch
+    from ..batch.run import run_batch
     from ..writers.atomic import check_outputs
 
     root, out = Path(args.directory), Path(args.output)
-    find_trials(root)
     if out.exists() and not out.is_dir():
         raise TrialError(f"-o {args.output}", "exists and is not a directory")
-    check_outputs({"-o": out / "summary.csv"}, [p for p in (root / "trial.toml",)], make_dirs=True)
+    check_outputs(*_batch_outputs(root, out), make_dirs=True)
     rows, skipped = run_batch(args.directory, args.output, scheduler=args.scheduler, method=args.method,
                               smoother=args.smoother, redo=args.redo, progress=sys.stderr.isatty(),
-                              workers=args.workers)
+                              workers=capped_workers(args.workers))
     failed = [r for r in rows if r.get("status") != "ok"]
     say(f"{len(rows)} trials: {len(rows) - len(failed)} ok, {len(failed)} failed"
          + (f", {skipped} already done (skipped; --redo to rerun)" if skipped else "")
@@ -45,7 +60,8 @@ def _sensitivity(args) -> int:
     inputs = [p for p in d.iterdir() if p.is_file()] if d.is_dir() else []
     check_outputs({"-o": csv_path, "sensitivity.png": png_path}, inputs, make_dirs=True)
     keys, rows = run_sensitivity(args.trial, varies, args.output, scheduler=args.scheduler, method=args.method,
-                                 smoother=args.smoother, workers=args.workers, progress=sys.stderr.isatty())
+                                 smoother=args.smoother, workers=capped_workers(args.workers),
+                                 progress=sys.stderr.isatty())
     bad = [r for r in rows if r.get("status") != "ok"]
     if len(bad) == len(rows):
         reasons = sorted({str(r.get("error", "unknown")) for r in bad})
@@ -68,7 +84,7 @@ def register(sub) -> None:
     b.add_argument("-o", "--output", required=True, help="OUT: OUT/<trial>/forces.csv and OUT/summary.csv")
     b.add_argument("--scheduler", type=scheduler_address,
                    help="tcp://host:port of a running Dask scheduler (default: a local cluster)")
-    b.add_argument("--workers", type=ranged(int, lo=1, hi=1024),
+    b.add_argument("--workers", type=workers_option,
                    help="local worker processes, >= 1 (default: one per core)")
     b.add_argument("--method", choices=("qp", "exact"), default="qp", help="as for identify")
     b.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman", help="as for identify")
@@ -81,7 +97,7 @@ def register(sub) -> None:
                     help="e.g. mu_C=0.2:0.4:5 or chair.footrest_deg=15:45:4 (repeatable: a grid)")
     se.add_argument("-o", "--output", required=True, help="OUT: OUT/sensitivity.csv and OUT/sensitivity.png")
     se.add_argument("--scheduler", type=scheduler_address, help="as for batch")
-    se.add_argument("--workers", type=ranged(int, lo=1, hi=1024), help="as for batch")
+    se.add_argument("--workers", type=workers_option, help="as for batch")
     se.add_argument("--method", choices=("qp", "exact"), default="qp", help="as for identify")
     se.add_argument("--smoother", choices=("kalman", "poly4"), default="kalman", help="as for identify")
     se.set_defaults(func=_sensitivity)

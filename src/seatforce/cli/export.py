@@ -2,25 +2,40 @@
 from __future__ import annotations
 
 
-from .common import (say, session_folder)
+from .common import say, session_folder, session_outputs
+
+
+def _paired_forces(path, trial):
+    """--forces read and checked to belong to the trial (its rows, chain and
+    equations of motion: :func:`seatforce.estimation.fit.check_forces_fit`)."""
+    from ..estimation.fit import check_forces_fit
+    from ..readers.results import read_forces
+
+    cols = read_forces(path)
+    meas = trial.measurements
+    cfg = trial.config
+    rows = meas.output_rows()
+    check_forces_fit(cols, meas.t[rows], cfg.body, cfg.chair, measured=meas.angles[rows], where=f"--forces {path}")
+    return cols
 
 
 def _export_opensim(args) -> int:
     from ..readers.files import require_file
-
-    from ..writers.opensim import export_seated
-    from ..readers.results import read_forces
-
     from .. import api
+    from ..readers.trial import read_folder
+    from ..trial import Trial
+    from ..writers.opensim import export_seated
 
     session_folder(args.output)
     if args.forces:
         require_file(args.forces)
-    trial = api.load_trial(args.trial)
+    folder = read_folder(args.trial)
+    session_outputs(args.output, folder.config.name, [*folder.inputs(), args.forces])
+    trial = Trial.from_folder(folder)
     for w in trial.config.warnings:
         say(f"warning: {w}")
     if args.forces:
-        cols = read_forces(args.forces)
+        cols = _paired_forces(args.forces, trial)
         src = args.forces
     else:
         ident = api.identify(trial, bands=False)

@@ -35,6 +35,7 @@ from ..report import KinematicsReport
 from . import friction as fr
 from . import motion
 from .constrained import EstimationOptions
+from .fit import check_fit, smoother_counts
 from .measurements import interpolate_at
 from .problem import ForceProblem, KinematicRows, MeasuredForces
 from .results import ForceEstimate, FrictionEstimate
@@ -149,6 +150,9 @@ class Estimator:
             mot = self._smooth(meas, rows, closed=closed, kin_noise=kin_noise)
         t = meas.t[rows]
         motion.check_closure(mot.state, cfg, t, seat_on)
+        # kinematics that do not fit the declared body and chair are refused before any force is estimated
+        check_fit(meas.t, cfg.body, cfg.chair, markers=meas.markers, angles=meas.angles, seat_on=closed,
+                  lab=cfg.lab is not None, where=str(cfg.path), **smoother_counts(mot.smoothed))
         return RecordingMotion(t, rows, mot, seat_on, note)
 
     def _smooth(self, meas: Measurements, rows, *, closed: bool, kin_noise=None) -> motion.Motion:
@@ -252,7 +256,11 @@ class Estimator:
             cnt = measured.count.copy(); cnt[:, 0] = np.isfinite(span.F_aN_at)
             measured = MeasuredForces(y, measured.var, cnt)
         else:
-            est = (problem or self.span_problem(span)).solve(friction)
+            try:
+                est = (problem or self.span_problem(span)).solve(friction)
+            except np.linalg.LinAlgError as exc:   # a Hessian no data of this model can give: not a user's typo
+                raise EstimationError(f"the constrained estimate failed: {exc} (the kinematics and forces do not "
+                                      "make a well-posed problem for this body and chair)") from None
             if strict and not est.solver.usable:
                 raise EstimationError(f"the constrained estimate failed: the QP solver ended "
                                       f"{est.solver.status.value} ({est.solver.iterations} iterations)")
@@ -262,9 +270,23 @@ class Estimator:
                           take(span.state, c), span.seat_on[c])
 
 
-def span_profile(span: Span, estimator: Estimator, mu, sd, P, bounded: bool, schur: bool):
+@dataclass(frozen=True)
+class ProfileQuery:
+    """Where the friction search asks for the profile derivatives: coefficients
+    mu (2,), their current sd (2,), the parametrisation P (2, p), with or
+    without the Coulomb bounds, with or without the Schur term."""
+
+    mu: np.ndarray
+    sd: np.ndarray
+    P: np.ndarray
+    bounded: bool
+    schur: bool = True
+
+
+def span_profile(span: Span, estimator: Estimator, query: ProfileQuery):
     """One span's profile derivatives (a task: the span's problem built where it runs)."""
-    return estimator.span_problem(span).profile(mu, sd, P, bounded=bounded, schur=schur)
+    return estimator.span_problem(span).profile(query.mu, query.sd, query.P, bounded=query.bounded,
+                                                schur=query.schur)
 
 
 def span_forces(span: Span, estimator: Estimator, friction: FrictionEstimate) -> SpanResult:
@@ -281,5 +303,5 @@ def core_of(e: ForceEstimate, core: slice) -> ForceEstimate:
                    contacts=contacts, contributions=take(e.contributions, core))
 
 
-__all__ = ["Estimator", "EstimationError", "RecordingMotion", "Span", "SpanResult", "span_profile", "span_forces",
+__all__ = ["Estimator", "EstimationError", "ProfileQuery", "RecordingMotion", "Span", "SpanResult", "span_profile", "span_forces",
            "KinematicsReport"]
