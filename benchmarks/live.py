@@ -137,7 +137,7 @@ def _burners(n: int):
 
 
 def run_live(d: Path, ns: str, *, lag: int | None = None, burn: int = 0, serve: bool = True,
-             publish: bool = True, tag: str = "", keep: bool = False) -> dict:
+             publish: bool = True, tag: str = "", keep: bool = False, extra=()) -> dict:
     """One real-time session; returns its figures (and prints one line)."""
     from seatforce import QUANTITIES
     ex = ["ip", "netns", "exec", ns]
@@ -169,6 +169,7 @@ def run_live(d: Path, ns: str, *, lag: int | None = None, burn: int = 0, serve: 
         cmd += ["--serve", "127.0.0.1:8765"]
     if publish:
         cmd += ["--publish-interface", "udp_multicast", "--publish-channel", CAN_OUT]
+    cmd += list(extra)
     burners = _burners(burn)
     time.sleep(0.5 if burn else 0.0)
     load0, cpu0 = _load(), _cpu_times()
@@ -347,6 +348,7 @@ def bench_live(ns_factory) -> None:
         runs = [run_live(d60, ns, tag="60 fps, quiet"),
                 run_live(d60, ns, burn=1, tag="60 fps, beside 1 CPU-bound process"),
                 run_live(d60, ns, burn=3, tag="60 fps, beside 3 CPU-bound processes"),
+                run_live(d60, ns, burn=1, tag="60 fps, beside 1, --no-priority", extra=("--no-priority",)),
                 run_live(d120, ns, tag="120 fps, quiet")]
         for r in runs:
             print_run(r)

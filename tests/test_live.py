@@ -492,6 +492,52 @@ def test_a_recording_killed_with_sigkill_is_a_trial(long_raw, tmp_path, when):
 
 
 
+def test_live_process_publishing_killed_mid_session_leaves_no_malformed_frame(long_raw, tmp_path):
+    """`seatforce live --publish-interface udp_multicast` as a process, a seat
+    receiver in another process, the session killed with SIGKILL mid-session:
+    every frame received decodes with the shipped DBC (SeatForces and
+    SeatForceBands as 16-byte CAN FD frames), and each SeatForces equals its
+    row of live.csv (written before its frames)."""
+    pytest.importorskip("msgpack")
+    cantools = pytest.importorskip("cantools")
+    from seatforce.live.publish import PUBLISHED, default_dbc
+    ns = _netns()
+    if ns is None:
+        pytest.skip("no network namespace here (needs root and iproute2)")
+    try:
+        rx = subprocess.Popen(["ip", "netns", "exec", ns, sys.executable, str(HELPERS / "seat_receiver.py"),
+                               str(default_dbc()), "udp_multicast", "239.74.163.3", str(tmp_path / "frames.jsonl"),
+                               "1.5", "120"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert rx.stdout.readline().strip() == "ready"
+        live, player = _live_process(long_raw, tmp_path, ns, extra=("--publish-interface", "udp_multicast",
+                                                                    "--publish-channel", "239.74.163.3"))
+        out = tmp_path / "live.csv"
+        for _ in range(600):
+            if out.exists() and out.read_text().count("\n") > 80:
+                break
+            time.sleep(0.05)
+        live.send_signal(signal.SIGKILL); live.communicate(timeout=30)
+        player.kill(); player.communicate(timeout=10)
+        rx.communicate(timeout=60)
+        assert rx.returncode == 0
+    finally:
+        subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+    recs = [json.loads(ln) for ln in (tmp_path / "frames.jsonl").read_text().splitlines()]
+    ours = [r for r in recs if r["id"] in (0x300, 0x301, 0x302)]
+    assert ours and all("error" not in r and r["dlc"] == (8 if r["id"] == 0x300 else 16) for r in ours)
+    cols = _read(out)
+    row = {int(m): i for i, m in enumerate(np.round(cols["time"] * 1000).astype(int))}
+    forces = [r["sig"] for r in ours if r["id"] == 0x301]
+    assert 40 < len(forces) < cols["time"].size + 1 and long_raw.joinpath("truth.csv").exists()
+    half = {"F_BN": 0.05, "F_CN": 0.05, "tau_k": 0.01, "tau_h": 0.01}
+    for f in forces:
+        i = row[f["TimeMs"]]
+        for q in PUBLISHED:
+            assert abs(f[q] - cols[q][i]) <= half[q] + 1e-4
+    c = np.array([f["Counter"] for f in forces])
+    assert (np.diff(c) % 256 >= 1).all()                 # in order (a loaded receiver may miss some: not here)
+
+
 THRUST_SHADE = "#fff1d6"          # rgba(255, 165, 0, 0.16) over the plots' white
 THRUST_LINE = "#c05800"
 CURVES = {"F_aN": "#d62728", "F_BN": "#1f77b4", "F_CN": "#2ca02c", "tau_k": "#9400d3", "tau_h": "#ff8c00"}
