@@ -499,7 +499,7 @@ def test_live_process_publishing_killed_mid_session_leaves_no_malformed_frame(lo
     SeatForceBands as 16-byte CAN FD frames), and each SeatForces equals its
     row of live.csv (written before its frames)."""
     pytest.importorskip("msgpack")
-    cantools = pytest.importorskip("cantools")
+    pytest.importorskip("cantools")
     from seatforce.live.publish import PUBLISHED, default_dbc
     ns = _netns()
     if ns is None:

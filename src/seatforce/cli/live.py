@@ -8,20 +8,11 @@ from ..errors import TrialError
 from .common import (is_loopback, open_bus, ranged, say, say_plain, serve_address)
 
 
-def _live(args) -> int:
+def _check(args, cfg) -> None:
+    """Every input and output of a live session checked before anything opens."""
     from ..writers.atomic import check_outputs
     from ..readers.files import require_file
-
-    from ..readers.config import load_config
     from ..readers.forceplate import dbc_path
-
-    from ..live.core import LiveOptions
-    from ..live.session import LiveSession, live_report, summary_lines
-    cfg = load_config(args.config)
-    serve = serve_address(args.serve) if args.serve else None
-    if serve is not None and not is_loopback(serve[0]):
-        say(f"warning: --serve {args.serve}: the operator's page is open to every machine that can reach this one "
-            "on that address (no password); 127.0.0.1 keeps it on this machine")
     camera_file = None if str(args.camera).isdigit() or "://" in str(args.camera) else args.camera
     if camera_file is not None:
         require_file(camera_file)
@@ -38,6 +29,19 @@ def _live(args) -> int:
                 raise TrialError(f"--record {args.record}", f"holds {p}, which the recording would overwrite")
     if (args.publish_interface is None) != (args.publish_channel is None):
         raise TrialError("--publish-interface/--publish-channel", "give both (the seat bus's interface and channel)")
+
+
+def _live(args) -> int:
+    from ..readers.config import load_config
+
+    from ..live.core import LiveOptions
+    from ..live.session import LiveSession, live_report, summary_lines
+    cfg = load_config(args.config)
+    serve = serve_address(args.serve) if args.serve else None
+    if serve is not None and not is_loopback(serve[0]):
+        say(f"warning: --serve {args.serve}: the operator's page is open to every machine that can reach this one "
+            "on that address (no password); 127.0.0.1 keeps it on this machine")
+    _check(args, cfg)
     bus = open_bus(args.can_interface, args.can_channel)
     seat_bus = None
     monitor = None
