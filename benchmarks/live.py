@@ -118,9 +118,29 @@ class _CpuWatch:
     def shares(self, seconds: float) -> dict[str, float]:
         out: dict[str, float] = {}
         for pid, name in self.names.items():
-            key = "chromium" if "chrom" in name else name
+            key = "chromium" if "chrom" in name else name.split(":")[-1] if ":sf-" in name else name
             out[key] = out.get(key, 0.0) + (self.last[pid] - self.first[pid]) / seconds
         return out
+
+
+class _realtime:
+    """This process at real-time priority for a moment (where permitted): the
+    harness hands the session's start to the CAN player without waiting behind
+    the load, so that the plate's log and the video start together."""
+
+    def __enter__(self):
+        self.saved = None
+        try:
+            self.saved = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(40))
+        except (AttributeError, OSError):
+            self.saved = None
+        return self
+
+    def __exit__(self, *exc):
+        if self.saved is not None:
+            os.sched_setscheduler(0, self.saved[0], self.saved[1])
+        return False
 
 
 def _chromium(ex, url, prof):
@@ -174,8 +194,9 @@ def run_live(d: Path, ns: str, *, lag: int | None = None, burn: int = 0, serve: 
     time.sleep(0.5 if burn else 0.0)
     load0, cpu0 = _load(), _cpu_times()
     live = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
-    live.stderr.readline()                      # ready
-    player.stdin.write("go\n"); player.stdin.flush()
+    with _realtime():                           # "go" within a millisecond of "ready", whatever the load
+        live.stderr.readline()                  # ready: the video starts playing
+        player.stdin.write("go\n"); player.stdin.flush()
     t_go = time.perf_counter()
     browser = None
     if serve:

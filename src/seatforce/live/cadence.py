@@ -62,6 +62,17 @@ def _save() -> Saved:
     return Saved(pol, prio or 0, os.getpriority(os.PRIO_PROCESS, 0) if hasattr(os, "getpriority") else 0, cpus)
 
 
+def name(role: str) -> None:
+    """Name the calling thread ``sf-<role>`` where the OS lets it (``ps``, ``top``, the benchmark's
+    CPU shares: the spawned processes are otherwise all "python")."""
+    import threading
+    try:
+        with open(f"/proc/self/task/{threading.get_native_id()}/comm", "w") as fh:
+            fh.write(f"sf-{role}"[:15])
+    except (OSError, AttributeError):
+        pass
+
+
 def protect(role: str) -> tuple[str, Saved]:
     """Ask the OS to protect the calling thread's process for ``role``
     ("estimator", "camera" or "page"); returns what was applied, e.g.

@@ -124,6 +124,8 @@ def _run(conn, opened, jpeg_conn, jpeg_period, stop, go):
 def _main(conn, src, config_path, video_path, jpeg_conn, jpeg_period, stop, go, priority=False):
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the session's: it stops us through ``stop``
+    from .cadence import name
+    name("camera")
     cadence = "unchanged"
     if priority:
         from .cadence import protect

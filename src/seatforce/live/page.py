@@ -237,7 +237,8 @@ def _server_class(host: str):
 def _serve_main(host, port, rows_conn, jpeg_conn, ready):
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)     # Ctrl-C is the session's: it ends us by closing the pipes
-    from .cadence import protect
+    from .cadence import name, protect
+    name("page")
     protect("page")     # nice 10: the page may lag; the estimator and the camera must not (2 cores)
     state = _State()
     bound = {}
