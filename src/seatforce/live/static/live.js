@@ -117,6 +117,7 @@ function thrustLabel(e) {
 // each thrust in view: a shaded band from onset to end (an open one to the newest row), a line at its peak;
 // in the first panel its label
 function drawThrusts(ctx, X, T, ph, t0, t1, label) {
+  let shown = 0;            // labels of neighbouring thrusts on alternate lines
   for (const e of thrusts) {
     if (e.onset_s === null) continue;
     const a = e.onset_s, b = e.open ? t1 : e.end_s;
@@ -132,7 +133,7 @@ function drawThrusts(ctx, X, T, ph, t0, t1, label) {
     }
     if (label) {
       ctx.fillStyle = THRUST_LINE; ctx.textAlign = "left"; ctx.font = "11px sans-serif";
-      ctx.fillText(thrustLabel(e), X(Math.max(a, t0)) + 3, T + 12);
+      ctx.fillText(thrustLabel(e), X(Math.max(a, t0)) + 3, T + 12 + 13 * (shown++ % 2));
       ctx.font = "12px sans-serif";
     }
   }
