@@ -25,6 +25,7 @@ Checked against dense numpy in tests/test_linalg.py.
 """
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -36,12 +37,24 @@ _CONTROLLER = None
 
 
 def _one_thread():
-    """A context in which BLAS runs single-threaded."""
+    """A context in which BLAS runs single-threaded (nothing to do when it
+    already does, e.g. in a live session, :func:`single_threaded_blas`:
+    asking costs 2 us, setting the limit 50 us, a dozen times per live window)."""
     global _CONTROLLER
     if _CONTROLLER is None:
         from threadpoolctl import ThreadpoolController
         _CONTROLLER = ThreadpoolController()
+    if all(lib.num_threads == 1 for lib in _CONTROLLER.lib_controllers if lib.user_api == "blas"):
+        return contextlib.nullcontext()
     return _CONTROLLER.limit(limits=1, user_api="blas")
+
+
+def single_threaded_blas():
+    """BLAS limited to one thread until the returned limiter's
+    ``restore_original_limits()`` (a live session's estimator: its blocks are
+    small, so every call of this module would limit it anyway)."""
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 def matvec(D, O, x):

@@ -200,12 +200,14 @@ class LiveSession:
 
     def run(self) -> LiveStats:
         frames, can_src = None, None
-        writer = None
+        writer = blas = None
         try:
             frames, can_src = self._open()
             writer = ForcesRowWriter(self.out_path, bands=self.opts.bands, extra=("latency_s", "delay_s"))
             self.core = core = LiveCore(self.cfg, self.msg, frames.fps, writer, self.clock, opts=self.opts,
                                         say=self.say, outputs=self._outputs())
+            from ..linalg import single_threaded_blas
+            blas = single_threaded_blas()      # the blocks are small: one thread, set once for the session
             gc.collect()
             gc.freeze()          # what exists now is never collected again: shorter collector pauses
             if hasattr(frames, "start"):
@@ -237,6 +239,8 @@ class LiveSession:
                 core.end()
                 core.poll(done=True, wait=False)
         finally:
+            if blas is not None:
+                blas.restore_original_limits()
             if self.core is not None:
                 self.core.close()
             if self._saved is not None:
