@@ -8,20 +8,11 @@ from ..errors import TrialError
 from .common import (is_loopback, open_bus, ranged, say, say_plain, serve_address)
 
 
-def _live(args) -> int:
+def _check(args, cfg) -> None:
+    """Every input and output of a live session checked before anything opens."""
     from ..writers.atomic import check_outputs
     from ..readers.files import require_file
-
-    from ..readers.config import load_config
     from ..readers.forceplate import dbc_path
-
-    from ..live.core import LiveOptions
-    from ..live.session import LiveSession, live_report, summary_lines
-    cfg = load_config(args.config)
-    serve = serve_address(args.serve) if args.serve else None
-    if serve is not None and not is_loopback(serve[0]):
-        say(f"warning: --serve {args.serve}: the operator's page is open to every machine that can reach this one "
-            "on that address (no password); 127.0.0.1 keeps it on this machine")
     camera_file = None if str(args.camera).isdigit() or "://" in str(args.camera) else args.camera
     if camera_file is not None:
         require_file(camera_file)
@@ -36,12 +27,30 @@ def _live(args) -> int:
         for p in (args.config, camera_file, args.output, args.plot, args.report, dbc):
             if p and rec.exists() and Path(p).resolve().parent == rec.resolve():
                 raise TrialError(f"--record {args.record}", f"holds {p}, which the recording would overwrite")
+    if (args.publish_interface is None) != (args.publish_channel is None):
+        raise TrialError("--publish-interface/--publish-channel", "give both (the seat bus's interface and channel)")
+
+
+def _live(args) -> int:
+    from ..readers.config import load_config
+
+    from ..live.core import LiveOptions
+    from ..live.session import LiveSession, live_report, summary_lines
+    cfg = load_config(args.config)
+    serve = serve_address(args.serve) if args.serve else None
+    if serve is not None and not is_loopback(serve[0]):
+        say(f"warning: --serve {args.serve}: the operator's page is open to every machine that can reach this one "
+            "on that address (no password); 127.0.0.1 keeps it on this machine")
+    _check(args, cfg)
     bus = open_bus(args.can_interface, args.can_channel)
+    seat_bus = None
     monitor = None
     try:
+        if args.publish_interface is not None:
+            seat_bus = _open_seat_bus(args.publish_interface, args.publish_channel)
         sess = LiveSession(cfg, args.config, args.camera, bus, args.output, record_dir=args.record,
-                           opts=LiveOptions(lag=args.lag, bands=not args.no_bands), say=say_plain,
-                           channel_name=str(args.can_channel)[:15], serve=serve)
+                           opts=LiveOptions(lag=args.lag, bands=not args.no_bands, priority=not args.no_priority),
+                           say=say_plain, channel_name=str(args.can_channel)[:15], serve=serve, seat_bus=seat_bus)
         if args.plot:   # the operator's figure, drawn by a separate process
             import subprocess
             monitor = subprocess.Popen([sys.executable, "-m", "seatforce.live.monitor", str(args.output),
@@ -49,6 +58,8 @@ def _live(args) -> int:
         sess.run()
     finally:
         bus.shutdown()
+        if seat_bus is not None:
+            seat_bus.shutdown()
         if monitor is not None:
             monitor.terminate()
             monitor.wait(timeout=10)
@@ -65,6 +76,16 @@ def _live(args) -> int:
         write_report(args.report, live_report(sess, config=args.config, recording=args.record))
         say(f"wrote {args.report}")
     return 0
+
+
+def _open_seat_bus(interface, channel):
+    """The seat's bus, CAN FD enabled (SeatForces are 16-byte FD frames)."""
+    from ..live.publish import open_bus as open_fd_bus
+    try:
+        return open_fd_bus(interface, channel)
+    except Exception as exc:   # python-can raises many kinds on a bad interface or channel
+        raise TrialError(f"--publish-interface {interface} --publish-channel {channel}",
+                         f"cannot open the seat bus (CAN FD): {exc}") from None
 
 
 def _replay(args) -> int:
@@ -92,6 +113,7 @@ def _replay(args) -> int:
 
 def register(sub) -> None:
     """Add this group's commands to the ``seatforce`` parser."""
+    from ..live import DEFAULT_LAG
     lv = sub.add_parser("live", help="identify live from a camera and a CAN bus")
     lv.add_argument("--config", required=True, help="trial.toml of the session")
     lv.add_argument("--camera", required=True, help="device index, stream URL, or a video file (played at its rate)")
@@ -99,14 +121,20 @@ def register(sub) -> None:
     lv.add_argument("--can-channel", required=True, help="channel (can0, a multicast group, ...)")
     lv.add_argument("-o", "--output", required=True, help="live.csv, one row per frame as estimated")
     lv.add_argument("--record", metavar="DIR", help="save the session as a trial directory as it goes")
-    lv.add_argument("--lag", type=ranged(int, lo=0, hi=600), default=6,
-                    help="frames of fixed lag of the smoother, 0 to 600 (default 6)")
+    lv.add_argument("--lag", type=ranged(int, lo=0, hi=600), default=DEFAULT_LAG,
+                    help=f"frames of fixed lag of the smoother, 0 to 600 (default {DEFAULT_LAG}: each row "
+                    "waits that many frames for later evidence; fewer trade accuracy for delay)")
     lv.add_argument("--no-bands", action="store_true", help="leave out the _lo/_hi band columns")
     lv.add_argument("--plot", metavar="FILE.png", help="the operator's figure, redrawn every 2 s (scrolling)")
     lv.add_argument("--report", metavar="FILE.json",
                     help="the session's facts as one JSON object, written at its end (also after Ctrl-C)")
     lv.add_argument("--serve", metavar="HOST:PORT", help="serve the operator's page at http://HOST:PORT/ "
                     "(e.g. 127.0.0.1:8765; default off)")
+    lv.add_argument("--publish-interface", metavar="IF", help="python-can interface of the seat's bus: each row's "
+                    "forces as seatforces.dbc's frames (CAN FD; default none)")
+    lv.add_argument("--publish-channel", metavar="CH", help="channel of the seat's bus (with --publish-interface)")
+    lv.add_argument("--no-priority", action="store_true", help="leave the OS's scheduling alone (by default the "
+                    "estimator and the camera ask for real-time priority and separate CPUs where permitted)")
     lv.set_defaults(func=_live)
 
     rp = sub.add_parser("replay", help="play a trial's forceplate.log onto a CAN bus at its own pace")
