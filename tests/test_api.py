@@ -153,3 +153,12 @@ def test_the_api_reference_builds(tmp_path):
     for name in ("load_trial", "identify", "Trial", "Identification", "Windows"):
         assert name in page
     assert (tmp_path / "seatforce" / "sts.html").exists()
+
+
+def test_no_function_in_src_exceeds_sixty_lines():
+    long = []
+    for p in SRC.rglob("*.py"):
+        for node in ast.walk(ast.parse(p.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno + 1 > 60:
+                long.append(f"{p.relative_to(SRC)}:{node.lineno} {node.name} ({node.end_lineno - node.lineno + 1})")
+    assert not long, long

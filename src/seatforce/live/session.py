@@ -217,27 +217,7 @@ class LiveSession:
                 self.say(f"operator's page: {self.url}")
             if self.opts.priority:
                 self.say(f"cadence: {self.cadence}")
-            done = False
-            try:
-                while not (done and core.finished):
-                    item = frames.get(0.005)
-                    while item is not None:          # every frame that has come, then the rows
-                        if item is END:
-                            if not done:
-                                core.end()
-                            done = True
-                            break
-                        core.add_frame(item)
-                        item = frames.get(0.0)
-                    for fr in can_src.drain():
-                        core.add_can(*fr)
-                    core.poll(done=done)
-            except KeyboardInterrupt:
-                self.say("interrupted: finishing the rows and the recording")
-                for fr in can_src.drain():
-                    core.add_can(*fr)
-                core.end()
-                core.poll(done=True, wait=False)
+            self._loop(core, frames, can_src)
         finally:
             if blas is not None:
                 blas.restore_original_limits()
@@ -261,6 +241,31 @@ class LiveSession:
         if self.core.k_led is None:
             self.say("warning: the sync LED never lit: no time zero, no rows")
         return self.core.stats
+
+    def _loop(self, core: LiveCore, frames, can_src) -> None:
+        """Feed every frame and CAN frame that has come to the core and write the rows, until the
+        camera ends and every row is written; Ctrl-C finishes the rows with the samples there are."""
+        done = False
+        try:
+            while not (done and core.finished):
+                item = frames.get(0.005)
+                while item is not None:          # every frame that has come, then the rows
+                    if item is END:
+                        if not done:
+                            core.end()
+                        done = True
+                        break
+                    core.add_frame(item)
+                    item = frames.get(0.0)
+                for fr in can_src.drain():
+                    core.add_can(*fr)
+                core.poll(done=done)
+        except KeyboardInterrupt:
+            self.say("interrupted: finishing the rows and the recording")
+            for fr in can_src.drain():
+                core.add_can(*fr)
+            core.end()
+            core.poll(done=True, wait=False)
 
     def _outputs(self) -> list:
         """Where each block goes after live.csv: the seat's bus first (a controller waits for it), then the page."""

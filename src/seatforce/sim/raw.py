@@ -110,6 +110,19 @@ def _background(w, h, rng, texture: float = 0.0):
     return img
 
 
+def _video_writer(path, raw: RawOptions, size):
+    """An MJPG writer at the recording's JPEG quality, or OpenCV's for the codec."""
+    import cv2
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    if raw.jpeg_quality is not None and raw.codec == "MJPG":
+        from ..writers.video import MjpegAviWriter
+        return MjpegAviWriter(path, raw.fps, size, quality=raw.jpeg_quality)
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*raw.codec), raw.fps, size)
+    if not vw.isOpened():
+        raise RuntimeError(f"OpenCV cannot write {path} with codec {raw.codec}")
+    return vw
+
+
 def render(opts: SimOptions, raw: RawOptions, path, *, progress=None) -> RawTruth:
     """Write the video and return the truth of every frame."""
     import cv2
@@ -131,14 +144,7 @@ def render(opts: SimOptions, raw: RawOptions, path, *, progress=None) -> RawTrut
     for (m, k0, kn) in raw.occlusions:
         occl[m][k0:k0 + kn] = True
         visible[m][k0:k0 + kn] = False
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    if raw.jpeg_quality is not None and raw.codec == "MJPG":
-        from ..writers.video import MjpegAviWriter
-        vw = MjpegAviWriter(path, raw.fps, (w, h), quality=raw.jpeg_quality)
-    else:
-        vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*raw.codec), raw.fps, (w, h))
-        if not vw.isOpened():
-            raise RuntimeError(f"OpenCV cannot write {path} with codec {raw.codec}")
+    vw = _video_writer(path, raw, (w, h))
     skin, dark = (170, 190, 225), (80, 85, 90)
     s = 8  # sub-pixel drawing shift (2^3)
     P = lambda q: (int(round(q[0] * s)), int(round(q[1] * s)))  # noqa: E731
