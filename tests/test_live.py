@@ -7,7 +7,6 @@ thing without any timing assertion: `seatforce live` as a process with a
 separate CAN player on udp_multicast, killed with SIGKILL mid-session (the
 recording survives), and the operator's page in a headless browser."""
 import json
-import os
 import re
 import shutil
 import signal
@@ -17,6 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from helpers.netns import loopback_namespace
 import pytest
 
 from seatforce import QUANTITIES
@@ -361,20 +361,7 @@ def test_plate_decoder_counts_the_same_fed_frame_by_frame_or_from_a_log(raw, tmp
 
 
 def _netns():
-    """A network namespace with only loopback (multicast routed on it), so
-    that udp_multicast traffic never leaves this test; None where not allowed."""
-    import uuid
-    if os.geteuid() != 0 or shutil.which("ip") is None:
-        return None
-    name = f"seatforce-{uuid.uuid4().hex[:8]}"
-    cmds = [["ip", "netns", "add", name], ["ip", "netns", "exec", name, "ip", "link", "set", "lo", "up"],
-            ["ip", "netns", "exec", name, "ip", "link", "set", "lo", "multicast", "on"],
-            ["ip", "netns", "exec", name, "ip", "route", "add", "224.0.0.0/4", "dev", "lo"]]
-    for c in cmds:
-        if subprocess.run(c, capture_output=True).returncode != 0:
-            subprocess.run(["ip", "netns", "del", name], capture_output=True)
-            return None
-    return name
+    return loopback_namespace("seatforce")
 
 
 def test_live_command_on_a_virtual_bus_and_replay_command(raw, tmp_path, capsys):

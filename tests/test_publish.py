@@ -9,7 +9,6 @@ processes on udp_multicast (inside a private network namespace), the sender
 also killed with SIGKILL at a random moment: every frame received decodes."""
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -17,6 +16,7 @@ import uuid
 from pathlib import Path
 
 import numpy as np
+from helpers.netns import loopback_namespace
 import pytest
 
 import seatforce
@@ -243,19 +243,7 @@ def test_bad_inputs():
 # -- separate processes on udp_multicast ---------------------------------------------
 
 def _netns():
-    """A network namespace with only loopback (multicast routed on it), so
-    that the udp_multicast traffic never leaves the test; None where not allowed."""
-    if os.geteuid() != 0 or shutil.which("ip") is None:
-        return None
-    name = f"seatpub-{uuid.uuid4().hex[:8]}"
-    cmds = [["ip", "netns", "add", name], ["ip", "netns", "exec", name, "ip", "link", "set", "lo", "up"],
-            ["ip", "netns", "exec", name, "ip", "link", "set", "lo", "multicast", "on"],
-            ["ip", "netns", "exec", name, "ip", "route", "add", "224.0.0.0/4", "dev", "lo"]]
-    for c in cmds:
-        if subprocess.run(c, capture_output=True).returncode != 0:
-            subprocess.run(["ip", "netns", "del", name], capture_output=True)
-            return None
-    return name
+    return loopback_namespace("seatpub")
 
 
 @pytest.fixture
