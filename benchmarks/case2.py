@@ -39,7 +39,7 @@ from common import coverage, nrmse  # noqa: E402
 from seatforce import load_trial  # noqa: E402
 from seatforce.errors import TrialError  # noqa: E402
 from seatforce.model.chain import chain_state, physical_intervals  # noqa: E402
-from seatforce.pipeline import identify  # noqa: E402
+from seatforce import identify  # noqa: E402
 from seatforce.sim import DEFAULT_BODY, DEFAULT_CHAIR, SimOptions, simulate, write_trial  # noqa: E402
 
 NRMSE_MAX = 0.12

@@ -44,12 +44,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from common import coverage, negative_normals, nrmse  # noqa: E402
 from seatforce import QUANTITIES  # noqa: E402
-from seatforce.readers.trial import load_trial  # noqa: E402
+from seatforce import load_trial  # noqa: E402
 from seatforce.errors import TrialError  # noqa: E402
 from seatforce.model.anthropometry import body_from_subject  # noqa: E402
 from seatforce.model.body import Chair  # noqa: E402
 from seatforce.model.chain import chain_state, valid_closure  # noqa: E402
-from seatforce.pipeline import identify  # noqa: E402
+from seatforce import identify  # noqa: E402
 from seatforce.sim import ContactParams, EngineOptions, SimOptions, simulate, simulate_mujoco, write_trial  # noqa: E402
 
 KINDS = ("thrust", "push", "rocking", "liftoff")

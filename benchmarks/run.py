@@ -20,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import SUITE, coverage, materialise, negative_normals, nrmse  # noqa: E402
 from friction import bench_friction  # noqa: E402
 from seatforce.sim import SimOptions, simulate, write_trial  # noqa: E402
-from seatforce.pipeline import identify  # noqa: E402
+from seatforce import identify  # noqa: E402
 from seatforce.errors import TrialError  # noqa: E402
 
 METHODS = [("exact", "poly4", "paper: exact+poly4"), ("exact", "kalman", "exact+kalman"),
