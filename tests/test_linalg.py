@@ -72,3 +72,22 @@ def test_inverse_blocks_of_a_long_matrix():
     Ai = np.linalg.inv(A)
     dense_blocks = np.stack([Ai[2 * k:2 * k + 2, 2 * k:2 * k + 2] for k in range(523)])
     np.testing.assert_allclose(linalg.cholesky(D, O).inverse_blocks(), dense_blocks, rtol=1e-7, atol=1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(1, 30), b=st.integers(1, 5), cut=st.integers(1, 30), seed=st.integers(0, 10_000))
+def test_whiten_and_logdet_blocks_split_the_quadratic_form_causally(n, b, cut, seed):
+    """|U^-T r|^2 = r^T A^-1 r and the blocks' log-determinants sum to log det A; and both are
+    causal: the first k blocks of a leading sub-matrix (the first `cut` blocks of A and r) are
+    those of the whole, so a window's core adds up what the whole recording's does."""
+    rng = np.random.default_rng(seed)
+    A, D, O = _random_spd(rng, n, b)
+    r = rng.normal(size=(n, b))
+    f = linalg.cholesky(D, O)
+    w = f.whiten(r)
+    assert np.sum(w**2) == pytest.approx(r.ravel() @ np.linalg.solve(A, r.ravel()), rel=1e-8)
+    assert f.logdet_blocks().sum() == pytest.approx(np.linalg.slogdet(A)[1], rel=1e-9, abs=1e-9)
+    k = min(cut, n)
+    sub = linalg.cholesky(D[:k], O[:k - 1])
+    np.testing.assert_allclose(sub.whiten(r[:k]), w[:k], rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(sub.logdet_blocks(), f.logdet_blocks()[:k], rtol=1e-10, atol=1e-10)

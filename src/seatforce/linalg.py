@@ -16,6 +16,11 @@ A matrix A of n x n blocks of size b is given by its diagonal blocks
   evaluated as a scan of the affine maps X -> A_k + W_k X W_k^T in chunks
   of about sqrt(n) blocks: O(sqrt(n)) batched numpy steps, no per-block loop.
 - :func:`matvec`: A x for x (n, b) or (n, b, r).
+- :meth:`Factor.whiten`: U^-T r, and :meth:`Factor.logdet_blocks`: log det R_k
+  per block.  Both are causal (block k depends on blocks 0..k of A and r
+  only), so r^T A^-1 r = sum_k |(U^-T r)_k|^2 and log det A = sum_k
+  log det R_k^2 split into per-block contributions that a window's core can
+  sum (a Gaussian log-evidence, :mod:`seatforce.estimation.persistence`).
 
 The LAPACK calls run with one BLAS thread (threadpoolctl): the blocks are
 small, and OpenBLAS's threads on a loaded machine made one banded factor of
@@ -124,6 +129,23 @@ class Factor:
             for _ in range(refine):
                 x = x + cho_solve_banded((self.c, False), rhs - _banded_matvec(self.ab, x))
         return x.reshape(shape)
+
+    def whiten(self, r) -> np.ndarray:
+        """U^-T r for r (n, b): |U^-T r|^2 = r^T A^-1 r, block k from r's blocks 0..k."""
+        from scipy.linalg import solve_banded
+        u = self.c.shape[0] - 1
+        N = self.n * self.b
+        lw = min(u, N - 1)                               # bands that fit
+        low = np.zeros((lw + 1, N))                      # U^T in lower banded storage: low[d, j] = U[j, j + d]
+        for d in range(lw + 1):
+            low[d, :N - d] = self.c[u - d, d:]
+        with _one_thread():
+            w = solve_banded((lw, 0), low, np.asarray(r, float).reshape(N), check_finite=False)
+        return w.reshape(self.n, self.b)
+
+    def logdet_blocks(self) -> np.ndarray:
+        """log det(R_k^T R_k) per block (n,): they sum to log det A."""
+        return 2.0 * np.log(self.c[-1]).reshape(self.n, self.b).sum(1)
 
     def blocks(self):
         """Diagonal blocks R (n, b, b) (upper triangular) and super-diagonal
