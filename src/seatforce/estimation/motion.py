@@ -125,16 +125,52 @@ def smooth_kalman(cfg, meas: Measurements, rows, *, closed: bool, kin_noise=None
     return Motion(state, est, closed, (), report)
 
 
-def seat_lifted(cfg, est: KinematicEstimate, rows) -> np.ndarray:
-    """The "auto" seat-contact rule, (n,) bool: where the thigh, smoothed
-    without the seat constraint (``est`` of the open chain), clears the seat
-    edge B by more than max(3 mm, 3 sigma of the clearance)."""
+GAP_CONTACT_SD_M = 0.0005
+"""Scatter (1 sigma, m) of the thigh's clearance above B while it rests there:
+the edge's penetration into the thigh and the geometry's error (the MuJoCo
+bench: 0.2-0.65 mm penetration; docs/estimation.md, "Seat contact")."""
+
+HOVER_SCALE_M = 0.01
+"""Mean clearance (m) of a thigh off the seat: the prior of the lifted
+thigh's gap is exponential with this mean (hovering just above B is likely)."""
+
+
+def seat_gap(cfg, est: KinematicEstimate, rows) -> tuple[np.ndarray, np.ndarray]:
+    """The thigh's clearance above the seat edge B at the rows, (gap (n,), sd (n,)) in m,
+    from the open chain's smoothing ``est`` (sd from its covariance, to first order)."""
     from ..kinematics.derived import state_jacobian
     q, dq, ddq = est.q[rows], est.dq[rows], est.ddq[rows]
     gap = chain_state(q, dq, ddq, cfg.body, cfg.chair, seat_on=False).gap_B
     J = state_jacobian(q, dq, ddq, cfg.body, cfg.chair, seat_on=False, fn=lambda st: st.gap_B[:, None])
-    gap_sd = np.sqrt(np.einsum("nij,njk,nik->n", J, est.cov[rows], J))
-    return gap > np.maximum(0.003, 3 * gap_sd)
+    return gap, np.sqrt(np.einsum("nij,njk,nik->n", J, est.cov[rows], J))
+
+
+def lift_probability(gap, sd, *, contact_sd: float = GAP_CONTACT_SD_M, hover: float = HOVER_SCALE_M,
+                     prior: float = 0.5) -> np.ndarray:
+    """P(the thigh is off the seat | smoothed clearance gap ~ N(g, sd^2)), (n,).
+
+    On the seat the true clearance is 0 with scatter ``contact_sd``: the
+    smoothed gap is N(0, sd^2 + contact_sd^2).  Off it, the clearance is
+    exponential with mean ``hover``: the smoothed gap's density is
+    exp(-gap/h + sd^2/(2 h^2)) Phi(gap/sd - sd/h) / h.  ``prior``: the
+    probability of being off before the data.  All lengths in m."""
+    from scipy.special import log_ndtr
+    gap = np.asarray(gap, float)
+    sd = np.maximum(np.asarray(sd, float), 1e-6)
+    v_on = sd**2 + contact_sd**2
+    log_on = np.log(1.0 - prior) - 0.5 * gap**2 / v_on - 0.5 * np.log(2.0 * np.pi * v_on)
+    log_off = (np.log(prior) - np.log(hover) - gap / hover + 0.5 * (sd / hover) ** 2
+               + log_ndtr(gap / sd - sd / hover))
+    return 1.0 / (1.0 + np.exp(np.clip(log_on - log_off, -700.0, 700.0)))
+
+
+def seat_lifted(cfg, est: KinematicEstimate, rows) -> np.ndarray:
+    """The "auto" seat-contact rule, (n,) bool: where the thigh, smoothed
+    without the seat constraint (``est`` of the open chain), is more likely
+    off the seat edge B than on it, given its clearance and that clearance's
+    uncertainty (:func:`lift_probability`)."""
+    gap, sd = seat_gap(cfg, est, rows)
+    return lift_probability(gap, sd) > 0.5
 
 
 def median_clearance(cfg, meas: Measurements, rows) -> tuple[bool, str]:
@@ -190,5 +226,6 @@ def check_closure(state: ChainState, cfg, t, seat_on) -> None:
                              f"outside 0..{top:.3f} m)")
 
 
-__all__ = ["Motion", "Kalman", "smooth_kalman", "smooth_per_angle", "seat_lifted", "median_clearance",
+__all__ = ["Motion", "Kalman", "smooth_kalman", "smooth_per_angle", "seat_gap", "lift_probability", "seat_lifted",
+           "median_clearance",
            "lift_note", "mode_rows", "check_closure", "chain_model"]
