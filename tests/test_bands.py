@@ -3,14 +3,20 @@ batched chain Jacobians against the implementation they replaced: per
 parameter a full chain evaluation, its QP terms and Hessian rebuilt
 (tests/data/bands_reference.npz: inputs and results of that code on three
 windows of a simulated thrust: F_aN alone on 8 frames, F_aN with the seat
-contact lost half way, F_aN + F_aT + F_CN with the coefficients estimated)."""
+contact lost half way, F_aN + F_aT + F_CN with the coefficients estimated).
+That code had the regularised friction law without persistence: the stored
+numbers are checked with that model (``options.LEGACY``); the default model
+(static friction, persisting) is checked against the same rebuild-per-parameter
+procedure written out here."""
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from seatforce.estimation.constrained import estimate_forces
+from seatforce.estimation.constrained import _pin, _terms, estimate_forces
+from seatforce.estimation.options import LEGACY, EstimationOptions, body_perturbations
+from seatforce.estimation.qp import hessian_blocks
 from seatforce.estimation.perturb import same_motion
 from seatforce.kinematics import derived
 from seatforce.kinematics.derived import fd_jacobian, state_jacobian, state_jacobians
@@ -29,11 +35,12 @@ def ref():
 
 @pytest.mark.parametrize("case", ["aN", "aN_off", "three"])
 def test_bands_equal_the_previous_implementation(ref, case):
+    """The stored numbers hold when the model is the one they were made with (LEGACY)."""
     n = int(ref[f"{case}_frames"])
     s = slice(0, n)
     chair = replace(CHAIR, mu_sd=float(ref["mu_sd"]))
     r = estimate_forces(ref["t"][s], ref["q"][s], ref["dq"][s], ref["ddq"][s], ref["cov"][s], ref[f"{case}_y"][s],
-                        ref[f"{case}_var"][s], BODY, chair, ref[f"{case}_seat_on"][s], closed=True)
+                        ref[f"{case}_var"][s], BODY, chair, ref[f"{case}_seat_on"][s], closed=True, opts=LEGACY)
     x_ref = ref[f"{case}_x"]
     np.testing.assert_allclose(r.x, x_ref, rtol=0, atol=1e-6 * np.abs(x_ref).max())
     names = [k[len(case) + 9:] for k in ref if k.startswith(f"{case}_contrib_")]
@@ -85,3 +92,69 @@ def test_stacked_jacobian_equals_one_column_at_a_time(ref, open_chain, monkeypat
         np.testing.assert_array_equal(J1, J2)
         np.testing.assert_array_equal(
             Jg, state_jacobian(q, dq, ddq, BODY, CHAIR, seat_on=not open_chain, fn=lambda s: s.gap_B[:, None]))
+
+
+def _dense(D, B):
+    n, b = D.shape[0], D.shape[1]
+    H = np.zeros((n * b, n * b))
+    for k in range(n):
+        H[b * k:b * k + b, b * k:b * k + b] = D[k]
+        if k < n - 1:
+            H[b * k:b * k + b, b * k + b:b * k + 2 * b] = B[k]
+            H[b * k + b:b * k + 2 * b, b * k:b * k + b] = B[k].T
+    return H
+
+
+@pytest.mark.parametrize("case", ["aN", "aN_off", "three"])
+def test_default_bands_equal_a_hessian_rebuilt_per_parameter(ref, case):
+    """The default model's bands, source by source, against the procedure written out:
+    the Laplace part as the dense inverse of the Hessian built with the smoother's
+    covariance scaled by kin_var_scale, each systematic part as the first-order change
+    -H^-1 [(H_p - H) x + (g_p - g)] with the terms rebuilt at the moved parameter."""
+    n = int(ref[f"{case}_frames"])
+    s = slice(0, n)
+    chair = replace(CHAIR, mu_sd=float(ref["mu_sd"]))
+    args = (ref["t"][s], ref["q"][s], ref["dq"][s], ref["ddq"][s], ref["cov"][s], ref[f"{case}_y"][s],
+            ref[f"{case}_var"][s], BODY, chair, ref[f"{case}_seat_on"][s])
+    o = replace(EstimationOptions(), stick_time_s=3.0)
+    r = estimate_forces(*args, closed=True, opts=o)
+    t, q, dq, ddq, cov, y, yv, _, _, on = args
+    fr = r.friction
+    used = replace(chair, mu_B=fr.mu_B, mu_C=fr.mu_C)
+    first = estimate_forces(*args, closed=True, opts=o, bands=False)      # the same minimiser, no bands
+    np.testing.assert_allclose(first.x, r.x, atol=1e-9)
+    from seatforce.estimation.constrained import SpanProblem
+    sp = SpanProblem.build(t, q, dq, ddq, cov, y, yv, BODY, chair, on, closed=True, opts=o, bands=False)
+    T = sp.terms_at(used.mu_B, used.mu_C, fr.stick_time_s)
+    D, B, g = hessian_blocks(T)
+    Hinv = np.linalg.inv(_dense(_pin(D, on), B))
+    x = r.x.ravel()
+    dt = np.diff(t)
+
+    def change(Tp):
+        Dp, Bp, gp = hessian_blocks(Tp)
+        dH = _dense(Dp, Bp) - _dense(D, B)
+        rhs = (dH @ x + (gp - g).ravel()).reshape(-1, 12)
+        rhs[~on, 6] = 0.0; rhs[~on, 7] = 0.0
+        return (-(Hinv @ rhs.ravel())).reshape(-1, 12) ** 2
+
+    expected = {}
+    L = fr.cholesky()
+    for name, (dB, dC) in (("mu_B", L[:, 0]), ("mu_C", (0.0, L[1, 1]))):
+        Tp, *_ = _terms(q, dq, ddq, cov, sp.xbar, y, yv, BODY, chair, on, True, dt, o, mu_B=used.mu_B + dB,
+                        mu_C=used.mu_C + dC, W=T.W, ds_var=sp.ds_var, stick_time=fr.stick_time_s)
+        expected[name] = change(Tp)
+    for name, key, sd in body_perturbations(o):
+        other = BODY.scaled(**{key: 1 + sd})
+        Tp, *_ = _terms(q, dq, ddq, cov, sp.xbar, y, yv, other, used, on, True, dt, o, W=T.W, ds_var=sp.ds_var,
+                        stick_time=fr.stick_time_s)
+        expected[name] = change(Tp)
+    Tb, *_ = _terms(q, dq, ddq, o.kin_var_scale * cov, sp.xbar, y, yv, BODY, used, on, True, dt, o,
+                    stick_time=fr.stick_time_s, J_eom=sp.J_eom)
+    Db, Bb, _ = hessian_blocks(Tb)
+    expected["kinematics, force plate and friction indeterminacy"] = np.diagonal(
+        np.linalg.inv(_dense(_pin(Db, on), Bb))).reshape(-1, 12)
+    assert sorted(expected) == sorted(r.contributions)
+    for name, v in expected.items():
+        got = np.sqrt(r.contributions[name])
+        np.testing.assert_allclose(got, np.sqrt(np.clip(v, 0, None)), rtol=1e-5, atol=1e-6 * got.max(), err_msg=name)

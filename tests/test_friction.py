@@ -13,7 +13,8 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from seatforce import QUANTITIES
 from seatforce.cli.main import main
 from seatforce.estimation import friction as fr
-from seatforce.estimation.constrained import EstimationOptions, _tanh_moments, _terms
+from seatforce.estimation.constrained import EstimationOptions, _terms
+from seatforce.estimation.options import LEGACY
 from seatforce.estimation.qp import hessian_blocks
 from seatforce import load_trial
 
@@ -57,6 +58,7 @@ def test_a_measured_sensor_recovers_mu_on_a_sliding_trial(sensor, tmp_path):
     sim0, trial0 = _trial(tmp_path, "alone", **kw)
     ident0 = identify(trial0)
     assert ident0.report.friction.source == "prior" and "F_aN alone" in ident0.report.friction.note
+    assert "do not identify" in ident0.report.friction.note
     assert _nrmse(ident, sim) < 0.5 * _nrmse(ident0, sim0)
 
 
@@ -82,12 +84,13 @@ def test_posterior_sd_shrinks_with_more_data_and_is_the_prior_without_informatio
     assert f.source_C == "estimated" and f.sd_C < 0.5 * CHAIR.mu_sd and "mu_B left at the prior" in f.note
 
 
-def _small_problem(n=24, mu=(0.25, 0.35)):
-    """A sliding stretch of a push with F_aN and F_aT measured: the QP's terms."""
-    sim = simulate(SimOptions(kind="push", seed=9, measure=("F_aT",)))
+def _small_problem(n=24, mu=(0.25, 0.35), kind="push", start=15):
+    """A stretch of a trial with F_aN and F_aT measured (a push: sliding; a thrust from
+    frame 65: extension, then the hold's sticking): the QP's terms."""
+    sim = simulate(SimOptions(kind=kind, seed=9, measure=("F_aT",)))
     est = smooth_chain(sim.t_frames, sim.angles, AngleMeasurement(BODY, CHAIR, columns=(0, 1, 2)),
                        meas_sd=math.radians(0.5))
-    sl = slice(15, 15 + n)
+    sl = slice(start, start + n)
     xt = np.stack([sim.truth[q][sl] for q in QUANTITIES], 1)
     y = np.full((n, 12), np.nan); v = np.full((n, 12), np.inf)
     rng = np.random.default_rng(0)
@@ -96,13 +99,21 @@ def _small_problem(n=24, mu=(0.25, 0.35)):
     args = (est.q[sl], est.dq[sl], est.ddq[sl], est.cov[sl], xt, y, v, BODY, CHAIR, np.ones(n, bool), True,
             np.diff(sim.t_frames[sl]), EstimationOptions())
     T, st, ds_var, _ = _terms(*args, mu_B=mu[0], mu_C=mu[1])
-    th = np.stack([_tanh_moments(st.ds_B, np.sqrt(ds_var[:, 0]), 0.02)[0],
-                   _tanh_moments(st.ds_C, np.sqrt(ds_var[:, 1]), 0.02)[0]], 1)
+    th = np.stack([-T.c_B / mu[0], -T.c_C / mu[1]], 1)            # c = -mu th
     return T, th, np.array(mu)
 
 
-def test_profile_gradient_and_information_equal_a_dense_joint_gauss_newton():
-    T, th, mu = _small_problem()
+def _ar1_whitened(z, rho):
+    """Innovations of a first-order autoregression z (n,) with lag-one correlations rho (n-1,):
+    z_0 and (z_k - rho z_(k-1)) / sqrt(1 - rho^2), independent standard normals under the model."""
+    return np.concatenate([z[:1], (z[1:] - rho * z[:-1]) / np.sqrt(1.0 - rho**2)])
+
+
+@pytest.mark.parametrize("kind, start", [("push", 15), ("thrust", 65)])
+def test_profile_gradient_and_information_equal_a_dense_joint_gauss_newton(kind, start):
+    T, th, mu = _small_problem(kind=kind, start=start)
+    if kind == "thrust":                    # the hold: the persisting static friction couples frames
+        assert T.rho_B.max() > 0.5 and T.rho_C.max() > 0.5
     n = T.M.shape[0]
     D, B, g = hessian_blocks(T)
     H = np.zeros((12 * n, 12 * n))
@@ -121,8 +132,8 @@ def test_profile_gradient_and_information_equal_a_dense_joint_gauss_newton():
         X = z[:-2].reshape(n, 12); mB, mC = z[-2:]
         r = [np.einsum("nji,nj->ni", Lw, np.einsum("nij,nj->ni", T.M, X) - T.rhs).ravel(),
              ((X - np.where(has, T.y, 0)) / np.sqrt(np.where(has, T.y_var, 1)))[has],
-             np.sqrt(wB) * (X[:, 7] + mB * th[:, 0] * X[:, 6]),
-             np.sqrt(wC) * (X[:, 9] + mC * th[:, 1] * X[:, 8]),
+             _ar1_whitened(np.sqrt(wB) * (X[:, 7] + mB * th[:, 0] * X[:, 6]), T.rho_B),
+             _ar1_whitened(np.sqrt(wC) * (X[:, 9] + mC * th[:, 1] * X[:, 8]), T.rho_C),
              ((X[1:] - X[:-1]) / np.sqrt(T.rate_var)).ravel()]
         return np.concatenate(r)
 
@@ -140,18 +151,21 @@ def test_profile_gradient_and_information_equal_a_dense_joint_gauss_newton():
     # the profile's information: the Schur complement, i.e. the inverse of the joint inverse's mu block
     info_dense = np.linalg.inv(np.linalg.inv(Hj)[-2:, -2:])
     np.testing.assert_allclose(d.info, info_dense, rtol=1e-5)
-    assert d.info[0, 0] > 100 / CHAIR.mu_sd**2          # a sliding stretch with F_aT: far more than the prior
+    if kind == "push":
+        assert d.info[0, 0] > 100 / CHAIR.mu_sd**2      # a sliding stretch with F_aT: far more than the prior
 
 
 def test_existing_trials_give_the_same_results():
-    """With F_aN alone the friction estimate is off: the default run equals one with it switched off,
-    to the bit, and stays within the solver's tolerance (1e-3 N) of the numbers identify gave before
-    friction estimation existed (stored; later solver-path changes move them by ~1e-6 N)."""
+    """The stored numbers (identify before friction estimation existed; later solver-path changes
+    move them by ~1e-6 N) hold with the model they were made with (options.LEGACY: the regularised
+    friction law, no persistence), to the solver's tolerance (1e-3 N); there, with F_aN alone, the
+    friction estimate is off: the run equals one with it switched off, to the bit.  The default
+    model keeps the prior too (F_aN alone identifies neither coefficient on a thrust)."""
     ref = np.genfromtxt(ROOT / "tests" / "data" / "thrust_reference.csv", delimiter=",", names=True,
                         skip_header=1)
     trial = load_trial(ROOT / "examples" / "thrust")
-    ident = identify(trial)
-    off = identify(trial, options=replace(EstimationOptions(), estimate_mu="off"))
+    ident = identify(trial, options=LEGACY)
+    off = identify(trial, options=replace(LEGACY, estimate_mu="off"))
     assert ident.report.friction.source == "prior"
     for a, b in ((ident.x, off.x), (ident.lo, off.lo), (ident.hi, off.hi)):
         np.testing.assert_array_equal(a, b)
@@ -159,6 +173,8 @@ def test_existing_trials_give_the_same_results():
     for k, q in enumerate(QUANTITIES):
         for arr, suffix in ((ident.x, ""), (ident.lo, "_lo"), (ident.hi, "_hi")):
             np.testing.assert_allclose(arr[rows, k], ref[q + suffix], rtol=1e-6, atol=1e-3, err_msg=q + suffix)
+    default = identify(trial).report.friction
+    assert default.source == "prior" and "do not identify" in default.note and "F_aN alone" in default.note
 
 
 def test_offset_model_estimates_one_shared_shift(tmp_path):

@@ -41,11 +41,27 @@ def _problem(n=40, seat_off_from=None, seed=0, measured=("F_aN",)):
     return T, seat_on
 
 
+def _friction_cost_plain(cp, X, T):
+    """The friction terms written out from their definition: per contact the standardised
+    residual z_k = (F_T - c F_N)_k / sqrt(v_k) is a first-order autoregression with lag-one
+    correlations rho, started afresh after a frame without a term (v = inf)."""
+    cost = 0
+    for iN, iT, c, v, rho in ((6, 7, T.c_B, T.v_B, T.rho_B), (8, 9, T.c_C, T.v_C, T.rho_C)):
+        z = [None if not np.isfinite(v[k]) else (X[k, iT] - c[k] * X[k, iN]) / np.sqrt(v[k]) for k in range(len(v))]
+        for k, zk in enumerate(z):
+            if zk is None:
+                continue
+            r = 0.0 if (k == 0 or z[k - 1] is None or rho is None) else rho[k - 1]
+            cost += 0.5 * cp.square(zk - r * (z[k - 1] if r else 0)) / (1.0 - r**2)
+    return cost
+
+
 @pytest.mark.parametrize("off_from, measured", [(None, ("F_aN",)), (25, ("F_aN",)),
                                                (None, ("F_aN", "F_aT", "F_CN")), (25, ("F_aT", "F_BN", "F_CN"))])
 def test_clarabel_equals_cvxpy_and_satisfies_kkt(off_from, measured):
     cp = pytest.importorskip("cvxpy")
     T, seat_on = _problem(seat_off_from=off_from, measured=measured)
+    assert T.rho_C is not None and T.rho_C.max() > 0.5          # static friction persists: the coupled term
     D, B, g = hessian_blocks(T)
     qp = ForceQP(seat_on)
     muB, muC = CHAIR.mu_B + 0.2, CHAIR.mu_C + 0.2
@@ -65,9 +81,7 @@ def test_clarabel_equals_cvxpy_and_satisfies_kkt(off_from, measured):
         cost += 0.5 * cp.sum_squares(L.T @ e)
         for j in np.flatnonzero(np.isfinite(T.y[k]) & np.isfinite(T.y_var[k])):
             cost += 0.5 * (X[k, j] - T.y[k, j]) ** 2 / T.y_var[k, j]
-        if seat_on[k]:
-            cost += 0.5 * (X[k, 7] - T.c_B[k] * X[k, 6]) ** 2 / T.v_B[k]
-        cost += 0.5 * (X[k, 9] - T.c_C[k] * X[k, 8]) ** 2 / T.v_C[k]
+    cost += _friction_cost_plain(cp, X, T)
     for k in range(n - 1):
         cost += 0.5 * cp.sum(cp.multiply(1.0 / T.rate_var[k], cp.square(X[k + 1] - X[k])))
     cons = [X[:, 0] >= 0, X[:, 8] >= 0, cp.abs(X[:, 9]) <= muC * X[:, 8]]
@@ -154,16 +168,22 @@ def test_bands_cover_the_truth_and_widen_while_sticking(near_liftoff):
     assert np.median(width[slip == "stick"]) > 1.3 * np.median(width[slip != "stick"])
 
 
-def test_qp_recovers_the_truth_from_clean_data(tmp_path):
+@pytest.mark.parametrize("slip_model, bound", [("regularised", 0.04), ("static", 0.07)])
+def test_qp_recovers_the_truth_from_clean_data(tmp_path, slip_model, bound):
+    """With the simulator's own friction law (regularised) clean data give the truth within 4 % of
+    each range; the default law (static friction: a contact at rest sticks, one that moves slides
+    on the cone's edge) differs from the simulator's at slip speeds below ~2 cm/s, where the
+    simulator's friction is -mu tanh(ds / 0.02) F_N: within 7 %."""
     sim = simulate(SimOptions(kind="thrust", seed=5, angle_sd_deg=0.05, force_sd_N=0.5))
     write_trial(sim, tmp_path / "t")
-    ident = identify(load_trial(tmp_path / "t"))
+    opts = EstimationOptions(slip_model=slip_model, **({"v_slip": 0.02} if slip_model == "regularised" else {}))
+    ident = identify(load_trial(tmp_path / "t"), options=opts)
     idx = np.searchsorted(sim.truth["time"], ident.time - 1e-9)
     for k, q in enumerate(QUANTITIES):
         rng = np.ptp(sim.truth[q])
         if rng > 1:
             e = np.sqrt(np.mean((ident.x[:, k] - sim.truth[q][idx]) ** 2)) / rng
-            assert e < 0.05, (q, e)
+            assert e < bound, (q, e)
 
 
 def test_seat_contact_auto_finds_the_lift_off(tmp_path):

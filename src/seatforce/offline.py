@@ -131,7 +131,9 @@ class _OnDask:
 
     def map(self, fn, items, *args, bar=None):
         from dask.distributed import as_completed
-        args = [self.client.scatter(a, broadcast=True) if isinstance(a, Estimator) else a for a in args]
+        # a fresh key per call (hash=False): the same estimator scattered again under its content hash
+        # would share the key of an earlier call's future, and lose it when that one is released
+        args = [self.client.scatter(a, broadcast=True, hash=False) if isinstance(a, Estimator) else a for a in args]
         futs = [self.client.submit(fn, it, *args, pure=False) for it in items]
         index = {f.key: i for i, f in enumerate(futs)}
         out = [None] * len(futs)
@@ -171,14 +173,14 @@ def _solve(est: Estimator, spans, runner, measured: MeasuredForces, mot: Recordi
     if est.method is Method.QP and runner.local and mot.t.size <= AUTO_WINDOW_FRAMES:
         problems = [est.span_problem(sp) for sp in spans]
 
-        def evaluate(mu, sd, P, *, bounded, schur):
-            return fr.sum_derivatives([p.profile(mu, sd, P, bounded=bounded, schur=schur) for p in problems])
+        def evaluate(mu, sd, P, **kw):
+            return fr.sum_derivatives([p.profile(mu, sd, P, **kw) for p in problems])
         friction = est.friction(evaluate, measured=names, seat_any=seat_any)
         return friction, [est.forces(sp, friction, problem=p) for sp, p in zip(spans, problems)]
 
-    def evaluate(mu, sd, P, *, bounded, schur):
+    def evaluate(mu, sd, P, **kw):
         with _bar(len(spans), "friction", progress) as bar:
-            return fr.sum_derivatives(runner.map(span_profile, spans, est, mu, sd, P, bounded, schur, bar=bar))
+            return fr.sum_derivatives(runner.map(span_profile, spans, est, mu, sd, P, kw, bar=bar))
     friction = est.friction(evaluate, measured=names, seat_any=seat_any)
     with _bar(len(spans), "windows", progress) as bar:
         return friction, runner.map(span_forces, spans, est, friction, bar=bar)

@@ -25,7 +25,7 @@ from ..model.dynamics import IDX, equations_of_motion, friction_ratio_slip
 from ..kinematics.derived import state_jacobian, state_jacobians
 from ..linalg import cholesky, inverse_blocks
 from . import friction as fr
-from . import perturb
+from . import perturb, persistence, slip
 from .exact import solve_tied
 from .qp import ForceQP, QPTerms, hessian_blocks
 from .results import ContactDiagnostics, ForceEstimate, FrictionEstimate
@@ -38,12 +38,13 @@ from .options import EstimationOptions, body_perturbations, body_uncertainty  # 
 
 def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_on, closed: bool,
            dt, opts: EstimationOptions, *, mu_B=None, mu_C=None, W=None, ds_var=None, base=None,
-           J_eom=None):
+           J_eom=None, stick_time: float | None = None):
     """QPTerms for given parameters (W and the slip speeds' variance reused
     when passed: a systematic perturbation changes neither), and the
     ChainState, ds variance and Jacobian of the equations' residual used
     (None when W was given without it).  ``base`` = (st, M, rhs) of the same
-    body, when only friction changes."""
+    body, when only friction changes; ``stick_time`` (s): static friction's
+    persistence (None: :func:`stick_time_of` the options)."""
     W_given = W
     J = J_eom
     if base is None:
@@ -70,13 +71,20 @@ def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_o
     if ds_var is None:
         Js = jac["ds"]
         ds_var = np.einsum("nij,njk,nik->ni", Js, P_state, Js)
-    slip_terms = _friction_terms(_friction_moments(st, ds_var, opts), chair.mu_B if mu_B is None else mu_B,
-                                 chair.mu_C if mu_C is None else mu_C, xbar, seat_on, opts)
+    slip_terms = slip.friction_terms(slip.contact_moments(st, ds_var, opts), chair.mu_B if mu_B is None else mu_B,
+                                     chair.mu_C if mu_C is None else mu_C, xbar, seat_on, dt, opts,
+                                     stick_time=stick_time_of(opts) if stick_time is None else stick_time)
     rate_sd = np.array([opts.rate_sd_N] * 10 + [opts.rate_sd_Nm] * 2)
     rate_var = rate_sd[None, :] ** 2 * np.asarray(dt)[:, None]
     y, y_var = _as_measured(y, y_var, n)
     T = QPTerms(M, rhs, W, y, y_var, **slip_terms, seat_on=np.asarray(seat_on, bool), rate_var=rate_var)
     return T, st, ds_var, (J if W_given is None else J_eom)
+
+
+def stick_time_of(opts: EstimationOptions) -> float:
+    """The persistence of static friction (s) the options fix, or their default
+    where it is to be chosen per recording (``stick_time_s`` None)."""
+    return opts.stick_time_default_s if opts.stick_time_s is None else float(opts.stick_time_s)
 
 
 def _eom_weights(J, P_state, opts: EstimationOptions):
@@ -87,46 +95,6 @@ def _eom_weights(J, P_state, opts: EstimationOptions):
     floor = np.array([opts.eom_floor_N, opts.eom_floor_N, opts.eom_floor_Nm] * 3) ** 2
     S[:, np.arange(9), np.arange(9)] += floor
     return np.linalg.inv(S)
-
-
-def _friction_moments(st, ds_var, opts: EstimationOptions):
-    """E[tanh], E[tanh^2], E[sech^2] of the slip law at B and at C (each a
-    triple of (n,)), over the slip speeds' uncertainty (variance ds_var (n, 2))."""
-    return tuple(_tanh_moments(ds, np.sqrt(ds_var[:, j]), opts.v_slip) for j, ds in enumerate((st.ds_B, st.ds_C)))
-
-
-def _friction_terms(moments, mu_B, mu_C, xbar, seat_on, opts: EstimationOptions):
-    """The QP's friction terms (F_T - c F_N)^2 / v at coefficients mu_B, mu_C,
-    from the slip law's moments (:func:`_friction_moments`): {"c_B", "c_C",
-    "v_B", "v_C": (n,)}, the QPTerms fields."""
-    out = []
-    for mu, (th, th2, sech2), iN in ((mu_B, moments[0], IDX["F_BN"]), (mu_C, moments[1], IDX["F_CN"])):
-        # the friction law is steep near zero slip: averaged over the slip speed's uncertainty
-        # (Gauss-Hermite) instead of linearised
-        c = -mu * th
-        var_c = (mu**2 * np.maximum(th2 - th**2, 0.0) + opts.sd_slide**2 * th2
-                 + (opts.stick_fraction * mu) ** 2 * sech2)
-        scale = np.maximum(xbar[:, iN], 0.0) + opts.normal_scale_floor_N
-        out.append((c, var_c * scale**2 + 1.0))
-    (c_B, v_B), (c_C, v_C) = out
-    return {"c_B": c_B, "c_C": c_C, "v_B": np.where(seat_on, v_B, np.inf), "v_C": v_C}
-
-
-_GH_X, _GH_W = np.polynomial.hermite_e.hermegauss(15)
-_GH_W = _GH_W / _GH_W.sum()
-
-
-def _tanh_moments(mean, sd, v):
-    """E[tanh(s/v)], E[tanh(s/v)^2], E[sech(s/v)^2] for s ~ N(mean, sd^2)."""
-    s = mean[:, None] + sd[:, None] * _GH_X[None, :]
-    th = np.tanh(s / v)
-    return th @ _GH_W, (th**2) @ _GH_W, (1.0 - th**2) @ _GH_W
-
-
-def _slip_labels(ds, on, v):
-    lab = np.where(ds > v, "slide+", np.where(ds < -v, "slide-", "stick")).astype(object)
-    lab[~on] = "off"
-    return lab
 
 
 @dataclass
@@ -163,6 +131,7 @@ class SpanProblem:
     st: object
     ds_var: np.ndarray
     J_eom: np.ndarray
+    moments: tuple
     core: slice | None = None
     _last: tuple | None = None
 
@@ -183,20 +152,40 @@ class SpanProblem:
         if qp is None or qp.n != n or not np.array_equal(qp.seat_on, seat_on):
             qp = ForceQP(seat_on)
         return cls(t, q, dq, ddq, P_state, P_exempt, y, y_var, body, chair, seat_on, closed, opts, bands, qp,
-                   xbar, T, st, ds_var, J_eom, core)
+                   xbar, T, st, ds_var, J_eom, slip.contact_moments(st, ds_var, opts), core)
 
     @property
     def measured(self) -> list[str]:
         """The quantities measured in at least one frame of the span."""
         return [q for q, j in IDX.items() if np.isfinite(self.y[:, j]).any()]
 
-    def terms_at(self, mu_B: float, mu_C: float) -> QPTerms:
-        """The QP's terms at friction coefficients mu_B, mu_C (the rest unchanged)."""
-        if (mu_B, mu_C) == (self.chair.mu_B, self.chair.mu_C):
+    def terms_at(self, mu_B: float, mu_C: float, stick_time: float | None = None, *,
+                 framewise: bool = False) -> QPTerms:
+        """The QP's terms at friction coefficients mu_B, mu_C and static friction's
+        persistence ``stick_time`` (s; None: the options'), the rest unchanged;
+        ``framewise``: without any prior that couples frames (no random walk, no
+        persistence): what the frames say one by one."""
+        tau = 0.0 if framewise else stick_time_of(self.opts) if stick_time is None else float(stick_time)
+        if not framewise and (mu_B, mu_C, tau) == (self.chair.mu_B, self.chair.mu_C, stick_time_of(self.opts)):
             return self.T
-        return _terms(self.q, self.dq, self.ddq, self.P_state, self.xbar, self.y, self.y_var, self.body,
-                      self.chair, self.seat_on, self.closed, np.diff(self.t), self.opts, mu_B=float(mu_B),
-                      mu_C=float(mu_C), W=self.T.W, ds_var=self.ds_var, base=(self.st, self.T.M, self.T.rhs))[0]
+        T = replace(self.T, **self._friction_terms(float(mu_B), float(mu_C), tau))
+        return replace(T, rate_var=np.full_like(T.rate_var, np.inf)) if framewise else T
+
+    def _friction_terms(self, mu_B: float, mu_C: float, tau: float, moments=None) -> dict:
+        """The friction terms (:func:`.slip.friction_terms`) at mu_B, mu_C and
+        persistence tau (s), from the span's slip moments (or ``moments``)."""
+        return slip.friction_terms(self.moments if moments is None else moments, mu_B, mu_C, self.xbar,
+                                   self.seat_on, np.diff(self.t), self.opts, stick_time=tau)
+
+    def log_evidence(self, mu, stick_times) -> np.ndarray:
+        """The log-evidence of the span's core (:func:`.persistence.log_evidence`) at
+        coefficients mu (2,) for each persistence of ``stick_times`` (s), (m,)."""
+        out = []
+        for tau in stick_times:
+            T = self.terms_at(mu[0], mu[1], tau)
+            D, B, g = hessian_blocks(T)
+            out.append(persistence.log_evidence(cholesky(_pin(D, self.seat_on), B), g, T, rows=self.core))
+        return np.array(out)
 
     def _solve(self, mu, T: QPTerms, D, B, g, bound):
         """The QP at coefficients mu (terms T) with Coulomb bounds ``bound`` (mu_B,max,
@@ -208,11 +197,15 @@ class SpanProblem:
         self._last = (key, sol)
         return sol
 
-    def profile(self, mu, sd, P, *, bounded: bool, schur: bool = True):
+    def profile(self, mu, sd, P, *, bounded: bool, schur: bool = True, stick_time: float | None = None,
+                evidence: tuple = (), framewise: bool = False):
         """Profile derivatives (:func:`.friction.profile_derivatives`, over the core) at
-        coefficients mu (2,): the minimiser of the QP with bounds mu + k max(sd, sd_slide),
-        or of the problem without bounds.  None when the QP fails."""
-        Tm = self.terms_at(mu[0], mu[1])
+        coefficients mu (2,) and persistence ``stick_time`` (s) (``framewise``:
+        without the priors that couple frames, :meth:`terms_at`): the minimiser of
+        the QP with bounds mu + k max(sd, sd_slide), or of the problem without
+        bounds; with the core's log-evidence at each persistence of ``evidence``
+        (s).  None when the QP fails."""
+        Tm = self.terms_at(mu[0], mu[1], stick_time, framewise=framewise)
         D, B, g = hessian_blocks(Tm)
         fac = cholesky(_pin(D, self.seat_on), B)
         if bounded:
@@ -222,16 +215,16 @@ class SpanProblem:
             x = sol.x
         else:
             x = fac.solve(-g)
-        th = np.stack([_tanh_moments(self.st.ds_B, np.sqrt(self.ds_var[:, 0]), self.opts.v_slip)[0],
-                       _tanh_moments(self.st.ds_C, np.sqrt(self.ds_var[:, 1]), self.opts.v_slip)[0]], 1)
-        return fr.profile_derivatives(Tm, x, th, P, fac, schur=schur, rows=self.core)
+        th = np.stack([m.e1 for m in self.moments], 1)
+        d = fr.profile_derivatives(Tm, x, th, P, fac, schur=schur, rows=self.core)
+        return replace(d, log_evidence=self.log_evidence(mu, evidence)) if evidence else d
 
     def solve(self, friction: FrictionEstimate) -> ForceEstimate:
         """The estimate (with bands if asked) at the given friction coefficients:
         the Coulomb bound is mu + k sd (an estimate's sd never below the
         friction law's own scatter)."""
         used = replace(self.chair, mu_B=friction.mu_B, mu_C=friction.mu_C)
-        T = self.terms_at(used.mu_B, used.mu_C)
+        T = self.terms_at(used.mu_B, used.mu_C, friction.stick_time_s)
         D, B, g = hessian_blocks(T)
         floor = self.opts.sd_slide if friction.source == "estimated" else 0.0
         k = self.opts.mu_bound_sds
@@ -241,8 +234,9 @@ class SpanProblem:
         x[~self.seat_on, IDX["F_BN"]] = 0.0
         x[~self.seat_on, IDX["F_BT"]] = 0.0
         n = self.t.size
-        contacts = ContactDiagnostics(_slip_labels(self.st.ds_B, self.seat_on, self.opts.v_slip),
-                                      _slip_labels(self.st.ds_C, np.ones(n, bool), self.opts.v_slip), sol.active)
+        mB, mC = self.moments
+        contacts = ContactDiagnostics(slip.slip_labels(mB, self.st.ds_B, self.seat_on, self.opts),
+                                      slip.slip_labels(mC, self.st.ds_C, np.ones(n, bool), self.opts), sol.active)
         if not self.bands:
             return ForceEstimate(self.t, x, None, None, None, sol.report, contacts, friction)
         contrib = self._band_variance(T, D, B, x, friction, used)
@@ -257,7 +251,8 @@ class SpanProblem:
         (F_BN, F_BT pinned where the seat contact is off) and, to first order,
         the systematic parameters (friction coefficients, body parameters)."""
         fac = cholesky(_pin(D, self.seat_on), B)
-        contrib = {"kinematics, force plate and friction indeterminacy": self._laplace_variance(T, fac, B, used)}
+        contrib = {"kinematics, force plate and friction indeterminacy":
+                   self._laplace_variance(T, fac, used, friction.stick_time_s)}
         grad = self._gradient_changes(T, x, friction, used)
         if grad:
             R = np.stack(list(grad.values()), axis=-1)        # (n, 12, p)
@@ -268,7 +263,7 @@ class SpanProblem:
                 contrib[name] = dX[:, :, k] ** 2
         return contrib
 
-    def _laplace_variance(self, T: QPTerms, fac, B, used: Chair):
+    def _laplace_variance(self, T: QPTerms, fac, used: Chair, tau: float):
         """diag(H^-1) with the smoother's covariance calibrated (``kin_var_scale``):
         the same terms with the kinematic covariance scaled in the equations'
         weights and the slip moments (the insensitive-angle frames exempt)."""
@@ -285,9 +280,9 @@ class SpanProblem:
                                     fn=lambda c: np.stack([c.ds_B, c.ds_C], 1))
                 ds_band = np.einsum("nij,njk,nik->ni", Js, P_band, Js)
             Tb = replace(T, W=_eom_weights(self.J_eom, P_band, o),
-                         **_friction_terms(_friction_moments(self.st, ds_band, o), used.mu_B, used.mu_C, self.xbar,
-                                           self.seat_on, o))
-            Sig = inverse_blocks(_pin(hessian_blocks(Tb)[0], self.seat_on), B)
+                         **self._friction_terms(used.mu_B, used.mu_C, tau, slip.contact_moments(self.st, ds_band, o)))
+            Db, Bb, _ = hessian_blocks(Tb)
+            Sig = inverse_blocks(_pin(Db, self.seat_on), Bb)
         return np.clip(np.diagonal(Sig, axis1=1, axis2=2), 0.0, None)
 
     def _gradient_changes(self, T: QPTerms, x, friction: FrictionEstimate, used: Chair) -> dict:
@@ -298,10 +293,9 @@ class SpanProblem:
             # the coefficients' (posterior) uncertainty, moved along the columns of its Cholesky factor:
             # the sum of the two squared changes is the first-order variance, correlation included
             L = friction.cholesky()
-            moments = _friction_moments(self.st, self.ds_var, o)
             for name, (dB, dC) in (("mu_B", L[:, 0]), ("mu_C", (0.0, L[1, 1]))):
                 grad[name] = perturb.friction_gradient_change(
-                    T, x, **_friction_terms(moments, used.mu_B + dB, used.mu_C + dC, self.xbar, self.seat_on, o))
+                    T, x, **self._friction_terms(used.mu_B + dB, used.mu_C + dC, friction.stick_time_s))
         g0 = perturb.eom_gradient(T.W, T.M, T.rhs, x)
         for name, key, sd in body_perturbations(o):
             grad[name] = perturb.body_gradient_change(T, x, self.st, self.body, self.body.scaled(**{key: 1 + sd}),
@@ -333,8 +327,8 @@ def _first_estimate(t, st0, M0, rhs0, y, seat_on, chair: Chair, opts: Estimation
 
 def span_friction(spans: list["SpanProblem"], chair: Chair, opts: EstimationOptions) -> FrictionEstimate:
     """The friction coefficients of the spans of one recording (in this process)."""
-    def evaluate(mu, sd, P, *, bounded, schur):
-        return fr.sum_derivatives([sp.profile(mu, sd, P, bounded=bounded, schur=schur) for sp in spans])
+    def evaluate(mu, sd, P, **kw):
+        return fr.sum_derivatives([sp.profile(mu, sd, P, **kw) for sp in spans])
     measured = sorted({q for sp in spans for q in sp.measured})
     return fr.estimate_friction(evaluate, chair, opts, measured=measured,
                                 seat_any=any(bool(sp.seat_on.any()) for sp in spans))
@@ -376,11 +370,6 @@ def _pin(D, seat_on):
     D[~seat_on, IDX["F_BN"], IDX["F_BN"]] += 1e12
     D[~seat_on, IDX["F_BT"], IDX["F_BT"]] += 1e12
     return D
-
-
-def _pinned_blocks(Tm, seat_on):
-    D, B, _ = hessian_blocks(Tm)
-    return _pin(D, seat_on), B
 
 
 def _as_measured(y, y_var, n):

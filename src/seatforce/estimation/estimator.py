@@ -262,9 +262,10 @@ class Estimator:
                           take(span.state, c), span.seat_on[c])
 
 
-def span_profile(span: Span, estimator: Estimator, mu, sd, P, bounded: bool, schur: bool):
-    """One span's profile derivatives (a task: the span's problem built where it runs)."""
-    return estimator.span_problem(span).profile(mu, sd, P, bounded=bounded, schur=schur)
+def span_profile(span: Span, estimator: Estimator, mu, sd, P, kw: dict):
+    """One span's profile derivatives (a task: the span's problem built where it
+    runs; ``kw``: :meth:`.constrained.SpanProblem.profile`'s keywords)."""
+    return estimator.span_problem(span).profile(mu, sd, P, **kw)
 
 
 def span_forces(span: Span, estimator: Estimator, friction: FrictionEstimate) -> SpanResult:

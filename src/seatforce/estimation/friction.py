@@ -38,26 +38,22 @@ from typing import Callable, Sequence
 import numpy as np
 
 from ..model.body import Chair
-from ..model.dynamics import IDX
+from . import persistence
 from .options import EstimationOptions
-from .qp import QPTerms
+from .qp import QPTerms, friction_precision, tri_mult
 from .results import FrictionEstimate
-
-_CONTACTS = ((IDX["F_BN"], IDX["F_BT"]), (IDX["F_CN"], IDX["F_CT"]))
 
 
 @dataclass(frozen=True)
 class ProfileDerivatives:
     """At one (x, mu): grad (p,) of the data's part of the profile cost,
-    info (p, p) its Gauss-Newton curvature (the data's information about theta)."""
+    info (p, p) its Gauss-Newton curvature (the data's information about theta);
+    log_evidence (m,): the log-evidence at each persistence asked for
+    (:mod:`.persistence`), or None."""
 
     grad: np.ndarray
     info: np.ndarray
-
-
-def _weights(v):
-    ok = np.isfinite(v)
-    return np.where(ok, 1.0 / np.where(ok, v, 1.0), 0.0)
+    log_evidence: np.ndarray | None = None
 
 
 def profile_derivatives(T: QPTerms, x, th, P, fac, *, schur: bool = True, rows: slice | None = None
@@ -84,14 +80,15 @@ def profile_derivatives(T: QPTerms, x, th, P, fac, *, schur: bool = True, rows: 
     grad = np.zeros(p)
     info = np.zeros((p, p))
     G = np.zeros((n, 12, p))
-    for j, ((iN, iT), c, v) in enumerate(zip(_CONTACTS, (T.c_B, T.c_C), (T.v_B, T.v_C))):
-        w = _weights(v)
+    for j, ((iN, iT), c, v, rho) in enumerate(T.friction()):
+        q0, q1 = friction_precision(v, rho)
         a = th[:, j] * x[:, iN]                  # d r / d mu_j, r = F_T - c F_N
-        r = x[:, iT] - c * x[:, iN]
-        grad += np.sum((w * r * a)[keep]) * P[j]
-        info += np.sum((w * a * a)[keep]) * np.outer(P[j], P[j])
-        G[:, iT, :] += (w * a)[:, None] * P[j][None, :]
-        G[:, iN, :] += (-w * a * c)[:, None] * P[j][None, :]
+        Qa = tri_mult(q0, q1, a)
+        Qr = tri_mult(q0, q1, x[:, iT] - c * x[:, iN])
+        grad += np.sum((Qr * a)[keep]) * P[j]
+        info += np.sum((Qa * a)[keep]) * np.outer(P[j], P[j])
+        G[:, iT, :] += Qa[:, None] * P[j][None, :]
+        G[:, iN, :] += (-Qa * c)[:, None] * P[j][None, :]
     if schur:
         HiG = fac.solve(G)                                   # (n, 12, p)
         info = info - np.einsum("nip,niq->pq", G[keep], HiG[keep])
@@ -102,7 +99,8 @@ def sum_derivatives(parts: Sequence[ProfileDerivatives | None]) -> ProfileDeriva
     """The derivatives of a recording from those of its spans (None if any span failed)."""
     if any(d is None for d in parts) or not parts:
         return None
-    return ProfileDerivatives(sum(d.grad for d in parts), sum(d.info for d in parts))
+    z = None if any(d.log_evidence is None for d in parts) else sum(d.log_evidence for d in parts)
+    return ProfileDerivatives(sum(d.grad for d in parts), sum(d.info for d in parts), z)
 
 
 def parametrisation(model: str, free) -> np.ndarray:
@@ -135,64 +133,89 @@ def gauss_newton_step(d: ProfileDerivatives, theta, Lam, *, max_step: float):
 PRIOR_NOTE = "trial.toml's mu_B, mu_C and mu_sd"
 
 Evaluate = Callable[..., "ProfileDerivatives | None"]
-"""``evaluate(mu (2,), sd (2,), P, *, bounded, schur) -> ProfileDerivatives``
-summed over a recording's spans, or None where a constrained solve failed."""
+"""``evaluate(mu (2,), sd (2,), P, *, bounded, schur, stick_time, evidence=()) -> ProfileDerivatives``
+summed over a recording's spans, or None where a constrained solve failed
+(``stick_time``: static friction's persistence, s; ``evidence``: the
+persistences to give the log-evidence at, :mod:`.persistence`)."""
 
 
 def friction_wanted(opts: EstimationOptions, measured: Sequence[str]) -> tuple[bool, str]:
-    """Whether to estimate the coefficients, and why not.  "auto": only where
-    two or more quantities are measured: with one (F_aN alone, say) each frame
-    has 9 equations + 1 measurement + 2 friction laws for 12 unknowns, no
-    redundancy that could tell mu."""
-    if opts.estimate_mu not in ("auto", "on", "off"):
+    """Whether to search for the coefficients, and why not.  "auto" and "on":
+    always (the data's information then decides, coefficient by coefficient:
+    :meth:`_Search.identifiable`); "count": only where two or more quantities
+    are measured (the earlier rule: with F_aN alone each frame with the seat
+    contact on has 9 equations + 1 measurement + 2 friction laws for 12
+    unknowns, no redundancy that could tell mu); "off": never."""
+    if opts.estimate_mu not in ("auto", "on", "count", "off"):
         raise ValueError(f"unknown estimate_mu {opts.estimate_mu!r}")
     if opts.estimate_mu == "off":
         return False, PRIOR_NOTE + " (estimation off)"
-    if opts.estimate_mu == "auto" and len(measured) < 2:
+    if opts.estimate_mu == "count" and len(measured) < 2:
         alone = measured[0] if measured else "no measured force"
         return False, PRIOR_NOTE + f": not identifiable from {alone} alone (no redundant equation per frame)"
     return True, ""
 
 
-def estimate_friction(evaluate: Evaluate, chair: Chair, opts: EstimationOptions, *, measured: Sequence[str],
-                      seat_any: bool) -> FrictionEstimate:
-    """The friction coefficients of a recording: the prior, or their posterior
-    from the data (Gauss-Newton on the profile posterior): first on the
-    problem without its bounds (block-tridiagonal solves, O(n) each), then
-    with them (one QP per step and span) until the step is below ``opts.mu_tol``.
+def estimate_friction(evaluate: Evaluate | None, chair: Chair, opts: EstimationOptions, *,
+                      measured: Sequence[str], seat_any: bool) -> FrictionEstimate:
+    """The friction model of a recording: static friction's persistence
+    (:func:`.persistence.choose`, at the prior coefficients) and the
+    coefficients: the prior, or their posterior from the data (Gauss-Newton
+    on the profile posterior): first on the problem without its bounds
+    (block-tridiagonal solves, O(n) each), then with them (one QP per step
+    and span) until the step is below ``opts.mu_tol``.
 
+    The coefficients are searched with independent frames (persistence 0):
+    a sticking contact's friction says nothing about mu, but the persistence
+    would couple it to the neighbouring sliding frames and lend mu an
+    information that is the prior's structure, not the data's (with F_aN
+    alone, 25 % of the prior's on a simulated 12 s recording).
+
+    evaluate : the recording's profile derivatives (:data:`Evaluate`), or None
+    (no recording to learn from: the prior and the default persistence);
     measured : the quantities measured anywhere in the recording; seat_any :
     the seat contact is on somewhere (else mu_B has no term).
     """
-    prior = FrictionEstimate(chair.mu_B, chair.mu_C, chair.mu_sd, chair.mu_sd, "prior", PRIOR_NOTE)
+    tau, tau_source, z = persistence.choose(evaluate, (chair.mu_B, chair.mu_C), opts)
+    prior = FrictionEstimate(chair.mu_B, chair.mu_C, chair.mu_sd, chair.mu_sd, "prior", PRIOR_NOTE,
+                             stick_time_s=tau, stick_time_source=tau_source, log_evidence=z)
     wanted, why = friction_wanted(opts, measured)
-    if not wanted:
-        return replace(prior, note=why)
+    if not wanted or evaluate is None:
+        return replace(prior, note=why or PRIOR_NOTE + ": no recording to estimate them from")
     if chair.mu_sd <= 0:
         return replace(prior, note=PRIOR_NOTE + ": mu_sd = 0, the coefficients are taken as known")
     if opts.mu_method not in ("gauss-newton", "alternating"):
         raise ValueError(f"unknown mu_method {opts.mu_method!r}")
-    return _Search(evaluate, chair, opts, seat_any).run(prior)
+    note = (f"; from {measured[0]} alone only frames without the seat contact have a redundant equation"
+            if len(measured) == 1 else "")
+    est = _Search(evaluate, chair, opts, seat_any, 0.0).run(prior, why_not=note)
+    return replace(est, stick_time_s=tau, stick_time_source=tau_source, log_evidence=z)
 
 
 class _Search:
-    """The Gauss-Newton search of :func:`estimate_friction`, step by step."""
+    """The Gauss-Newton search of :func:`estimate_friction`, step by step (at
+    static friction's persistence tau, s)."""
 
     NAMES = ("mu_B", "mu_C")
 
-    def __init__(self, evaluate: Evaluate, chair: Chair, opts: EstimationOptions, seat_any: bool):
-        self.evaluate, self.opts = evaluate, opts
+    def __init__(self, evaluate: Evaluate, chair: Chair, opts: EstimationOptions, seat_any: bool, tau: float):
+        self.opts, self.tau = opts, tau
+        self.evaluate = lambda mu, sd, P, **kw: evaluate(mu, sd, P, stick_time=tau, **kw)
         self.sd0 = chair.mu_sd
         self.mu0 = np.array([chair.mu_B, chair.mu_C])
         self.P = parametrisation(opts.mu_model, (seat_any, True))
         self.schur = opts.mu_method == "gauss-newton"
         self.steps = {False: 0, True: 0}
         self.weak: list[str] = []
-
     def identifiable(self) -> np.ndarray | None:
         """Which parameters the data's information at the prior mean supports
-        (a boolean per column of P), or None with a note when none."""
-        d = self.evaluate(self.mu0, np.full(2, self.sd0), self.P, bounded=False, schur=True)
+        (a boolean per column of P), or None with a note when none.  The
+        information is the frames' own (``framewise``: no random walk, no
+        persistence): a prior that couples frames prefers smaller jumps of the
+        friction forces where the slip reverses, i.e. smaller mu, and on a long
+        recording that preference alone would pass for information (40 % of
+        the prior's with F_aN alone over 12 s)."""
+        d = self.evaluate(self.mu0, np.full(2, self.sd0), self.P, bounded=False, schur=True, framewise=True)
         if d is None:
             return None
         Lam = prior_precision(self.P, self.sd0)
@@ -224,14 +247,15 @@ class _Search:
                                     rcond=None)[0]
         return theta, d_last, sd, False
 
-    def run(self, prior: FrictionEstimate) -> FrictionEstimate:
+    def run(self, prior: FrictionEstimate, *, why_not: str = "") -> FrictionEstimate:
+        """The search from the prior; ``why_not``: what the note adds where the data identify nothing."""
         keep = self.identifiable()
         if keep is None:
             return replace(prior, note=PRIOR_NOTE + ": the constrained estimate failed while estimating them")
         if not keep.any():
             info = ", ".join(f"{100 * r:.0f} %" for r in self.ratio)
             return replace(prior, note=PRIOR_NOTE + f": the data do not identify them (information {info} "
-                                                    "of the prior's)")
+                                                    "of the prior's" + why_not + ")")
         self.P = self.P[:, keep]
         self.Lam = prior_precision(self.P, self.sd0)
         self.weak = [self.NAMES[j] for j in range(2) if not (self.P[j] != 0).any()]

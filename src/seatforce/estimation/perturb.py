@@ -21,7 +21,7 @@ import numpy as np
 from ..model.body import Body, Chair
 from ..model.chain import ChainState
 from ..model.dynamics import IDX, equations_of_motion
-from .qp import QPTerms
+from .qp import QPTerms, friction_gradient
 
 _CONTACTS = ((IDX["F_BN"], IDX["F_BT"]), (IDX["F_CN"], IDX["F_CT"]))
 
@@ -57,18 +57,12 @@ def eom_gradient(W, M, rhs, x):
     return np.einsum("nji,nj->ni", M, np.einsum("nij,nj->ni", W, res))
 
 
-def friction_gradient_change(T: QPTerms, x, c_B, c_C, v_B, v_C):
+def friction_gradient_change(T: QPTerms, x, c_B, c_C, v_B, v_C, rho_B=None, rho_C=None):
     """Change of the cost's gradient at x (n, 12) when the friction terms
-    become (F_T - c F_N)^2 / v with the given c_B, c_C, v_B, v_C (n,) (inf = no term)."""
-    out = np.zeros_like(x)
-    for (iN, iT), (c0, v0, c1, v1) in zip(_CONTACTS, ((T.c_B, T.v_B, c_B, v_B), (T.c_C, T.v_C, c_C, v_C))):
-        for c, v, sign in ((c1, v1, 1.0), (c0, v0, -1.0)):
-            ok = np.isfinite(v)
-            w = np.where(ok, 1.0 / np.where(ok, v, 1.0), 0.0)
-            r = sign * w * (x[:, iT] - c * x[:, iN])     # w a.x, a = e_T - c e_N
-            out[:, iT] += r
-            out[:, iN] -= c * r
-    return out
+    become those with the given c_B, c_C, v_B, v_C (n,) (inf = no term) and
+    rho_B, rho_C (n-1,) (:func:`.qp.friction_precision`)."""
+    new = ((_CONTACTS[0], c_B, v_B, rho_B), (_CONTACTS[1], c_C, v_C, rho_C))
+    return friction_gradient(T, x, new) - friction_gradient(T, x)
 
 
 def body_gradient_change(T: QPTerms, x, st: ChainState, body: Body, other: Body, chair: Chair, *, g0=None):

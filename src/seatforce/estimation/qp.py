@@ -38,6 +38,9 @@ from .results import SEAT_BOUNDS, SolverReport, SolverStatus
 
 NQ = 12
 _aN, _BN, _BT, _CN, _CT = IDX["F_aN"], IDX["F_BN"], IDX["F_BT"], IDX["F_CN"], IDX["F_CT"]
+_COUPLING = (np.array(list(range(NQ)) + [_BT, _BN, _CT, _CN]), np.array(list(range(NQ)) + [_BN, _BT, _CN, _CT]))
+"""(i, j) of the entries of a coupling block H[k, k+1] that may be non-zero: the
+diagonal (the random walk) and the friction pairs (correlated friction residuals)."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +52,10 @@ class QPTerms:
     in that frame); y_var : (n, 12) their variances (N^2, N^2 m^2; inf = none);
     c_B, c_C : (n,) friction ratios to follow; v_B, v_C : (n,) variances of
     F_T - c F_N (N^2; inf = no term); seat_on : (n,) bool; rate_var : (n-1, 12)
-    prior variances of the frame-to-frame changes.
+    prior variances of the frame-to-frame changes; rho_B, rho_C : (n-1,)
+    correlations of consecutive standardised friction residuals
+    (F_T - c F_N) / sqrt(v), or None: independent frames
+    (:func:`friction_precision`).
     """
 
     M: np.ndarray
@@ -63,6 +69,72 @@ class QPTerms:
     v_C: np.ndarray
     seat_on: np.ndarray
     rate_var: np.ndarray
+    rho_B: np.ndarray | None = None
+    rho_C: np.ndarray | None = None
+
+    def friction(self):
+        """((iN, iT), c, v, rho) of the seat edge B and of the seat-back edge C."""
+        return (((_BN, _BT), self.c_B, self.v_B, self.rho_B), ((_CN, _CT), self.c_C, self.v_C, self.rho_C))
+
+
+def friction_correlation(v, rho) -> np.ndarray:
+    """The correlations (n-1,) the friction residual's prior uses: rho, and 0
+    across a frame without a term (v = inf) or everywhere when rho is None."""
+    v = np.asarray(v, float)
+    ok = np.isfinite(v)
+    if rho is None:
+        return np.zeros(max(v.size - 1, 0))
+    return np.where(ok[:-1] & ok[1:], np.asarray(rho, float), 0.0)
+
+
+def friction_precision(v, rho=None):
+    """Tridiagonal precision (q0 (n,), q1 (n-1,)) of a friction residual r (n,), N^-2.
+
+    The standardised residual z_k = r_k / sqrt(v_k) is a first-order
+    autoregression: z_0 ~ N(0, 1), z_k = rho_k z_(k-1) + sqrt(1 - rho_k^2) e_k,
+    so every z_k is N(0, 1) (the friction law's own spread, frame by frame)
+    and consecutive frames are correlated by rho_k (a static friction force
+    that persists while the contact sticks).  Its negative log density is
+    1/2 r^T Q r with Q_kk = q0_k, Q_(k,k+1) = q1_k, and
+    log det Q = sum_k log(1/v_k) - sum_k log(1 - rho_k^2) over the frames
+    with a term.  v = inf: no term (and no correlation across it); rho None
+    or 0: independent frames, q0 = 1/v.
+    """
+    v = np.asarray(v, float)
+    ok = np.isfinite(v)
+    s = np.where(ok, 1.0 / np.sqrt(np.where(ok, v, 1.0)), 0.0)
+    n = v.size
+    if rho is None:
+        return s**2, np.zeros(max(n - 1, 0))
+    rho = friction_correlation(v, rho)
+    f = 1.0 / (1.0 - rho**2)
+    d = np.ones(n)
+    d[1:] = f
+    d[:-1] += rho**2 * f
+    return d * s**2, -rho * f * s[:-1] * s[1:]
+
+
+def tri_mult(q0, q1, r):
+    """Q r for the symmetric tridiagonal Q (diagonal q0 (n,), off-diagonal q1 (n-1,)); r (n,) or (n, p)."""
+    r = np.asarray(r, float)
+    q0 = q0.reshape((-1,) + (1,) * (r.ndim - 1))
+    q1 = q1.reshape((-1,) + (1,) * (r.ndim - 1))
+    out = q0 * r
+    out[:-1] += q1 * r[1:]
+    out[1:] += q1 * r[:-1]
+    return out
+
+
+def friction_gradient(T: "QPTerms", x, terms=None):
+    """Gradient (n, 12) of the friction cost 1/2 sum r^T Q r at x, r = F_T - c F_N
+    (``terms``: ((iN, iT), c, v, rho) pairs to use instead of T's)."""
+    out = np.zeros_like(np.asarray(x, float))
+    for (iN, iT), c, v, rho in (terms or T.friction()):
+        q0, q1 = friction_precision(v, rho)
+        Qr = tri_mult(q0, q1, x[:, iT] - c * x[:, iN])
+        out[:, iT] += Qr
+        out[:, iN] -= c * Qr
+    return out
 
 
 def hessian_blocks(T: QPTerms):
@@ -82,19 +154,22 @@ def hessian_blocks(T: QPTerms):
     idx = np.arange(NQ)
     D[:, idx, idx] += w_y
     g -= w_y * np.where(has_y, y, 0.0)
-    for c, v, iN, iT in ((T.c_B, T.v_B, _BN, _BT), (T.c_C, T.v_C, _CN, _CT)):
-        w = np.where(np.isfinite(v), 1.0 / np.where(np.isfinite(v), v, 1.0), 0.0)
-        # (F_T - c F_N)^2 w: a = e_T - c e_N
-        D[:, iT, iT] += w
-        D[:, iN, iN] += w * c**2
-        D[:, iT, iN] -= w * c
-        D[:, iN, iT] -= w * c
     wr = 1.0 / T.rate_var                                 # (n-1, 12)
-    idx = np.arange(NQ)
     D[:-1, idx, idx] += wr
     D[1:, idx, idx] += wr
     B = np.zeros((n - 1, NQ, NQ))
     B[:, idx, idx] = -wr
+    for (iN, iT), c, v, rho in T.friction():
+        # 1/2 r^T Q r, r_k = a_k . x_k with a_k = e_T - c_k e_N: Q_kl a_k a_l^T in block (k, l)
+        q0, q1 = friction_precision(v, rho)
+        D[:, iT, iT] += q0
+        D[:, iN, iN] += q0 * c**2
+        D[:, iT, iN] -= q0 * c
+        D[:, iN, iT] -= q0 * c
+        B[:, iT, iT] += q1
+        B[:, iN, iN] += q1 * c[:-1] * c[1:]
+        B[:, iT, iN] -= q1 * c[1:]
+        B[:, iN, iT] -= q1 * c[:-1]
     return D, B, g
 
 
@@ -135,7 +210,8 @@ class ForceQP:
         kk = np.arange(n)[:, None]
         r = (kk * NQ + iu).ravel(); c = (kk * NQ + ju).ravel()
         kk1 = np.arange(n - 1)[:, None]
-        r2 = (kk1 * NQ + np.arange(NQ)).ravel(); c2 = ((kk1 + 1) * NQ + np.arange(NQ)).ravel()
+        self._bi, self._bj = _COUPLING
+        r2 = (kk1 * NQ + self._bi).ravel(); c2 = ((kk1 + 1) * NQ + self._bj).ravel()
         rows = np.concatenate([r, r2]); cols = np.concatenate([c, c2])
         self._P, self._P_perm = self._pattern(rows, cols, (n * NQ, n * NQ))
         self._iu, self._ju = iu, ju
@@ -184,7 +260,7 @@ class ForceQP:
 
     def _P_values(self, D, B):
         vals = np.concatenate([D[:, self._iu, self._ju].ravel(),
-                               np.diagonal(B, axis1=1, axis2=2).ravel()])
+                               B[:, self._bi, self._bj].ravel()])
         return vals[self._P_perm]
 
     def _A_values(self, mu_B: float, mu_C: float):

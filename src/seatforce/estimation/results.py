@@ -112,7 +112,13 @@ class FrictionEstimate:
     the data, at least one of them); note : why (e.g. "not identifiable from
     F_aN alone"); corr_BC : posterior correlation of mu_B and mu_C; source_B,
     source_C : "prior" or "estimated" per coefficient; iterations :
-    Gauss-Newton steps with the Coulomb bounds, one QP each (0: none).
+    Gauss-Newton steps with the Coulomb bounds, one QP each (0: none);
+    stick_time_s : how long static friction persists while a contact sticks
+    (s; 0: independent frames; ``docs/estimation.md``, "Persistence");
+    stick_time_source : "estimated" (maximum likelihood over the recording),
+    "given" (``EstimationOptions.stick_time_s``) or "default" (no recording
+    to choose it from); log_evidence : the recording's log-evidence at each
+    candidate of ``EstimationOptions.stick_time_grid_s`` (empty unless estimated).
     """
 
     mu_B: float
@@ -125,6 +131,9 @@ class FrictionEstimate:
     source_B: str = "prior"
     source_C: str = "prior"
     iterations: int = 0
+    stick_time_s: float = 0.0
+    stick_time_source: str = "given"
+    log_evidence: tuple[float, ...] = ()
 
     def covariance(self) -> np.ndarray:
         """(2, 2) covariance of (mu_B, mu_C)."""

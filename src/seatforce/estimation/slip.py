@@ -1,0 +1,133 @@
+"""The friction law of the QP: stick or slip from the slip speed and its
+uncertainty, and the friction terms that follow (``docs/estimation.md``,
+"Friction law").
+
+Per contact and frame the smoothed slip speed is ds ~ N(m, sd^2) (sd from the
+smoother's covariance).  The friction ratio F_T / F_N is then a mixture:
+
+- **sticking** with probability p_stick: static friction, anywhere inside
+  the cone: mean 0, sd ``stick_fraction`` mu;
+- **sliding** with probability 1 - p_stick: -mu tanh(ds / v) (Coulomb's law,
+  regularised over v = ``v_slip``) with the law's own scatter ``sd_slide``.
+
+Its first two moments give the QP's term (F_T - c F_N)^2 / var_T with
+
+    c     = -mu e1,
+    var_c = mu^2 (e2 - e1^2) + sd_slide^2 e2 + (stick_fraction mu)^2 p_stick,
+
+e1 = E[tanh(ds/v); sliding], e2 = E[tanh(ds/v)^2; sliding] (expectations over
+ds, Gauss-Hermite).  Two ways to decide p_stick (``slip_model``):
+
+- ``"static"``: a Bayes factor.  A contact at rest has ds = 0 (static
+  friction: no creep worth the name); one that slides has some speed
+  ds ~ N(0, S^2), S = ``slide_speed_m_s``.  With prior odds
+  ``stick_prior`` : 1 - ``stick_prior``,
+  p_stick = pi N(m; 0, sd^2) / (pi N(m; 0, sd^2) + (1 - pi) N(m; 0, sd^2 + S^2)),
+  and while sliding ds | m ~ N(m S^2 / (S^2 + sd^2), sd^2 S^2 / (S^2 + sd^2)).
+  So the decision scales with the slip speed's own uncertainty: a precise
+  slip of 5 mm/s slides, an uncertain one of 2 cm/s may stick.
+- ``"regularised"`` (the law the project's simulator uses): no separate
+  sticking state; the ratio is -mu tanh(ds/v) throughout, and its spread near
+  zero slip is E[sech^2(ds/v)] (p_stick := E[sech^2], e1 = E[tanh], e2 = E[tanh^2]).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..model.dynamics import IDX
+
+_GH_X, _GH_W = np.polynomial.hermite_e.hermegauss(15)
+_GH_W = _GH_W / _GH_W.sum()
+
+SLIP_MODELS = ("static", "regularised")
+
+
+class SlipMoments(NamedTuple):
+    """The slip law's moments at one contact, each (n,): e1 = E[tanh(ds/v); sliding],
+    e2 = E[tanh(ds/v)^2; sliding], p_stick = probability of sticking."""
+
+    e1: np.ndarray
+    e2: np.ndarray
+    p_stick: np.ndarray
+
+
+def tanh_moments(mean, sd, v):
+    """E[tanh(s/v)], E[tanh(s/v)^2], E[sech(s/v)^2] for s ~ N(mean, sd^2) (each (n,))."""
+    s = np.asarray(mean, float)[:, None] + np.asarray(sd, float)[:, None] * _GH_X[None, :]
+    th = np.tanh(s / v)
+    return th @ _GH_W, (th**2) @ _GH_W, (1.0 - th**2) @ _GH_W
+
+
+def _normal_pdf(x, var):
+    return np.exp(-0.5 * x**2 / var) / np.sqrt(2.0 * np.pi * var)
+
+
+def stick_probability(mean, sd, opts) -> np.ndarray:
+    """p_stick (n,) of the ``"static"`` model (module docstring) for slip speeds
+    N(mean, sd^2) (m/s)."""
+    mean = np.asarray(mean, float)
+    var = np.maximum(np.asarray(sd, float) ** 2, 1e-12)
+    pi, S2 = opts.stick_prior, opts.slide_speed_m_s**2
+    stick = pi * _normal_pdf(mean, var)
+    return stick / (stick + (1.0 - pi) * _normal_pdf(mean, var + S2))
+
+
+def slip_moments(mean, sd, opts) -> SlipMoments:
+    """The slip law's moments (module docstring) for slip speeds N(mean, sd^2), m/s."""
+    if opts.slip_model == "regularised":
+        th, th2, sech2 = tanh_moments(mean, sd, opts.v_slip)
+        return SlipMoments(th, th2, sech2)
+    if opts.slip_model != "static":
+        raise ValueError(f"unknown slip_model {opts.slip_model!r}: one of {', '.join(SLIP_MODELS)}")
+    p = stick_probability(mean, sd, opts)
+    S2 = opts.slide_speed_m_s**2
+    var = np.asarray(sd, float) ** 2
+    shrink = S2 / (S2 + var)
+    th, th2, _ = tanh_moments(np.asarray(mean, float) * shrink, np.sqrt(var * shrink), opts.v_slip)
+    return SlipMoments((1.0 - p) * th, (1.0 - p) * th2, p)
+
+
+def contact_moments(st, ds_var, opts) -> tuple[SlipMoments, SlipMoments]:
+    """The slip law's moments at B and at C from a ChainState's slip speeds and
+    their variances ds_var (n, 2), (m/s)^2."""
+    return tuple(slip_moments(ds, np.sqrt(ds_var[:, j]), opts) for j, ds in enumerate((st.ds_B, st.ds_C)))
+
+
+def friction_terms(moments, mu_B, mu_C, xbar, seat_on, dt, opts, *, stick_time: float) -> dict:
+    """The QP's friction terms (F_T - c F_N)^2 / v at coefficients mu_B, mu_C
+    from the moments (:func:`contact_moments`): {"c_B", "c_C", "v_B", "v_C": (n,);
+    "rho_B", "rho_C": (n-1,) or None}, the QPTerms fields (v in N^2; the
+    normal force's scale from the first estimate xbar (n, 12), never below
+    ``normal_scale_floor_N``; dt (n-1,) s).
+
+    The sticking part of the variance persists from frame to frame with
+    correlation exp(-dt / stick_time) (stick_time in s; 0: independent frames;
+    :func:`.qp.friction_precision`)."""
+    out = []
+    for mu, m, iN in ((mu_B, moments[0], IDX["F_BN"]), (mu_C, moments[1], IDX["F_CN"])):
+        c = -mu * m.e1
+        var_slide = mu**2 * np.maximum(m.e2 - m.e1**2, 0.0) + opts.sd_slide**2 * m.e2
+        var_stick = (opts.stick_fraction * mu) ** 2 * m.p_stick
+        scale = np.maximum(xbar[:, iN], 0.0) + opts.normal_scale_floor_N
+        v = (var_slide + var_stick) * scale**2 + 1.0
+        rho = None
+        if stick_time > 0:
+            share = var_stick * scale**2 / v
+            rho = np.exp(-np.asarray(dt, float) / stick_time) * np.sqrt(share[:-1] * share[1:])
+        out.append((c, v, rho))
+    (c_B, v_B, r_B), (c_C, v_C, r_C) = out
+    return {"c_B": c_B, "c_C": c_C, "v_B": np.where(seat_on, v_B, np.inf), "v_C": v_C, "rho_B": r_B, "rho_C": r_C}
+
+
+def slip_labels(moments: SlipMoments, ds, on, opts) -> np.ndarray:
+    """Per frame "slide+", "slide-", "stick" (more likely sticking than sliding) or
+    "off" (no contact); ``"regularised"`` labels by |ds| against v_slip."""
+    if opts.slip_model == "regularised":
+        stick = np.abs(ds) <= opts.v_slip
+    else:
+        stick = moments.p_stick >= 0.5
+    lab = np.where(stick, "stick", np.where(ds > 0, "slide+", "slide-")).astype(object)
+    lab[~np.asarray(on, bool)] = "off"
+    return lab
