@@ -17,7 +17,8 @@ from ..errors import TrialError
 from .common import Parser
 
 EXTRAS = {"cv2": "camera", "can": "can", "cantools": "can", "msgpack": "can", "dask": "batch",
-          "distributed": "batch", "cvxpy": "check", "filterpy": "check", "ezc3d": "lab", "opensim": "opensim"}
+          "distributed": "batch", "cvxpy": "check", "filterpy": "check", "ezc3d": "lab", "opensim": "opensim",
+          "mujoco": "sim"}
 """Optional imports -> the pyproject extra that installs them."""
 
 

@@ -31,16 +31,23 @@ def _simulate(args) -> int:
                       markers=args.markers, measure=tuple(dict.fromkeys(measure)),
                       mu_from_prior=args.mu_from_prior)
     try:
-        sim = simulate(opts)
+        sim = _engine_trial(opts) if args.engine == "mujoco" else simulate(opts)
     except ValueError as exc:
-        raise TrialError("simulate", str(exc)) from None
+        raise TrialError(f"simulate --engine {args.engine}", str(exc)) from None
     with OutputSet() as out:   # the whole folder appears at once, replacing an earlier one whole
         write_trial(sim, out.directory(d))
     say(f"wrote trial {args.output} ({args.kind}, {sim.truth['time'].size} frames"
+         + (", MuJoCo" if args.engine == "mujoco" else "")
          + (f"; measured also {', '.join(opts.measure)}" if opts.measure else "")
          + (f"; true mu_B {sim.mu_true[0]:.3f}, mu_C {sim.mu_true[1]:.3f}" if opts.mu_from_prior is not None else "")
          + ")")
     return 0
+
+
+def _engine_trial(opts):
+    """The trial of ``opts`` simulated by MuJoCo (the [sim] extra; docs/physics.md)."""
+    from ..sim.engine import EngineOptions, simulate_mujoco
+    return simulate_mujoco(EngineOptions(sim=opts))
 
 
 def _simulate_lab(args) -> int:
@@ -92,6 +99,9 @@ def register(sub) -> None:
                                                        "F_BN (seat.csv), e.g. F_aT,F_CN")
     s.add_argument("--mu-from-prior", type=int, metavar="SEED", default=None,
                    help="draw the true mu_B, mu_C from trial.toml's prior (0.3 +- 0.1) with this seed")
+    s.add_argument("--engine", choices=("model", "mujoco"), default="model",
+                   help="model: equation (1) under the estimator's own friction law (default); mujoco: an "
+                        "independent physics engine with static friction (needs seatforce[sim])")
     s.set_defaults(func=_simulate)
 
     sl = sub.add_parser("simulate-lab", help="write a synthetic trial as a lab records it (C3D, or TRC + MOT)")
