@@ -131,16 +131,13 @@ class Factor:
         return x.reshape(shape)
 
     def whiten(self, r) -> np.ndarray:
-        """U^-T r for r (n, b): |U^-T r|^2 = r^T A^-1 r, block k from r's blocks 0..k."""
-        from scipy.linalg import solve_banded
-        u = self.c.shape[0] - 1
-        N = self.n * self.b
-        lw = min(u, N - 1)                               # bands that fit
-        low = np.zeros((lw + 1, N))                      # U^T in lower banded storage: low[d, j] = U[j, j + d]
-        for d in range(lw + 1):
-            low[d, :N - d] = self.c[u - d, d:]
+        """U^-T r for r (n, b): |U^-T r|^2 = r^T A^-1 r, block k from r's blocks 0..k
+        (LAPACK tbtrs on the banded factor, O(n b^2))."""
+        from scipy.linalg.lapack import dtbtrs
         with _one_thread():
-            w = solve_banded((lw, 0), low, np.asarray(r, float).reshape(N), check_finite=False)
+            w, info = dtbtrs(self.c, np.asarray(r, float).reshape(-1, 1), uplo="U", trans="T")
+        if info != 0:
+            raise np.linalg.LinAlgError(f"tbtrs: info {info}")
         return w.reshape(self.n, self.b)
 
     def logdet_blocks(self) -> np.ndarray:

@@ -253,7 +253,7 @@ class _Search:
         if keep is None:
             return replace(prior, note=PRIOR_NOTE + ": the constrained estimate failed while estimating them")
         if not keep.any():
-            info = ", ".join(f"{100 * r:.0f} %" for r in self.ratio)
+            info = ", ".join(f"{100 * max(r, 0.0):.0f} %" for r in self.ratio)
             return replace(prior, note=PRIOR_NOTE + f": the data do not identify them (information {info} "
                                                     "of the prior's" + why_not + ")")
         self.P = self.P[:, keep]
