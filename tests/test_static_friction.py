@@ -222,3 +222,39 @@ def test_simulate_engine_refusal_is_one_line(tmp_path, capsys):
     assert main(["simulate", str(tmp_path / "t"), "--engine", "mujoco", "--duration", "0.1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("seatforce: error: simulate --engine mujoco:") and "20" in err[0]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_two_state_smoother_equals_the_sum_over_every_state_sequence(seed):
+    """Posterior of each frame's state against the brute-force sum over all 2^n sequences of the
+    chain P = e I + (1 - e) 1 prior^T; decay 0 gives independent frames (the per-frame Bayes factor)."""
+    import itertools
+    from seatforce.estimation.slip import two_state_smoother
+    rng = np.random.default_rng(seed)
+    n = 7
+    lik = rng.uniform(0.01, 1.0, (n, 2))
+    prior = np.array([0.3, 0.7])
+    decay = rng.uniform(0.0, 1.0, n - 1)
+    post = np.zeros((n, 2))
+    for seq in itertools.product((0, 1), repeat=n):
+        w = prior[seq[0]] * lik[0, seq[0]]
+        for k in range(1, n):
+            e = decay[k - 1]
+            w *= (e * (seq[k] == seq[k - 1]) + (1 - e) * prior[seq[k]]) * lik[k, seq[k]]
+        for k in range(n):
+            post[k, seq[k]] += w
+    post /= post.sum(1, keepdims=True)
+    np.testing.assert_allclose(two_state_smoother(lik, prior, decay), post, rtol=1e-10)
+    alone = lik * prior
+    np.testing.assert_allclose(two_state_smoother(lik, prior, np.zeros(n - 1)), alone / alone.sum(1, keepdims=True),
+                               rtol=1e-12)
+
+
+def test_an_uncertain_frame_takes_the_state_of_its_neighbours():
+    """A push's first frames: the slip is uncertain there (the smoother's end), its neighbours
+    clearly slide: with the states' persistence they slide too, on their own they may stick."""
+    m = np.array([-0.015, -0.03, -0.05, -0.07, -0.09, -0.1])
+    sd = np.array([0.02, 0.01, 0.004, 0.003, 0.003, 0.003])
+    alone = stick_probability(m, sd, OPTS, dt=np.full(5, 1 / 60))          # the default: frame by frame
+    chain = stick_probability(m, sd, replace(OPTS, stick_dwell_s=0.3), dt=np.full(5, 1 / 60))
+    assert alone[0] > 0.7 and chain[0] < 0.25          # measured 0.80 and 0.19

@@ -71,7 +71,7 @@ def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_o
     if ds_var is None:
         Js = jac["ds"]
         ds_var = np.einsum("nij,njk,nik->ni", Js, P_state, Js)
-    slip_terms = slip.friction_terms(slip.contact_moments(st, ds_var, opts), chair.mu_B if mu_B is None else mu_B,
+    slip_terms = slip.friction_terms(slip.contact_moments(st, ds_var, opts, dt), chair.mu_B if mu_B is None else mu_B,
                                      chair.mu_C if mu_C is None else mu_C, xbar, seat_on, dt, opts,
                                      stick_time=stick_time_of(opts) if stick_time is None else stick_time)
     rate_sd = np.array([opts.rate_sd_N] * 10 + [opts.rate_sd_Nm] * 2)
@@ -79,6 +79,11 @@ def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_o
     y, y_var = _as_measured(y, y_var, n)
     T = QPTerms(M, rhs, W, y, y_var, **slip_terms, seat_on=np.asarray(seat_on, bool), rate_var=rate_var)
     return T, st, ds_var, (J if W_given is None else J_eom)
+
+
+FRAMEWISE_RATE = 100.0
+"""How much weaker (in sd) the random walk is where the frames are to speak one
+by one (:meth:`SpanProblem.terms_at`, ``framewise``)."""
 
 
 def stick_time_of(opts: EstimationOptions) -> float:
@@ -152,7 +157,7 @@ class SpanProblem:
         if qp is None or qp.n != n or not np.array_equal(qp.seat_on, seat_on):
             qp = ForceQP(seat_on)
         return cls(t, q, dq, ddq, P_state, P_exempt, y, y_var, body, chair, seat_on, closed, opts, bands, qp,
-                   xbar, T, st, ds_var, J_eom, slip.contact_moments(st, ds_var, opts), core)
+                   xbar, T, st, ds_var, J_eom, slip.contact_moments(st, ds_var, opts, np.diff(t)), core)
 
     @property
     def measured(self) -> list[str]:
@@ -163,13 +168,14 @@ class SpanProblem:
                  framewise: bool = False) -> QPTerms:
         """The QP's terms at friction coefficients mu_B, mu_C and static friction's
         persistence ``stick_time`` (s; None: the options'), the rest unchanged;
-        ``framewise``: without any prior that couples frames (no random walk, no
-        persistence): what the frames say one by one."""
+        ``framewise``: what the frames say one by one: no persistence, and the
+        random walk 100 times weaker (FRAMEWISE_RATE), there only to keep a frame
+        without a measured force determinate."""
         tau = 0.0 if framewise else stick_time_of(self.opts) if stick_time is None else float(stick_time)
         if not framewise and (mu_B, mu_C, tau) == (self.chair.mu_B, self.chair.mu_C, stick_time_of(self.opts)):
             return self.T
         T = replace(self.T, **self._friction_terms(float(mu_B), float(mu_C), tau))
-        return replace(T, rate_var=np.full_like(T.rate_var, np.inf)) if framewise else T
+        return replace(T, rate_var=T.rate_var * FRAMEWISE_RATE**2) if framewise else T
 
     def _friction_terms(self, mu_B: float, mu_C: float, tau: float, moments=None) -> dict:
         """The friction terms (:func:`.slip.friction_terms`) at mu_B, mu_C and
@@ -280,7 +286,8 @@ class SpanProblem:
                                     fn=lambda c: np.stack([c.ds_B, c.ds_C], 1))
                 ds_band = np.einsum("nij,njk,nik->ni", Js, P_band, Js)
             Tb = replace(T, W=_eom_weights(self.J_eom, P_band, o),
-                         **self._friction_terms(used.mu_B, used.mu_C, tau, slip.contact_moments(self.st, ds_band, o)))
+                         **self._friction_terms(used.mu_B, used.mu_C, tau,
+                                                slip.contact_moments(self.st, ds_band, o, np.diff(self.t))))
             Db, Bb, _ = hessian_blocks(Tb)
             Sig = inverse_blocks(_pin(Db, self.seat_on), Bb)
         return np.clip(np.diagonal(Sig, axis1=1, axis2=2), 0.0, None)

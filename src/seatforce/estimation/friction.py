@@ -210,8 +210,8 @@ class _Search:
     def identifiable(self) -> np.ndarray | None:
         """Which parameters the data's information at the prior mean supports
         (a boolean per column of P), or None with a note when none.  The
-        information is the frames' own (``framewise``: no random walk, no
-        persistence): a prior that couples frames prefers smaller jumps of the
+        information is the frames' own (``framewise``: no persistence, the random
+        walk 100 times weaker): a prior that couples frames prefers smaller jumps of the
         friction forces where the slip reverses, i.e. smaller mu, and on a long
         recording that preference alone would pass for information (40 % of
         the prior's with F_aN alone over 12 s)."""

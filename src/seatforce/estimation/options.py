@@ -17,6 +17,9 @@ class EstimationOptions:
         contact at rest sticks; the probability from the slip speed and its
         uncertainty) or "regularised" (the simulator's own law, -mu tanh(ds/v))
     stick_prior : "static": probability of sticking before the data [-]
+    stick_dwell_s : "static": mean time a contact stays sticking (or sliding) before
+        it switches [s] (a two-state chain over the frames); 0 (default): each
+        frame decided on its own (the chain was measured worse: docs/estimation.md)
     slide_speed_m_s : "static": sd of the slip speed of a sliding contact [m/s]
     v_slip : speed over which sliding friction builds up to mu F_N [m/s]
     stick_time_s : how long static friction persists while a contact sticks [s]
@@ -47,6 +50,7 @@ class EstimationOptions:
     mu_bound_sds: float = 2.0
     slip_model: str = "static"
     stick_prior: float = 0.5
+    stick_dwell_s: float = 0.0
     slide_speed_m_s: float = 0.1
     v_slip: float = 0.01
     stick_time_s: float | None = None

@@ -25,7 +25,13 @@ ds, Gauss-Hermite).  Two ways to decide p_stick (``slip_model``):
   p_stick = pi N(m; 0, sd^2) / (pi N(m; 0, sd^2) + (1 - pi) N(m; 0, sd^2 + S^2)),
   and while sliding ds | m ~ N(m S^2 / (S^2 + sd^2), sd^2 S^2 / (S^2 + sd^2)).
   So the decision scales with the slip speed's own uncertainty: a precise
-  slip of 5 mm/s slides, an uncertain one of 2 cm/s may stick.
+  slip of 1.5 cm/s slides, an uncertain one of 2 cm/s may stick.  With
+  ``stick_dwell_s`` > 0 a contact stays in a state for a while (the mean time
+  before it switches): the two states are a hidden Markov chain over the
+  frames with these per-frame likelihoods, and p_stick is its smoothed
+  posterior (forward-backward), so a frame whose slip is uncertain (at a
+  recording's ends) takes the state its neighbours show.  Off by default:
+  measured worse where contacts truly stick (docs/estimation.md).
 - ``"regularised"`` (the law the project's simulator uses): no separate
   sticking state; the ratio is -mu tanh(ds/v) throughout, and its spread near
   zero slip is E[sech^2(ds/v)] (p_stick := E[sech^2], e1 = E[tanh], e2 = E[tanh^2]).
@@ -64,24 +70,60 @@ def _normal_pdf(x, var):
     return np.exp(-0.5 * x**2 / var) / np.sqrt(2.0 * np.pi * var)
 
 
-def stick_probability(mean, sd, opts) -> np.ndarray:
+def stick_probability(mean, sd, opts, dt=None) -> np.ndarray:
     """p_stick (n,) of the ``"static"`` model (module docstring) for slip speeds
-    N(mean, sd^2) (m/s)."""
+    N(mean, sd^2) (m/s); with the frame intervals dt (n-1,) s and
+    ``stick_dwell_s`` > 0, the smoothed posterior of the two-state chain."""
     mean = np.asarray(mean, float)
     var = np.maximum(np.asarray(sd, float) ** 2, 1e-12)
     pi, S2 = opts.stick_prior, opts.slide_speed_m_s**2
-    stick = pi * _normal_pdf(mean, var)
-    return stick / (stick + (1.0 - pi) * _normal_pdf(mean, var + S2))
+    lik = np.stack([_normal_pdf(mean, var), _normal_pdf(mean, var + S2)], 1)      # (n, 2): stick, slide
+    prior = np.array([pi, 1.0 - pi])
+    if dt is None or opts.stick_dwell_s <= 0 or mean.size < 2:
+        post = lik * prior
+        return post[:, 0] / post.sum(1)
+    return two_state_smoother(lik, prior, np.exp(-2.0 * np.asarray(dt, float) / opts.stick_dwell_s))[:, 0]
 
 
-def slip_moments(mean, sd, opts) -> SlipMoments:
-    """The slip law's moments (module docstring) for slip speeds N(mean, sd^2), m/s."""
+def two_state_smoother(lik, prior, decay):
+    """Posterior state probabilities (n, 2) of a two-state Markov chain with
+    stationary probabilities ``prior`` (2,) (also the first frame's): emission
+    likelihoods lik (n, 2); between frames k and k+1 the chain keeps its state
+    with the continuous-time chain's probability, state j entered with
+    probability prior_j (1 - decay_k) (decay (n-1,) = exp(-dt (a + b)), a, b the
+    two switching rates; decay 0: independent frames, 1: one state throughout).
+    Scaled forward-backward, O(n)."""
+    n = lik.shape[0]
+    lik = lik / np.maximum(lik.max(1, keepdims=True), 1e-300)
+    fwd = np.empty((n, 2))
+    a = prior * lik[0]
+    fwd[0] = a / a.sum()
+    for k in range(1, n):
+        e = decay[k - 1]
+        a = lik[k] * (e * fwd[k - 1] + (1.0 - e) * prior)       # (fwd P)_j, P = e I + (1 - e) 1 prior^T
+        fwd[k] = a / a.sum()
+    post = np.empty((n, 2))
+    post[-1] = fwd[-1]
+    b = np.ones(2)
+    for k in range(n - 2, -1, -1):
+        e = decay[k]
+        lb = lik[k + 1] * b
+        b = e * lb + (1.0 - e) * (prior @ lb)                    # (P lb)_i
+        b = b / b.sum()
+        q = fwd[k] * b
+        post[k] = q / q.sum()
+    return post
+
+
+def slip_moments(mean, sd, opts, dt=None) -> SlipMoments:
+    """The slip law's moments (module docstring) for slip speeds N(mean, sd^2), m/s
+    (dt (n-1,) s: the frames' intervals, for the states' persistence)."""
     if opts.slip_model == "regularised":
         th, th2, sech2 = tanh_moments(mean, sd, opts.v_slip)
         return SlipMoments(th, th2, sech2)
     if opts.slip_model != "static":
         raise ValueError(f"unknown slip_model {opts.slip_model!r}: one of {', '.join(SLIP_MODELS)}")
-    p = stick_probability(mean, sd, opts)
+    p = stick_probability(mean, sd, opts, dt)
     S2 = opts.slide_speed_m_s**2
     var = np.asarray(sd, float) ** 2
     shrink = S2 / (S2 + var)
@@ -89,10 +131,10 @@ def slip_moments(mean, sd, opts) -> SlipMoments:
     return SlipMoments((1.0 - p) * th, (1.0 - p) * th2, p)
 
 
-def contact_moments(st, ds_var, opts) -> tuple[SlipMoments, SlipMoments]:
+def contact_moments(st, ds_var, opts, dt=None) -> tuple[SlipMoments, SlipMoments]:
     """The slip law's moments at B and at C from a ChainState's slip speeds and
-    their variances ds_var (n, 2), (m/s)^2."""
-    return tuple(slip_moments(ds, np.sqrt(ds_var[:, j]), opts) for j, ds in enumerate((st.ds_B, st.ds_C)))
+    their variances ds_var (n, 2), (m/s)^2; dt (n-1,) s the frames' intervals."""
+    return tuple(slip_moments(ds, np.sqrt(ds_var[:, j]), opts, dt) for j, ds in enumerate((st.ds_B, st.ds_C)))
 
 
 def friction_terms(moments, mu_B, mu_C, xbar, seat_on, dt, opts, *, stick_time: float) -> dict:
