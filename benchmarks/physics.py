@@ -130,6 +130,10 @@ class Row:
     secs: float
     cov_stick: tuple[int, int] = (0, 0)     # (inside, all) over (frame, quantity) while sticking
     cov_slide: tuple[int, int] = (0, 0)
+    mu_estimated: tuple[bool, bool] = (False, False)    # mu_B, mu_C from the data (else the prior)
+    mu_error: tuple[float, float] = (float("nan"), float("nan"))
+    stick_time_s: float = float("nan")                 # static friction's persistence the estimate used
+    seat_mismatch: int = 0                              # frames whose seat contact differs from the engine's
 
 
 def _split_nrmse(x, truth, time, mask_truth) -> float:
@@ -188,10 +192,16 @@ def identify_row(sim, d: Path, method: str, smoother: str) -> Row | str:
     e, _ = nrmse(ident.x, tr, tr["time"], ident.time)
     stick, slide = _phases(tr)
     c = coverage(ident.lo, ident.hi, tr, tr["time"], ident.time)[0] if ident.lo is not None else float("nan")
+    f = ident.report.friction
+    idx = np.searchsorted(tr["time"], ident.time - 1e-9)
+    on = tr["contact_B"][idx] > 0 if "contact_B" in tr else np.ones(idx.size, bool)
     return Row(e, _split_nrmse(ident.x, tr, ident.time, stick), _split_nrmse(ident.x, tr, ident.time, slide), c,
                ident.time.size, negative_normals(ident.x), secs,
                _split_coverage(ident.lo, ident.hi, tr, ident.time, stick),
-               _split_coverage(ident.lo, ident.hi, tr, ident.time, slide))
+               _split_coverage(ident.lo, ident.hi, tr, ident.time, slide),
+               (f.source_B == "estimated", f.source_C == "estimated"),
+               (f.mu_B - sim.mu_true[0], f.mu_C - sim.mu_true[1]), getattr(f, "stick_time_s", float("nan")),
+               int(np.sum(ident.seat_on != on)))
 
 
 def _without_aT(sim):
@@ -242,6 +252,24 @@ def summarise(rows: dict, label: str) -> None:
               f"{np.mean([r.secs for r in ok]):8.2f}")
 
 
+def friction_summary(rows: dict) -> None:
+    """Per run: the coefficients estimated from the data (and their largest error), the persistence of
+    static friction each recording chose, and the frames whose seat contact the rule got wrong."""
+    for name, method, *_ in RUNS:
+        ok = [r for r in rows[name] if isinstance(r, Row)]
+        if method != "qp" or not ok:
+            continue
+        est = [abs(r.mu_error[j]) for r in ok for j in range(2) if r.mu_estimated[j]]
+        taus = {}
+        for r in ok:
+            if np.isfinite(r.stick_time_s):         # (an estimator without the persistence: none)
+                taus[r.stick_time_s] = taus.get(r.stick_time_s, 0) + 1
+        print(f"  {name:28s} mu from the data: B {sum(r.mu_estimated[0] for r in ok)}/{len(ok)}, C "
+              f"{sum(r.mu_estimated[1] for r in ok)}/{len(ok)}" + (f" (|error| max {max(est):.3f})" if est else "")
+              + "; persistence " + (", ".join(f"{t:g} s x{k}" for t, k in sorted(taus.items())) or "-")
+              + f"; seat-contact frames wrong {sum(r.seat_mismatch for r in ok)}")
+
+
 def contact_summary(sims) -> None:
     """The engine's contact facts over the MuJoCo trials (docs/physics.md)."""
     f = [s.config["facts"][k] for s in sims for k in ("B", "C")]
@@ -274,11 +302,14 @@ def bench_physics(n: int = 16, *, seed: int = 2020, calibration: int = 12) -> di
         print("  -- calibration family --")
         cal = run_family([simulate(replace(o, measure=("F_aT",))) for o in friction_suite(calibration)], root, "cal")
     summarise(mj, "MuJoCo")
+    friction_summary(mj)
     if cal:
         summarise(cal, "calibration family")
+        friction_summary(cal)
     contact_summary(sims)
-    print(f"MuJoCo: {t_sim:.2f} s per trial to simulate; issue 20 quotes 0.109 / 0.139 / coverage 0.985 with "
-          "F_aN only, 0.019 with F_aT, calibration family 0.082")
+    print(f"MuJoCo: {t_sim:.2f} s per trial to simulate; before issue 20's estimator (options.LEGACY) this "
+          "bench gave 0.091 / 0.237 / coverage 0.903 with F_aN only, 0.023 / 0.043 / 0.932 with F_aT, calibration "
+          "family 0.085 / 0.014")
     return {"mujoco": mj, "calibration": cal}
 
 
