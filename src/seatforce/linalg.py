@@ -16,6 +16,11 @@ A matrix A of n x n blocks of size b is given by its diagonal blocks
   evaluated as a scan of the affine maps X -> A_k + W_k X W_k^T in chunks
   of about sqrt(n) blocks: O(sqrt(n)) batched numpy steps, no per-block loop.
 - :func:`matvec`: A x for x (n, b) or (n, b, r).
+- :meth:`Factor.whiten`: U^-T r, and :meth:`Factor.logdet_blocks`: log det R_k
+  per block.  Both are causal (block k depends on blocks 0..k of A and r
+  only), so r^T A^-1 r = sum_k |(U^-T r)_k|^2 and log det A = sum_k
+  log det R_k^2 split into per-block contributions that a window's core can
+  sum (a Gaussian log-evidence, :mod:`seatforce.estimation.persistence`).
 
 The LAPACK calls run with one BLAS thread (threadpoolctl): the blocks are
 small, and OpenBLAS's threads on a loaded machine made one banded factor of
@@ -137,6 +142,20 @@ class Factor:
             for _ in range(refine):
                 x = x + cho_solve_banded((self.c, False), rhs - _banded_matvec(self.ab, x))
         return x.reshape(shape)
+
+    def whiten(self, r) -> np.ndarray:
+        """U^-T r for r (n, b): |U^-T r|^2 = r^T A^-1 r, block k from r's blocks 0..k
+        (LAPACK tbtrs on the banded factor, O(n b^2))."""
+        from scipy.linalg.lapack import dtbtrs
+        with _one_thread():
+            w, info = dtbtrs(self.c, np.asarray(r, float).reshape(-1, 1), uplo="U", trans="T")
+        if info != 0:
+            raise np.linalg.LinAlgError(f"tbtrs: info {info}")
+        return w.reshape(self.n, self.b)
+
+    def logdet_blocks(self) -> np.ndarray:
+        """log det(R_k^T R_k) per block (n,): they sum to log det A."""
+        return 2.0 * np.log(self.c[-1]).reshape(self.n, self.b).sum(1)
 
     def blocks(self):
         """Diagonal blocks R (n, b, b) (upper triangular) and super-diagonal

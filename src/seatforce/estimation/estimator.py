@@ -273,20 +273,19 @@ class Estimator:
 @dataclass(frozen=True)
 class ProfileQuery:
     """Where the friction search asks for the profile derivatives: coefficients
-    mu (2,), their current sd (2,), the parametrisation P (2, p), with or
-    without the Coulomb bounds, with or without the Schur term."""
+    mu (2,), their current sd (2,), the parametrisation P (2, p), and the rest
+    of :meth:`.constrained.SpanProblem.profile`'s keywords (bounds, Schur term,
+    persistence, evidence)."""
 
     mu: np.ndarray
     sd: np.ndarray
     P: np.ndarray
-    bounded: bool
-    schur: bool = True
+    keywords: dict
 
 
 def span_profile(span: Span, estimator: Estimator, query: ProfileQuery):
     """One span's profile derivatives (a task: the span's problem built where it runs)."""
-    return estimator.span_problem(span).profile(query.mu, query.sd, query.P, bounded=query.bounded,
-                                                schur=query.schur)
+    return estimator.span_problem(span).profile(query.mu, query.sd, query.P, **query.keywords)
 
 
 def span_forces(span: Span, estimator: Estimator, friction: FrictionEstimate) -> SpanResult:
