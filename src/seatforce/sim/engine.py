@@ -38,7 +38,7 @@ from ..model.dynamics import G, V_SLIP, equations_of_motion
 from ..estimation.exact import solve_tied
 from .motion import Profile
 from .mujoco_rig import ContactParams, RigRecord, build_rig, run_rig
-from .simulate import MEASURABLE, SimOptions, SimTrial, _one_angle_index, _profile, true_friction
+from .simulate import MEASURABLE, SimOptions, SimTrial, _profile, degrade, true_friction
 
 ENGINE_KINDS = ("push", "thrust", "rocking", "liftoff", "long")
 """Motions of :func:`simulate_mujoco`; ``liftoff``: the thigh rests on B, rises
@@ -323,24 +323,7 @@ def _measure_kinematics(st: ChainState, body: Body, o: SimOptions, rng):
     if o.outliers > n // 4 or o.gaps > n // 16 or o.outliers < 0 or o.gaps < 0:
         raise ValueError(f"--outliers {o.outliers} / --gaps {o.gaps} for {n} frames: at most {n // 4} "
                          f"glitches and {n // 16} gaps")
-    for _ in range(o.outliers):
-        i = int(rng.integers(5, n - 8))
-        w = int(rng.integers(1, 4))
-        j = int(rng.integers(0, 3))
-        mag = math.radians(rng.uniform(*o.outlier_deg)) * rng.choice([-1, 1])
-        angles[i:i + w, j] += mag
-        markers[("knee", "hip", "shoulder")[j]][i:i + w] += rng.choice([-1, 1], 2) * 0.3 * abs(mag)
-    bad = np.zeros(n, bool)
-    for _ in range(o.gaps):
-        w = int(rng.integers(o.gap_frames[0], o.gap_frames[1] + 1))
-        i = int(rng.integers(3, max(4, n - w - 3)))
-        bad[i:i + w] = True
-    angles[bad] = np.nan
-    for v in markers.values():
-        v[bad] = np.nan
-    if o.one_angle:
-        keep = _one_angle_index(o.one_angle)
-        angles[:, [k for k in range(3) if k != keep]] = np.nan
+    degrade(angles, markers, rng, o)
     return angles, markers, true_pts
 
 

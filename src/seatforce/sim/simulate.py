@@ -205,23 +205,7 @@ def simulate(opts: SimOptions = SimOptions()) -> SimTrial:
     S = st.hip + body.L[2] * np.stack([np.cos(st.theta[:, 2]), np.sin(st.theta[:, 2])], 1)
     true_pts = {"knee": st.knee, "hip": st.hip, "shoulder": S}
     markers = {k: v + rng.normal(0, opts.marker_sd_m, v.shape) for k, v in true_pts.items()}
-    bad = np.zeros(n, bool)
-    for _ in range(opts.outliers):
-        i = int(rng.integers(5, n - 8)); w = int(rng.integers(1, 4)); j = int(rng.integers(0, 3))
-        mag = math.radians(rng.uniform(*opts.outlier_deg)) * rng.choice([-1, 1])
-        angles[i:i + w, j] += mag
-        nm = ("knee", "hip", "shoulder")[j]
-        markers[nm][i:i + w] += rng.choice([-1, 1], 2) * 0.3 * abs(mag)
-    for _ in range(opts.gaps):
-        w = int(rng.integers(opts.gap_frames[0], opts.gap_frames[1] + 1))
-        i = int(rng.integers(3, max(4, n - w - 3)))
-        bad[i:i + w] = True
-    angles[bad] = np.nan
-    for v in markers.values():
-        v[bad] = np.nan
-    if opts.one_angle:
-        keep = _one_angle_index(opts.one_angle)
-        angles[:, [k for k in range(3) if k != keep]] = np.nan
+    degrade(angles, markers, rng, opts)
 
     truth = _truth_columns(t, st, x, true_pts, opts, (mu_B, mu_C))
     return SimTrial(opts, t, angles, markers, tf, force, truth, extra=extra, mu_true=(mu_B, mu_C))
@@ -244,6 +228,30 @@ def _truth_columns(t, st, x, true_pts, opts: SimOptions, mu) -> dict:
     if opts.measure or opts.mu_from_prior is not None:
         truth["mu_B"], truth["mu_C"] = np.full(n, mu[0]), np.full(n, mu[1])
     return truth
+
+
+def degrade(angles: np.ndarray, markers: dict, rng: np.random.Generator, opts: SimOptions) -> None:
+    """The measurement faults of ``opts``, in place: glitches (``outliers``) in
+    angles and markers, gaps (``gaps``, all channels NaN) and, for a one-angle
+    trial, every other angle missing. Shared by both engines, so a seed gives
+    the same faults at the same frames whichever made the motion."""
+    n = angles.shape[0]
+    for _ in range(opts.outliers):
+        i = int(rng.integers(5, n - 8)); w = int(rng.integers(1, 4)); j = int(rng.integers(0, 3))
+        mag = math.radians(rng.uniform(*opts.outlier_deg)) * rng.choice([-1, 1])
+        angles[i:i + w, j] += mag
+        markers[("knee", "hip", "shoulder")[j]][i:i + w] += rng.choice([-1, 1], 2) * 0.3 * abs(mag)
+    bad = np.zeros(n, bool)
+    for _ in range(opts.gaps):
+        w = int(rng.integers(opts.gap_frames[0], opts.gap_frames[1] + 1))
+        i = int(rng.integers(3, max(4, n - w - 3)))
+        bad[i:i + w] = True
+    angles[bad] = np.nan
+    for v in markers.values():
+        v[bad] = np.nan
+    if opts.one_angle:
+        keep = _one_angle_index(opts.one_angle)
+        angles[:, [k for k in range(3) if k != keep]] = np.nan
 
 
 def _one_angle_index(one_angle) -> int:
