@@ -57,6 +57,17 @@ def test_stick_or_slip_scales_with_the_slip_speeds_uncertainty():
     np.testing.assert_allclose(m.p_stick, 0.0, atol=1e-12)
 
 
+def test_a_slip_far_beyond_its_uncertainty_slides_even_where_both_densities_underflow():
+    """4 m/s known to 1 mm/s (a polynomial's end, in an angles file with one angle negated): both
+    likelihoods underflow to 0 in linear terms; the probability is 0, not 0/0 (which reached the
+    banded Cholesky as NaN: an internal error, issue 23), alone and in the two-state chain."""
+    mean, sd = np.array([4.0, -6.0, 0.0]), np.array([1e-3, 1e-3, 1e-3])
+    for opts in (OPTS, replace(OPTS, stick_dwell_s=0.2)):
+        p = stick_probability(mean, sd, opts, dt=np.full(2, 1 / 60))
+        assert np.isfinite(p).all() and p[0] == pytest.approx(0.0, abs=1e-300) and p[1] < 1e-12
+    assert stick_probability(mean, sd, OPTS)[2] > 0.9
+
+
 @settings(max_examples=200, deadline=None)
 @given(m=st.floats(-0.5, 0.5), sd=st.floats(1e-4, 0.05))
 def test_slip_moments_are_those_of_a_ratio_inside_the_cone(m, sd):

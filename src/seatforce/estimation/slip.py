@@ -66,8 +66,8 @@ def tanh_moments(mean, sd, v):
     return th @ _GH_W, (th**2) @ _GH_W, (1.0 - th**2) @ _GH_W
 
 
-def _normal_pdf(x, var):
-    return np.exp(-0.5 * x**2 / var) / np.sqrt(2.0 * np.pi * var)
+def _log_normal_pdf(x, var):
+    return -0.5 * x**2 / var - 0.5 * np.log(2.0 * np.pi * var)
 
 
 def stick_probability(mean, sd, opts, dt=None) -> np.ndarray:
@@ -77,7 +77,10 @@ def stick_probability(mean, sd, opts, dt=None) -> np.ndarray:
     mean = np.asarray(mean, float)
     var = np.maximum(np.asarray(sd, float) ** 2, 1e-12)
     pi, S2 = opts.stick_prior, opts.slide_speed_m_s**2
-    lik = np.stack([_normal_pdf(mean, var), _normal_pdf(mean, var + S2)], 1)      # (n, 2): stick, slide
+    # (n, 2): stick, slide; in logs, scaled by each frame's larger one, so that a slip many sds
+    # from zero (both densities underflowing) is sliding, not 0/0
+    log_lik = np.stack([_log_normal_pdf(mean, var), _log_normal_pdf(mean, var + S2)], 1)
+    lik = np.exp(log_lik - log_lik.max(1, keepdims=True))
     prior = np.array([pi, 1.0 - pi])
     if dt is None or opts.stick_dwell_s <= 0 or mean.size < 2:
         post = lik * prior

@@ -8,28 +8,16 @@ def format_rows(columns: dict[str, np.ndarray]) -> list[str]:
     """The data lines of a CSV of these columns (FORMATS.md numbers: ``%.10g``,
     NaN and inf as empty fields), each ending in a newline.  The one number
     format of every seatforce CSV, written whole or row by row."""
-    cols = [np.asarray(columns[k], float) for k in columns]
-    if cols and cols[0].size <= 64:
-        # a few rows (live writes 4 at a time): Python's own formatting, the same text, several times
-        # cheaper than numpy's per-column string arrays
-        return [",".join(map(_field, r)) + "\n" for r in zip(*(c.tolist() for c in cols))]
-    text_cols = []
-    for k in columns:
-        a = np.asarray(columns[k], float)
-        c = np.char.mod("%.10g", a).astype(object)
-        edge = np.abs(a) > 1.7976931e308   # 10 digits would round past the largest float, to inf
-        if edge.any():
-            c[edge] = np.char.mod("%.17g", a[edge])
-        c[~np.isfinite(a)] = ""
-        text_cols.append(c)
-    return [",".join(r) + "\n" for r in zip(*text_cols)] if text_cols else []
+    cols = [np.asarray(columns[k], float).tolist() for k in columns]
+    # Python's own %-formatting per field: the same text as numpy's per-column string arrays, twice as fast
+    return [",".join(map(_field, r)) + "\n" for r in zip(*cols)]
 
 
 def _field(v: float) -> str:
     """One number as format_rows writes it (NaN and inf empty; %.17g where 10 digits would round to inf)."""
-    if v != v or v in (np.inf, -np.inf):
+    if v - v != 0.0:       # NaN or inf
         return ""
-    return "%.10g" % v if abs(v) <= 1.7976931e308 else "%.17g" % v
+    return "%.10g" % v if -1.7976931e308 <= v <= 1.7976931e308 else "%.17g" % v
 
 
 def write_table(path, columns: dict[str, np.ndarray]) -> None:
