@@ -1,7 +1,6 @@
 """Batches on Dask: a real local cluster (worker processes), and the same work
 sent to a `dask scheduler` with two `dask worker` processes on loopback."""
 import csv
-import shutil
 import socket
 import subprocess
 import sys

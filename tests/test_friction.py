@@ -20,7 +20,6 @@ from seatforce import load_trial
 
 from seatforce.kinematics.kalman import smooth_chain
 from seatforce.kinematics.measurement import AngleMeasurement
-from seatforce.model.chain import chain_state
 from seatforce import identify
 from seatforce.sim import DEFAULT_BODY as BODY, DEFAULT_CHAIR as CHAIR, SimOptions, simulate, write_trial
 from test_cli_errors import _edit, _refused
@@ -341,7 +340,7 @@ def test_batch_and_sensitivity_report_the_coefficients_and_vary_new_noise_keys(g
 
 def test_given_coefficients_are_used_as_they_are(tmp_path):
     # live mode's windows take a session's estimate instead of estimating from a few frames
-    from seatforce.estimation.problem import ForceProblem, KinematicRows
+    from seatforce.estimation.problem import ForceProblem
     from seatforce.estimation.estimator import Estimator
     _, trial = _trial(tmp_path, kind="push", seed=3, mu_offset=(0.12, -0.1), measure=("F_aT",))
     ident = identify(trial)

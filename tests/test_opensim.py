@@ -12,7 +12,7 @@ from seatforce.cli.main import main  # noqa: E402
 from seatforce import load_trial  # noqa: E402
 from seatforce.model.chain import chain_state  # noqa: E402
 
-from conftest import ROOT, read_truth, sample  # noqa: E402
+from conftest import ROOT, read_truth  # noqa: E402
 
 EXAMPLE = ROOT / "examples" / "thrust"
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from seatforce import QUANTITIES
-from seatforce.estimation.constrained import EstimationOptions, _terms, estimate_forces
+from seatforce.estimation.constrained import EstimationOptions, _terms
 from seatforce.estimation.qp import ForceQP, hessian_blocks
 from seatforce import load_trial
 

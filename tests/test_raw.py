@@ -2,8 +2,6 @@
 renderer (occlusion, a stray blob, motion blur, noise, MP4), decoding CAN logs
 (lost frames, invalid samples, counter wrap, other formats, malformed logs),
 and identify from the raw files alone."""
-import math
-import shutil
 
 import numpy as np
 import pytest

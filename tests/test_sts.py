@@ -4,20 +4,18 @@ with bands on the public sample, Q-learning against the exact optimum of its
 own discrete problem, the optimal-control reference, the support term, and
 the planar machinery on the ISB running data."""
 import json
-import math
 
 import numpy as np
 import pytest
 
 from seatforce.cli.main import main
-from seatforce.control.optimal import optimal_motion
 from seatforce.control.qlearning import QLearningOptions, dynamic_programming, learn
 from seatforce.control.run import measured_motion
 from seatforce.readers.sts import load_sts_trial
 
 from seatforce.model.body import Segment
 from seatforce.model.planar import leg_moments, newton_euler_chain
-from seatforce.model.sts import (StsBody, bias, inverse_dynamics, mass_matrix, min_torque_support, simulate,
+from seatforce.model.sts import (StsBody, inverse_dynamics, mass_matrix, min_torque_support, simulate,
                                  support_jacobian)
 
 from conftest import SHARED, read_truth, sample

@@ -71,7 +71,7 @@ def load_dbc(fp: ForcePlate | None, trial_dir=None):
     path = dbc_path(fp, trial_dir)
     why = input_kind(path)
     if why is not None:
-        raise TrialError(f"[forceplate] dbc", f"{path}: {why}")
+        raise TrialError("[forceplate] dbc", f"{path}: {why}")
     try:
         db = cantools.database.load_file(str(path))
         msg = db.get_message_by_name(MESSAGE)
