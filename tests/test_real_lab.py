@@ -405,7 +405,7 @@ def test_sit_to_stand_mappings_refused(real, tmp_path, capsys, key):
     assert main(["sts", "torques", str(d), "-o", str(out)]) == 2
     err = capsys.readouterr().err
     _clean(err)
-    lines = [ln for ln in err.splitlines() if "error" in ln]
+    lines = err.strip().splitlines()      # the refusal alone: the readers' notes (analysed span, ...) wait for a run that writes
     assert len(lines) == 1 and "beyond 15 N m per kg of body mass" in lines[0] and not out.exists()
     assert "--allow-implausible writes it anyway" in lines[0]
 
@@ -487,7 +487,7 @@ def test_seated_mappings_of_a_gait_refused(real, tmp_path, capsys, key):
         assert main(cmd) == 2
         err = capsys.readouterr().err
         _clean(err)
-        lines = [ln for ln in err.splitlines() if "error" in ln]
+        lines = err.strip().splitlines()
         assert len(lines) == 1, lines
         assert "off by more than 25%" in lines[0] or "beyond 15 N m per kg of body mass" in lines[0], lines
     assert not f.exists() and not (tmp_path / "s").exists()

@@ -32,8 +32,6 @@ def _export_opensim(args) -> int:
     folder = read_folder(args.trial)
     session_outputs(args.output, folder.config.name, [*folder.inputs(), args.forces])
     trial = Trial.from_folder(folder)
-    for w in trial.config.warnings:
-        say(f"warning: {w}")
     if args.forces:
         cols = _paired_forces(args.forces, trial)
         src = args.forces
@@ -41,7 +39,8 @@ def _export_opensim(args) -> int:
         ident = api.identify(trial, bands=False)
         cols = ident.columns(bands=False)
         src = f"seatforce identify ({ident.report.solve})"
-    for w in seated_guards(trial, cols, override=args.allow_implausible):
+    guarded = seated_guards(trial, cols, override=args.allow_implausible)
+    for w in [*trial.config.warnings, *guarded]:     # said once the run is sure to write (a refusal is one line)
         say(f"warning: {w}")
     files = export_seated(args.output, trial.config, cols)
     say(f"{trial.name}: {len(cols['time'])} frames, loads from {src}")

@@ -20,13 +20,13 @@ def _identify(args) -> int:
     check_outputs(outputs, make_dirs=True, plots=("--plot",))
     folder = read_folder(args.trial)
     check_outputs(outputs, folder.inputs(), make_dirs=True, plots=("--plot",))
-    for w in folder.config.warnings:
-        say(f"warning: {w}")
     tty = sys.stderr.isatty()
     trial = Trial.from_folder(folder, progress=tty)
     window = window_option(args, progress=tty)
     ident = api.identify(trial, method=args.method, smoother=args.smoother, bands=not args.no_bands, window=window)
     guarded = seated_guards(trial, ident.columns(bands=False), override=args.allow_implausible)
+    for w in folder.config.warnings:     # said once the run is sure to write (a refusal is one line)
+        say(f"warning: {w}")
     with OutputSet() as out:   # forces.csv, diagnostics, the figure and the report appear together
         write_forces(out.path(args.output), ident, bands=not args.no_bands)
         diagnostics = args.diagnostics if args.diagnostics and ident.estimate.contacts is not None else None

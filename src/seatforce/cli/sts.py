@@ -19,8 +19,6 @@ def _sts(args) -> int:
         o = Path(args.output)
         outputs["trajectory"] = o.with_name(o.stem + "_trajectory.csv")
     check_outputs(outputs, sts_inputs(trial), make_dirs=True)
-    for w in trial.warnings:
-        say(f"warning: {w}")
     if args.sts_command == "torques":
         _sts_torques(args, trial)
     else:
@@ -45,6 +43,8 @@ def _controller(args, trial) -> None:
         with tqdm(desc="optimising", unit="iteration", disable=not tty) as bar:
             res = sts.optimal(trial, progress=lambda: bar.update(1))
         extra = {"method": res.method, "optimisation": res.details}
+    for w in trial.warnings:
+        say(f"warning: {w}")
     write_result(args.output, res.motion, res.measured, res.target, extra)
     word = "learned" if args.sts_command == "learn" else "optimal"
     say(f"{word}: J {res.motion.J:.4g} (measured {res.measured.J:.4g}), mean |T| {res.motion.mean_abs_T:.1f} N m "
@@ -57,8 +57,8 @@ def _sts_torques(args, trial) -> None:
     from ..writers.csv import write_table
     res = sts.torques(trial, whole_trial=args.whole_trial)
     tq, an = res.torques, res.analysis
-    for w in sts_guards(trial, tq, an, override=args.allow_implausible):
-        say(f"warning: {w}")
+    for w in [*trial.warnings, *sts_guards(trial, tq, an, override=args.allow_implausible)]:
+        say(f"warning: {w}")     # said once the run is sure to write (a refusal is one line)
     with OutputSet() as out:     # torques.csv and the report appear together
         write_table(out.path(args.output), res.columns())
         if args.report:
@@ -127,12 +127,10 @@ def _sts_export(args) -> int:
     session_folder(args.output)
     trial = load_sts_trial(args.trial)
     session_outputs(args.output, trial.name, sts_inputs(trial))
-    for w in trial.warnings:
-        say(f"warning: {w}")
     tq, _, _, _, _ = measured_motion(trial)
     an = standing_phase(trial, tq, whole_trial=args.whole_trial)
-    for w in sts_guards(trial, tq, an, override=args.allow_implausible):
-        say(f"warning: {w}")
+    for w in [*trial.warnings, *sts_guards(trial, tq, an, override=args.allow_implausible)]:
+        say(f"warning: {w}")     # said once the run is sure to write (a refusal is one line)
     t = trial.angles.time
     rows = np.flatnonzero(an.phase)
     files = export_sts(args.output, trial.name, trial.body, t, tq.phi, support=trial.support, f=tq.f,
