@@ -222,6 +222,21 @@ def test_duplicate_labels_refused_unless_lab_says_which(real):
         r.find("T8", take=4)
 
 
+def test_a_duplicates_choice_for_a_label_the_file_does_not_repeat_is_refused(real):
+    """``[lab] duplicates = { NOPE = 1 }``: a choice that chooses nothing is a slip (a misspelt label),
+    refused in one line naming the key and the labels the file does repeat, never ignored."""
+    from types import SimpleNamespace
+    from seatforce.readers.lab import map_markers
+
+    r = read_c3d(real("kineticstoolkit/duplicate_labels.c3d"))
+    with pytest.raises(TrialError) as e:
+        map_markers(r, SimpleNamespace(markers={}, duplicates={"NOPE": 1}), ())
+    msg = _one_line(e)
+    assert "[lab] duplicates.NOPE" in msg and "T8" in msg
+    m = map_markers(r, SimpleNamespace(markers={"hip": "T8"}, duplicates={"T8": 2}), ("hip",))
+    assert m.labels == {"hip": "T8"} and m.notes[-1].endswith("occurrence 2 of 3 taken ([lab] duplicates)")
+
+
 def test_subject_prefix_matched_when_unique(real, tmp_path):
     name = "kineticstoolkit/kinematics_tennis_serve_nan.c3d"
     r = read_c3d(real(name))

@@ -421,6 +421,12 @@ def map_markers(rec: LabRecording, lab, roles) -> MappedMarkers:
     """Find the mapped markers (:meth:`LabRecording.find`, ``[lab]
     duplicates``), check their units are plausible and say where they are seen."""
     labels, points, vis, notes = {}, {}, {}, []
+    for name in lab.duplicates:
+        if name not in rec.duplicates and not any(d.rsplit(":", 1)[-1] == name for d in rec.duplicates):
+            have = ", ".join(sorted(rec.duplicates)) or "none"
+            raise TrialError(f"{rec.path}: [lab] duplicates.{name}",
+                             f"no two points of the file are labelled {name!r} (labels given to several points: "
+                             f"{have})")
     for role in roles:
         name = lab.markers[role]
         f = rec.find(name, take=lab.duplicates.get(name))
