@@ -41,6 +41,7 @@ import numpy as np
 
 from ..errors import TrialError
 from .csv import Table, check_newtons
+from .files import input_kind
 from .platforms import UNLOADED_N, PlatformReading
 from .signals import Signals, nearest
 from .trc import StorageFile, TrcFile, read_storage_file, read_trc_file
@@ -360,8 +361,9 @@ def _lab_files(d, where: str, files: dict, lab):
         if files.get(key) is None:
             return None
         p = Path(d) / files[key]
-        if not p.is_file():
-            raise TrialError(f"{where}: [data] {key}", f"no such file {p}")
+        why = input_kind(p)
+        if why is not None:
+            raise TrialError(f"{where}: [data] {key}", f"{why}: {p}")
         return p
 
     plates = [fm.plate for fm in (lab.forces.values() if lab is not None else ()) if fm.plate is not None]
