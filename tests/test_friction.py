@@ -97,7 +97,7 @@ def _small_problem(n=24, mu=(0.25, 0.35), kind="push", start=15):
         y[:, IDX[q]] = xt[:, IDX[q]] + rng.normal(0, 2.0, n); v[:, IDX[q]] = 4.0
     args = (est.q[sl], est.dq[sl], est.ddq[sl], est.cov[sl], xt, y, v, BODY, CHAIR, np.ones(n, bool), True,
             np.diff(sim.t_frames[sl]), EstimationOptions())
-    T, st, ds_var, _ = _terms(*args, mu_B=mu[0], mu_C=mu[1])
+    T, st, ds_var, _, _ = _terms(*args, mu_B=mu[0], mu_C=mu[1])
     th = np.stack([-T.c_B / mu[0], -T.c_C / mu[1]], 1)            # c = -mu th
     return T, th, np.array(mu)
 

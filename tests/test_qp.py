@@ -35,7 +35,7 @@ def _problem(n=40, seat_off_from=None, seed=0, measured=("F_aN",)):
         for k, q in enumerate(measured):
             y[:, IDX[q]] = sim.truth[q][sl] + 1.0 - k
             y_var[:, IDX[q]] = 2.0 + 3.0 * k
-    T, _, _, _ = _terms(est.q[sl], est.dq[sl], est.ddq[sl], est.cov[sl],
+    T, *_ = _terms(est.q[sl], est.dq[sl], est.ddq[sl], est.cov[sl],
                   np.stack([sim.truth[q][sl] for q in QUANTITIES], 1), y, y_var, BODY, CHAIR,
                   seat_on, True, np.diff(t), EstimationOptions())
     return T, seat_on

@@ -27,7 +27,7 @@ from ..linalg import cholesky, inverse_blocks
 from . import friction as fr
 from . import perturb, persistence, slip
 from .exact import solve_tied
-from .qp import ForceQP, QPTerms, hessian_blocks
+from .qp import ForceQP, QPTerms, friction_gradient, hessian_blocks
 from .results import ContactDiagnostics, ForceEstimate, FrictionEstimate
 
 Z95 = 1.959963984540054
@@ -42,9 +42,10 @@ def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_o
     """QPTerms for given parameters (W and the slip speeds' variance reused
     when passed: a systematic perturbation changes neither), and the
     ChainState, ds variance and Jacobian of the equations' residual used
-    (None when W was given without it).  ``base`` = (st, M, rhs) of the same
-    body, when only friction changes; ``stick_time`` (s): static friction's
-    persistence (None: :func:`stick_time_of` the options)."""
+    (None when W was given without it), and the slip law's moments at B and
+    C.  ``base`` = (st, M, rhs) of the same body, when only friction changes;
+    ``stick_time`` (s): static friction's persistence (None:
+    :func:`stick_time_of` the options)."""
     W_given = W
     J = J_eom
     if base is None:
@@ -71,14 +72,15 @@ def _terms(q, dq, ddq, P_state, xbar, y, y_var, body: Body, chair: Chair, seat_o
     if ds_var is None:
         Js = jac["ds"]
         ds_var = np.einsum("nij,njk,nik->ni", Js, P_state, Js)
-    slip_terms = slip.friction_terms(slip.contact_moments(st, ds_var, opts, dt), chair.mu_B if mu_B is None else mu_B,
+    moments = slip.contact_moments(st, ds_var, opts, dt)
+    slip_terms = slip.friction_terms(moments, chair.mu_B if mu_B is None else mu_B,
                                      chair.mu_C if mu_C is None else mu_C, xbar, seat_on, dt, opts,
                                      stick_time=stick_time_of(opts) if stick_time is None else stick_time)
     rate_sd = np.array([opts.rate_sd_N] * 10 + [opts.rate_sd_Nm] * 2)
     rate_var = rate_sd[None, :] ** 2 * np.asarray(dt)[:, None]
     y, y_var = _as_measured(y, y_var, n)
     T = QPTerms(M, rhs, W, y, y_var, **slip_terms, seat_on=np.asarray(seat_on, bool), rate_var=rate_var)
-    return T, st, ds_var, (J if W_given is None else J_eom)
+    return T, st, ds_var, (J if W_given is None else J_eom), moments
 
 
 FRAMEWISE_RATE = 100.0
@@ -152,12 +154,12 @@ class SpanProblem:
         st0 = chain_state(q, dq, ddq, body, chair, seat_on=closed)
         M0, rhs0 = equations_of_motion(st0, body, chair)
         xbar = _first_estimate(t, st0, M0, rhs0, y, seat_on, chair, opts)
-        T, st, ds_var, J_eom = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed, np.diff(t),
-                                      opts, base=(st0, M0, rhs0))
+        T, st, ds_var, J_eom, moments = _terms(q, dq, ddq, P_state, xbar, y, y_var, body, chair, seat_on, closed,
+                                               np.diff(t), opts, base=(st0, M0, rhs0))
         if qp is None or qp.n != n or not np.array_equal(qp.seat_on, seat_on):
             qp = ForceQP(seat_on)
         return cls(t, q, dq, ddq, P_state, P_exempt, y, y_var, body, chair, seat_on, closed, opts, bands, qp,
-                   xbar, T, st, ds_var, J_eom, slip.contact_moments(st, ds_var, opts, np.diff(t)), core)
+                   xbar, T, st, ds_var, J_eom, moments, core)
 
     @property
     def measured(self) -> list[str]:
@@ -300,9 +302,10 @@ class SpanProblem:
             # the coefficients' (posterior) uncertainty, moved along the columns of its Cholesky factor:
             # the sum of the two squared changes is the first-order variance, correlation included
             L = friction.cholesky()
+            gf = friction_gradient(T, x)
             for name, (dB, dC) in (("mu_B", L[:, 0]), ("mu_C", (0.0, L[1, 1]))):
                 grad[name] = perturb.friction_gradient_change(
-                    T, x, **self._friction_terms(used.mu_B + dB, used.mu_C + dC, friction.stick_time_s))
+                    T, x, **self._friction_terms(used.mu_B + dB, used.mu_C + dC, friction.stick_time_s), g0=gf)
         g0 = perturb.eom_gradient(T.W, T.M, T.rhs, x)
         for name, key, sd in body_perturbations(o):
             grad[name] = perturb.body_gradient_change(T, x, self.st, self.body, self.body.scaled(**{key: 1 + sd}),

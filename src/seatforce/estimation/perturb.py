@@ -57,12 +57,13 @@ def eom_gradient(W, M, rhs, x):
     return np.einsum("nji,nj->ni", M, np.einsum("nij,nj->ni", W, res))
 
 
-def friction_gradient_change(T: QPTerms, x, c_B, c_C, v_B, v_C, rho_B=None, rho_C=None):
+def friction_gradient_change(T: QPTerms, x, c_B, c_C, v_B, v_C, rho_B=None, rho_C=None, *, g0=None):
     """Change of the cost's gradient at x (n, 12) when the friction terms
     become those with the given c_B, c_C, v_B, v_C (n,) (inf = no term) and
-    rho_B, rho_C (n-1,) (:func:`.qp.friction_precision`)."""
+    rho_B, rho_C (n-1,) (:func:`.qp.friction_precision`); g0: T's own
+    :func:`.qp.friction_gradient` at x, when already computed."""
     new = ((_CONTACTS[0], c_B, v_B, rho_B), (_CONTACTS[1], c_C, v_C, rho_C))
-    return friction_gradient(T, x, new) - friction_gradient(T, x)
+    return friction_gradient(T, x, new) - (friction_gradient(T, x) if g0 is None else g0)
 
 
 def body_gradient_change(T: QPTerms, x, st: ChainState, body: Body, other: Body, chair: Chair, *, g0=None):

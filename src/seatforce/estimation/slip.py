@@ -137,7 +137,13 @@ def slip_moments(mean, sd, opts, dt=None) -> SlipMoments:
 def contact_moments(st, ds_var, opts, dt=None) -> tuple[SlipMoments, SlipMoments]:
     """The slip law's moments at B and at C from a ChainState's slip speeds and
     their variances ds_var (n, 2), (m/s)^2; dt (n-1,) s the frames' intervals."""
-    return tuple(slip_moments(ds, np.sqrt(ds_var[:, j]), opts, dt) for j, ds in enumerate((st.ds_B, st.ds_C)))
+    sd = np.sqrt(ds_var)
+    if opts.slip_model == "static" and opts.stick_dwell_s > 0:     # a chain over each contact's frames
+        return tuple(slip_moments(ds, sd[:, j], opts, dt) for j, ds in enumerate((st.ds_B, st.ds_C)))
+    # frame by frame: both contacts in one pass (a live window's frames are few: the passes' overhead counts)
+    n = sd.shape[0]
+    both = slip_moments(np.concatenate([st.ds_B, st.ds_C]), np.concatenate([sd[:, 0], sd[:, 1]]), opts)
+    return SlipMoments(*(v[:n] for v in both)), SlipMoments(*(v[n:] for v in both))
 
 
 def friction_terms(moments, mu_B, mu_C, xbar, seat_on, dt, opts, *, stick_time: float) -> dict:
