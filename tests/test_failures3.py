@@ -464,6 +464,25 @@ def test_negated_angles_are_one_line_with_every_smoother(ctx, extra):
     assert "internal error" not in line and "LinAlgError" not in line
 
 
+def test_one_negated_angle_with_the_papers_fits_is_never_an_internal_error(ctx):
+    """theta2 alone negated, the constrained estimate on the paper's polynomials: the slip speed at
+    the fits' ends is many sds from zero, which once made the stick probability 0/0 (NaN into the
+    banded Cholesky, an internal error).  Now refused in one line, nothing written."""
+    p = ctx.t / "angles.csv"
+    lines = p.read_text().splitlines()
+    k = lines[0].split(",").index("theta2")
+    rows = [r.split(",") for r in lines[1:]]
+    for r in rows:
+        r[k] = repr(-float(r[k])) if r[k] else ""
+    p.write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
+    before = _snapshot(ctx.tmp)
+    rc, err, _ = _run(["identify", ctx.t, "-o", ctx.tmp / "f.csv", "--smoother", "poly4"])
+    assert "internal error" not in err and "Traceback" not in err, err
+    if rc != 0:
+        assert rc in (1, 2) and len(err.strip().splitlines()) == 1, err
+        assert set(_snapshot(ctx.tmp)) == set(before)
+
+
 # --- one absurd sample, and no library warning on stderr -----------------------------------------
 
 def _absurd(c, value="1e300"):
