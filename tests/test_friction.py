@@ -22,6 +22,7 @@ from seatforce.kinematics.kalman import smooth_chain
 from seatforce.kinematics.measurement import AngleMeasurement
 from seatforce import identify
 from seatforce.sim import DEFAULT_BODY as BODY, DEFAULT_CHAIR as CHAIR, SimOptions, simulate, write_trial
+from helpers.dense import block_tridiagonal
 from test_cli_errors import _edit, _refused
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -115,12 +116,7 @@ def test_profile_gradient_and_information_equal_a_dense_joint_gauss_newton(kind,
         assert T.rho_B.max() > 0.5 and T.rho_C.max() > 0.5
     n = T.M.shape[0]
     D, B, g = hessian_blocks(T)
-    H = np.zeros((12 * n, 12 * n))
-    for k in range(n):
-        H[12 * k:12 * k + 12, 12 * k:12 * k + 12] = D[k]
-        if k < n - 1:
-            H[12 * k:12 * k + 12, 12 * k + 12:12 * k + 24] = B[k]
-            H[12 * k + 12:12 * k + 24, 12 * k:12 * k + 12] = B[k].T
+    H = block_tridiagonal(D, B)
     x = np.linalg.solve(H, -g.ravel()).reshape(n, 12)      # the minimiser at mu (no bound active)
     wB, wC = 1 / T.v_B, 1 / T.v_C
     Lw = np.linalg.cholesky(T.W)

@@ -391,6 +391,15 @@ def test_live_command_on_a_virtual_bus_and_replay_command(raw, tmp_path, capsys)
     assert "HOST:PORT" in capsys.readouterr().err and not (tmp_path / "z.csv").exists()
 
 
+def _kill_after_rows(live, out, rows: int = 80) -> None:
+    """SIGKILL the live process once ``out`` (live.csv) holds more than ``rows`` lines (or after 30 s)."""
+    for _ in range(600):
+        if out.exists() and out.read_text().count("\n") > rows:
+            break
+        time.sleep(0.05)
+    live.send_signal(signal.SIGKILL); live.communicate(timeout=30)
+
+
 def _live_process(raw, tmp_path, ns, *, record=None, serve=None, extra=()):
     ex = ["ip", "netns", "exec", ns] if ns else []
     chan = "239.74.163.2"
@@ -461,12 +470,7 @@ def test_a_recording_killed_with_sigkill_is_a_trial(long_raw, tmp_path, when):
             assert (rec / "video.avi").stat().st_size > 0
         else:
             # wait until the session has written rows past 2.5 s of the 5 s trial, then kill it
-            out = tmp_path / "live.csv"
-            for _ in range(600):
-                if out.exists() and out.read_text().count("\n") > 80:
-                    break
-                time.sleep(0.05)
-            live.send_signal(signal.SIGKILL); live.communicate(timeout=30)
+            _kill_after_rows(live, tmp_path / "live.csv")
             time.sleep(0.3)
             ident = identify(load_trial(rec))
             truth = _read(long_raw / "truth.csv")
@@ -499,11 +503,7 @@ def test_live_process_publishing_killed_mid_session_leaves_no_malformed_frame(lo
         live, player = _live_process(long_raw, tmp_path, ns, extra=("--publish-interface", "udp_multicast",
                                                                     "--publish-channel", "239.74.163.3"))
         out = tmp_path / "live.csv"
-        for _ in range(600):
-            if out.exists() and out.read_text().count("\n") > 80:
-                break
-            time.sleep(0.05)
-        live.send_signal(signal.SIGKILL); live.communicate(timeout=30)
+        _kill_after_rows(live, out)
         player.kill(); player.communicate(timeout=10)
         rx.communicate(timeout=60)
         assert rx.returncode == 0

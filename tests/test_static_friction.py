@@ -22,6 +22,7 @@ from seatforce.cli.main import main
 from seatforce.estimation.motion import lift_probability
 from seatforce.estimation.options import EstimationOptions
 from seatforce.estimation.slip import slip_moments, stick_probability, tanh_moments
+from helpers.dense import block_tridiagonal
 
 OPTS = EstimationOptions()
 
@@ -129,13 +130,7 @@ def test_log_evidence_equals_the_dense_gaussian_evidence():
         T = sp.terms_at(0.3, 0.3, tau)
         D, B, g = hessian_blocks(T)
         D = _pin(D, sp.seat_on)
-        n = D.shape[0]
-        H = np.zeros((12 * n, 12 * n))
-        for k in range(n):
-            H[12 * k:12 * k + 12, 12 * k:12 * k + 12] = D[k]
-            if k < n - 1:
-                H[12 * k:12 * k + 12, 12 * k + 12:12 * k + 24] = B[k]
-                H[12 * k + 12:12 * k + 24, 12 * k:12 * k + 12] = B[k].T
+        H = block_tridiagonal(D, B)
         ldQ = 0.0
         for _, _, v, rho in T.friction():
             ok = np.isfinite(v)
