@@ -83,6 +83,8 @@ def test_the_lab_hint_names_origin_m(sims):
     s, _ = sims[("thrust", 0)]
     with pytest.raises(TrialError, match="is origin_m right"):
         _check(s, markers={k: v + [0.0, 0.1] for k, v in s.markers.items()}, lab=True)
+    with pytest.raises(TrialError, match="is origin = 'RASI' the marker at the seat edge B"):   # [lab] origin = marker
+        _check(s, markers={k: v + [0.0, 0.1] for k, v in s.markers.items()}, lab="RASI")
 
 
 def test_negated_angles_are_refused_as_such(sims):

@@ -152,7 +152,7 @@ class Estimator:
         motion.check_closure(mot.state, cfg, t, seat_on)
         # kinematics that do not fit the declared body and chair are refused before any force is estimated
         check_fit(meas.t, cfg.body, cfg.chair, markers=meas.markers, angles=meas.angles, seat_on=closed,
-                  lab=cfg.lab is not None, where=str(cfg.path), **smoother_counts(mot.smoothed))
+                  lab=_lab_hint(cfg.lab), where=str(cfg.path), **smoother_counts(mot.smoothed))
         return RecordingMotion(t, rows, mot, seat_on, note)
 
     def _smooth(self, meas: Measurements, rows, *, closed: bool, kin_noise=None) -> motion.Motion:
@@ -268,6 +268,13 @@ class Estimator:
         c = span.core
         return SpanResult(core_of(est, c), MeasuredForces(measured.y[c], measured.var[c], measured.count[c]),
                           take(span.state, c), span.seat_on[c])
+
+
+def _lab_hint(lab) -> bool | str:
+    """What the fit test's hint names: the origin marker's label, True for [lab] origin_m, False without [lab]."""
+    if lab is None:
+        return False
+    return lab.origin if isinstance(lab.origin, str) else True
 
 
 @dataclass(frozen=True)

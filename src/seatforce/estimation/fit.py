@@ -239,8 +239,10 @@ def _slip(body, chair, markers, angles, seat_on) -> str | None:
     return None
 
 
-def _frame_hint(markers, lab: bool) -> str:
+def _frame_hint(markers, lab: bool | str) -> str:
     if markers is not None:
+        if isinstance(lab, str):
+            return f"is origin = {lab!r} the marker at the seat edge B, and forward and up right?"
         return ("is origin_m right (the chair's B in lab coordinates), and forward and up?" if lab else
                 "are the markers in the chair frame (origin at the seat edge B, +x towards the seat back)?")
     return "are the angles of this chair and body (trial.toml's [chair] and segment lengths)?"
@@ -262,7 +264,7 @@ def _flat_axis(markers) -> str | None:
     return None
 
 
-def _length_problem(rep: FitReport, markers, lab: bool) -> tuple[str, str] | None:
+def _length_problem(rep: FitReport, markers, lab: bool | str) -> tuple[str, str] | None:
     """(what was measured against what was declared, a hint) of the first
     segment length that does not fit, or None."""
     if rep.lengths_m is None:
@@ -283,7 +285,7 @@ def _length_problem(rep: FitReport, markers, lab: bool) -> tuple[str, str] | Non
     return None
 
 
-def _frames_problem(rep: FitReport, t, markers, lab: bool) -> tuple[str, str] | None:
+def _frames_problem(rep: FitReport, t, markers, lab: bool | str) -> tuple[str, str] | None:
     if rep.frames and rep.misfit_share > MISFIT_SHARE:
         t = np.asarray(t, float)
         span = f" ({t[0]:.3g} .. {t[-1]:.3g} s)" if t.size else ""
@@ -300,7 +302,7 @@ def _frames_problem(rep: FitReport, t, markers, lab: bool) -> tuple[str, str] | 
 
 
 def check_fit(t, body: Body, chair: Chair, *, markers=None, angles=None, seat_on: bool = True,
-              samples: int = 0, rejected: int = 0, bridged: int = 0, lab: bool = False,
+              samples: int = 0, rejected: int = 0, bridged: int = 0, lab: bool | str = False,
               where: str = "kinematics") -> FitReport:
     """Refuse kinematics that do not fit the body and chair (module docstring).
 
@@ -311,7 +313,8 @@ def check_fit(t, body: Body, chair: Chair, *, markers=None, angles=None, seat_on
     angles : (n, 3) theta1..3 (rad; NaN = missing or not measured), used without markers.
     seat_on : the chain closes at B (else only B above the thigh's line is refused).
     samples, rejected, bridged : the smoother's counts (:func:`smoother_counts`).
-    lab : the markers come through a [lab] map (the hint names origin_m).
+    lab : the markers come through a [lab] map (the hint names origin_m), or the
+        origin marker's label when [lab] origin names one (the hint names it).
     where : the label of the refusal (the trial).
 
     Returns the FitReport; raises TrialError beyond the tolerances, saying
