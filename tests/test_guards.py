@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from seatforce.errors import TrialError
-from seatforce.guards import TORQUE_PER_KG, WEIGHT_MARGIN, enforce, plate_direction, torque_limit, weight_agreement
+from seatforce.guards import (FEET_SHARE_MIN, TORQUE_PER_KG, WEIGHT_MARGIN, enforce, plate_carries, plate_direction,
+                              torque_limit, weight_agreement)
 
 
 def test_plate_direction():
@@ -12,6 +13,18 @@ def test_plate_direction():
     msg = plate_direction("seat", -up)
     assert msg.startswith("the seat plate pushes the body down (mean vertical force -650 N over 3 samples)")
     assert "check its sign or mapping" in msg
+
+
+def test_a_feet_plate_that_carries_nothing_is_refused():
+    """Accelerometer channels mapped as the feet plate (no ANALOG:UNITS: read as N) carry 1e-3 N: no
+    feet rest on them.  Seated feet carry 15-25 % of the weight, so the floor (5 %) is far from any
+    real sit-to-stand."""
+    W = 72.0 * 9.81
+    assert plate_carries("feet", np.full(10, 0.15 * W), 72.0) is None
+    assert plate_carries("feet", np.r_[np.full(9, 0.0), np.nan, 12 * FEET_SHARE_MIN * W], 72.0) is None   # 1 of 10
+    msg = plate_carries("feet", np.full(710, 0.00146), 72.0)
+    assert msg.startswith("the feet plate carries 0.00146 N on average over 710 samples, below 5% of the body weight")
+    assert plate_carries("feet", [np.nan], 72.0) is None
 
 
 def test_weight_agreement_within_the_margin():

@@ -15,6 +15,10 @@ offers (``--allow-implausible``), into warnings that the command says.
   change of vertical momentum, a few percent over a phase that starts and
   ends nearly at rest; more than :data:`WEIGHT_MARGIN` off is a wrong
   mapping, a wrong mass, a plate the body is not on, or a unit slip.
+- :func:`plate_carries`: the feet of a sit-to-stand rest on their plate
+  throughout (seated they carry 15-25 % of the body's weight, standing all
+  of it): a mean vertical force below :data:`FEET_SHARE_MIN` of the weight
+  is a plate the feet are not on, or channels that are not a force.
 - :func:`torque_limit`: a joint torque beyond :data:`TORQUE_PER_KG` N m per
   kg of body mass (several times what the strongest joints reach: knee and
   hip peaks are 2 to 5 N m/kg in jumps and landings) comes from invented
@@ -31,6 +35,8 @@ TORQUE_PER_KG = 15.0
 """Largest plausible joint torque, N m per kg of body mass."""
 WEIGHT_MARGIN = 0.25
 """Largest relative difference between the plates' mean vertical force and the body's weight while standing."""
+FEET_SHARE_MIN = 0.05
+"""Smallest plausible mean vertical force of a sit-to-stand's feet plate, as a share of the body's weight."""
 
 
 def plate_direction(name: str, F_up) -> str | None:
@@ -44,6 +50,22 @@ def plate_direction(name: str, F_up) -> str | None:
     if mean < 0.0:
         return (f"the {name} plate pushes the body down (mean vertical force {mean:.0f} N over "
                 f"{int(ok.sum())} samples): check its sign or mapping")
+    return None
+
+
+def plate_carries(name: str, F_up, mass_kg: float, *, min_share: float = FEET_SHARE_MIN) -> str | None:
+    """A problem if the plate's vertical force on the body (N, samples (k,);
+    unloaded samples 0, NaN ignored) averages less than ``min_share`` of the
+    weight ``mass_kg`` g."""
+    F = np.asarray(F_up, float)
+    ok = np.isfinite(F)
+    if not ok.any() or not mass_kg > 0:
+        return None
+    mean, W = float(F[ok].mean()), mass_kg * G
+    if mean < min_share * W:
+        return (f"the {name} plate carries {mean:.3g} N on average over {int(ok.sum())} samples, below "
+                f"{min_share:.0%} of the body weight ({min_share * W:.0f} N for {mass_kg:.1f} kg): are the feet on "
+                "it, and are its channels a force?")
     return None
 
 

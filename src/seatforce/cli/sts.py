@@ -99,13 +99,14 @@ def sts_guards(trial, tq, an, *, override: bool) -> list[str]:
     up, and the plates carrying the body's weight from seat-off on.  Raises
     TrialError unless ``override``; returns the warnings to say."""
     from ..estimation.measurements import frame_means
-    from ..guards import enforce, plate_direction, torque_limit, weight_agreement
+    from ..guards import enforce, plate_carries, plate_direction, torque_limit, weight_agreement
 
     mass = float(trial.body.m.sum() + trial.feet_mass)
     problems = [torque_limit(trial.angles.time, tq.T, mass)]
     lab = trial.lab
     plates = [(name, getattr(lab, name)) for name in ("feet", "seat") if lab is not None and getattr(lab, name)]
     problems += [plate_direction(name, pl.force[:, 1]) for name, pl in plates]
+    problems += [plate_carries(name, pl.vertical_or_zero(), mass) for name, pl in plates if name == "feet"]
     if lab is not None and lab.feet is not None and an.seat_off is not None:
         t0 = trial.angles.time[0]
         total = sum(frame_means(tq.t, pl.t - t0, pl.vertical_or_zero())[0] for _, pl in plates)
