@@ -20,6 +20,7 @@ from seatforce.estimation.qp import hessian_blocks
 from seatforce.estimation.perturb import same_motion
 from seatforce.kinematics import derived
 from seatforce.kinematics.derived import fd_jacobian, state_jacobian, state_jacobians
+from helpers.dense import block_tridiagonal
 from seatforce.model.chain import chain_state
 from seatforce.model.dynamics import equations_of_motion
 from seatforce.sim import DEFAULT_BODY as BODY, DEFAULT_CHAIR as CHAIR
@@ -94,17 +95,6 @@ def test_stacked_jacobian_equals_one_column_at_a_time(ref, open_chain, monkeypat
             Jg, state_jacobian(q, dq, ddq, BODY, CHAIR, seat_on=not open_chain, fn=lambda s: s.gap_B[:, None]))
 
 
-def _dense(D, B):
-    n, b = D.shape[0], D.shape[1]
-    H = np.zeros((n * b, n * b))
-    for k in range(n):
-        H[b * k:b * k + b, b * k:b * k + b] = D[k]
-        if k < n - 1:
-            H[b * k:b * k + b, b * k + b:b * k + 2 * b] = B[k]
-            H[b * k + b:b * k + 2 * b, b * k:b * k + b] = B[k].T
-    return H
-
-
 @pytest.mark.parametrize("case", ["aN", "aN_off", "three"])
 def test_default_bands_equal_a_hessian_rebuilt_per_parameter(ref, case):
     """The default model's bands, source by source, against the procedure written out:
@@ -127,13 +117,13 @@ def test_default_bands_equal_a_hessian_rebuilt_per_parameter(ref, case):
     sp = SpanProblem.build(t, q, dq, ddq, cov, y, yv, BODY, chair, on, closed=True, opts=o, bands=False)
     T = sp.terms_at(used.mu_B, used.mu_C, fr.stick_time_s)
     D, B, g = hessian_blocks(T)
-    Hinv = np.linalg.inv(_dense(_pin(D, on), B))
+    Hinv = np.linalg.inv(block_tridiagonal(_pin(D, on), B))
     x = r.x.ravel()
     dt = np.diff(t)
 
     def change(Tp):
         Dp, Bp, gp = hessian_blocks(Tp)
-        dH = _dense(Dp, Bp) - _dense(D, B)
+        dH = block_tridiagonal(Dp, Bp) - block_tridiagonal(D, B)
         rhs = (dH @ x + (gp - g).ravel()).reshape(-1, 12)
         rhs[~on, 6] = 0.0; rhs[~on, 7] = 0.0
         return (-(Hinv @ rhs.ravel())).reshape(-1, 12) ** 2
@@ -153,7 +143,7 @@ def test_default_bands_equal_a_hessian_rebuilt_per_parameter(ref, case):
                     stick_time=fr.stick_time_s, J_eom=sp.J_eom)
     Db, Bb, _ = hessian_blocks(Tb)
     expected["kinematics, force plate and friction indeterminacy"] = np.diagonal(
-        np.linalg.inv(_dense(_pin(Db, on), Bb))).reshape(-1, 12)
+        np.linalg.inv(block_tridiagonal(_pin(Db, on), Bb))).reshape(-1, 12)
     assert sorted(expected) == sorted(r.contributions)
     for name, v in expected.items():
         got = np.sqrt(r.contributions[name])
