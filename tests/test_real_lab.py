@@ -394,8 +394,9 @@ STS_TRIALS = {
 }
 
 
-def _sts_trial(real, d, key, extra=""):
+def _sts_trial(real, d, key, extra="", markers=None):
     name, fwd, plate, mk, mass = STS_TRIALS[key]
+    mk = {**mk, **(markers or {})}
     d.mkdir()
     (d / "trial.c3d").write_bytes(real(name).read_bytes())
     markers = ", ".join(f'{k} = "{v}"' for k, v in mk.items())
@@ -423,6 +424,16 @@ def test_sit_to_stand_mappings_refused(real, tmp_path, capsys, key):
     lines = err.strip().splitlines()      # the refusal alone: the readers' notes (analysed span, ...) wait for a run that writes
     assert len(lines) == 1 and "beyond 15 N m per kg of body mass" in lines[0] and not out.exists()
     assert "--allow-implausible writes it anyway" in lines[0]
+
+
+def test_a_sit_to_stand_with_one_marker_for_two_roles_is_refused_by_its_own_rule(real, tmp_path, capsys):
+    """knee and hip mapped to one marker: refused as such (before, only the torque guard caught the constant
+    thigh angle it gives), exit 2, one line, nothing written."""
+    d = _sts_trial(real, tmp_path / "same", "jogging", markers={"hip": STS_TRIALS["jogging"][3]["knee"]})
+    out = tmp_path / "torques.csv"
+    assert main(["sts", "torques", str(d), "-o", str(out)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "[lab] markers: knee and hip are one marker 'RKNE'" in lines[0] and not out.exists()
 
 
 def test_sit_to_stand_override_is_said(real, tmp_path, capsys):

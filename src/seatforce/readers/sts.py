@@ -11,8 +11,8 @@ from ..model.anthropometry import body_from_subject, feet_mass
 from ..model.sts import StsBody
 from .config import PLAUSIBLE, STS_ROLES, LabMap, _Reader, lab_section, read_toml, segment_tables, subject_keys
 from .csv import Table, check_radians, read_table
-from .lab import (UNLOADED_N, _lab_files, analysed_rows, lab_to_plane, lab_vector_to_plane, map_markers, mapped_force,
-                  origin_of)
+from .lab import (MIN_SEGMENT_M, UNLOADED_N, _lab_files, analysed_rows, lab_to_plane, lab_vector_to_plane,
+                  map_markers, mapped_force, origin_of)
 
 from ..errors import TrialError
 
@@ -174,6 +174,7 @@ def _lab_recording(d: Path, where: str, files: dict, lab: LabMap, warnings: list
     angles, span, floor_y, origin = None, None, 0.0, np.zeros(3)
     if rec is not None:
         mapped = map_markers(rec, lab, STS_ROLES)
+        _segments_have_two_markers(rec, mapped)
         warnings += mapped.notes
         origin = origin_of(rec, lab) if lab.origin is not None else np.nanmedian(mapped.points["ankle"], 0)
         angles, span = _span_angles(rec, mapped, lab, origin, warnings)
@@ -185,6 +186,20 @@ def _lab_recording(d: Path, where: str, files: dict, lab: LabMap, warnings: list
     em = lab.events.get("seat_off")
     return angles, StsLab(src, feet, seat, floor_y, rec.events if rec is not None else (), so, span,
                           rec.system if rec is not None else "", em.label if em is not None else None)
+
+
+def _segments_have_two_markers(rec, mapped) -> None:
+    """Refuse a segment whose two markers are one (the same label, or closer
+    than MIN_SEGMENT_M: one marker mapped to two roles), which would give it
+    a constant angle and torques no body makes."""
+    for a, b in zip(STS_ROLES, STS_ROLES[1:]):
+        d = np.linalg.norm(mapped.points[a] - mapped.points[b], axis=1)
+        med = float(np.median(d[np.isfinite(d)])) if np.isfinite(d).any() else np.inf
+        if med < MIN_SEGMENT_M:
+            la, lb = mapped.labels[a], mapped.labels[b]
+            what = f"are one marker {la!r}" if la == lb else f"({la!r}, {lb!r}) lie {med * 1000:.0f} mm apart (median)"
+            raise TrialError(f"{rec.path}: [lab] markers", f"{a} and {b} {what}: a segment needs two markers at "
+                             f"least {MIN_SEGMENT_M * 100:.0f} cm apart; is one marker mapped to two roles?")
 
 
 def _span_angles(rec, mapped, lab, origin, warnings: list):
