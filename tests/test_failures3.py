@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_failures import Ctx, _assert_refused, _run, _snapshot, good, good_markers, raw_src, sts_src  # noqa: F401
+from test_failures import Ctx, _assert_refused, _run, _snapshot, _start, good, good_markers, raw_src, sts_src  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[1]
 HANG_S = 30
@@ -387,17 +387,6 @@ def test_a_fifo_in_the_export_folder_is_never_opened(ctx):
 
 # --- every output kind written as one set ---------------------------------------------------------
 
-def _hooked(argv, tmp, *, point="staged"):
-    env = dict(os.environ, SEATFORCE_TEST_HOOK=point, PYTHONPATH=str(ROOT / "src"))
-    p = subprocess.Popen([sys.executable, "-m", "seatforce", *map(str, argv)], stderr=subprocess.PIPE,
-                         stdout=subprocess.DEVNULL, text=True, env=env, cwd=tmp)
-    line = p.stderr.readline()
-    if line.strip() != f"seatforce-hook: {point}":
-        p.kill()
-        pytest.fail(line + p.communicate()[1])
-    return p
-
-
 KILL_CASES = {
     "export-opensim": lambda c: ["export-opensim", c.t, "-o", c.tmp / "new" / "session", "--forces", _forces_of(c)],
     "sts export-opensim": lambda c: ["sts", "export-opensim", c.sts, "-o", c.tmp / "stssession"],
@@ -421,7 +410,7 @@ def test_a_kill_at_the_commit_leaves_nothing(case, sig, ctx):
     argv = KILL_CASES[case](ctx)
     ctx.sts   # the sit-to-stand copy made before the snapshot
     before = _snapshot(ctx.tmp)
-    p = _hooked(argv, ctx.tmp)
+    p = _start(argv, "staged", ctx.tmp)
     p.send_signal(sig)
     _, rest = p.communicate(timeout=HANG_S)
     assert p.returncode == (143 if sig == signal.SIGTERM else -signal.SIGKILL), rest
