@@ -22,8 +22,13 @@ varies:
 
 Printed: median and worst nRMSE (RMSE over the truth's range, mean over the
 quantities), pooled 95 % band coverage, negative normal forces, the error
-split into frames where both contacts stick and frames where one slides, and
-the contact facts (penetration, creep while sticking, contact losses).
+split into frames where both contacts stick and frames where one slides, the
+part of the error no equation or sensor sees (``unseen``: :func:`unseen_error`),
+and the contact facts (penetration, creep while sticking, contact losses).
+Then what the misses are made of: the default estimator again on the same
+trials with the true mu in trial.toml ("mu given"), and on the same draw with
+nothing leaning on a sticking contact ("no lean": the engine alone decides
+the static friction).
 
     python benchmarks/physics.py [-n 16] [--seed 2020] [--calibration 12]
     python benchmarks/run.py --only physics
@@ -49,6 +54,7 @@ from seatforce.errors import TrialError  # noqa: E402
 from seatforce.model.anthropometry import body_from_subject  # noqa: E402
 from seatforce.model.body import Chair  # noqa: E402
 from seatforce.model.chain import chain_state, valid_closure  # noqa: E402
+from seatforce.model.dynamics import IDX, equations_of_motion  # noqa: E402
 from seatforce import identify  # noqa: E402
 from seatforce.sim import ContactParams, EngineOptions, SimOptions, simulate, simulate_mujoco, write_trial  # noqa: E402
 
@@ -134,6 +140,7 @@ class Row:
     mu_error: tuple[float, float] = (float("nan"), float("nan"))
     stick_time_s: float = float("nan")                 # static friction's persistence the estimate used
     seat_mismatch: int = 0                              # frames whose seat contact differs from the engine's
+    unseen: float = float("nan")                        # nRMSE of the error's part no equation or sensor sees
 
 
 def _split_nrmse(x, truth, time, mask_truth) -> float:
@@ -179,6 +186,35 @@ def _phases(truth):
     return stick, ~stick
 
 
+def unseen_error(ident, sim) -> float:
+    """nRMSE (module docstring) of the part of the error that lies in the null space,
+    frame by frame, of the equations of motion at the true kinematics together
+    with the measured forces (and F_BN = F_BT = 0 where the estimate has the seat
+    contact off): the error no equation and no sensor of the trial sees, which
+    only the priors (the friction law, its persistence, mu's prior) decide.  In
+    range-normalised coordinates, the projection of each frame's error on that
+    null space."""
+    tr = sim.truth
+    idx = np.searchsorted(tr["time"], ident.time - 1e-9)
+    ang = [np.stack([tr[f"{d}theta{j}"][idx] for j in (1, 2, 3)], 1) for d in ("", "d", "dd")]
+    st = chain_state(*ang, sim.options.body, sim.options.chair, close_torso=False)
+    M, _ = equations_of_motion(st, sim.options.body, sim.options.chair)
+    X = np.stack([tr[q][idx] for q in QUANTITIES], 1)
+    rng = np.array([np.ptp(tr[q]) for q in QUANTITIES])
+    use = rng >= 1.0
+    scale = np.where(use, rng, 1.0)
+    measured = [IDX["F_aN"]] + [IDX[q] for q in sim.extra]
+    E = np.where(np.isfinite(ident.x), ident.x - X, 0.0) / scale
+    eye = np.eye(len(QUANTITIES))
+    part = np.zeros_like(E)
+    for k in range(E.shape[0]):
+        pinned = measured + ([] if ident.seat_on[k] else [IDX["F_BN"], IDX["F_BT"]])
+        _, sv, Vt = np.linalg.svd(np.vstack([M[k], eye[pinned]]) * scale[None, :])
+        N = Vt[int(np.sum(sv > 1e-9 * sv[0])):]
+        part[k] = N.T @ (N @ E[k])
+    return float(np.mean(np.sqrt(np.mean(part[:, use] ** 2, 0))))
+
+
 def identify_row(sim, d: Path, method: str, smoother: str) -> Row | str:
     """Write, load and identify one trial; a Row, or the refusal's text."""
     write_trial(sim, d)
@@ -201,7 +237,7 @@ def identify_row(sim, d: Path, method: str, smoother: str) -> Row | str:
                _split_coverage(ident.lo, ident.hi, tr, ident.time, slide),
                (f.source_B == "estimated", f.source_C == "estimated"),
                (f.mu_B - sim.mu_true[0], f.mu_C - sim.mu_true[1]), getattr(f, "stick_time_s", float("nan")),
-               int(np.sum(ident.seat_on != on)))
+               int(np.sum(ident.seat_on != on)), unseen_error(ident, sim))
 
 
 def _without_aT(sim):
@@ -209,12 +245,12 @@ def _without_aT(sim):
     return replace(sim, extra={}, options=replace(sim.options, measure=()))
 
 
-def run_family(sims, root: Path, label: str) -> dict:
-    """Identify every trial of a family with each of RUNS; prints one row per trial."""
-    rows = {name: [] for name, *_ in RUNS}
+def run_family(sims, root: Path, label: str, runs=RUNS) -> dict:
+    """Identify every trial of a family with each of ``runs``; prints one row per trial."""
+    rows = {name: [] for name, *_ in runs}
     for i, sim in enumerate(sims):
         cells = []
-        for name, method, smoother, with_aT in RUNS:
+        for name, method, smoother, with_aT in runs:
             s = sim if with_aT else _without_aT(sim)
             r = identify_row(s, root / f"{label}{i:02d}_{method}_{int(with_aT)}", method, smoother)
             rows[name].append(r)
@@ -238,9 +274,10 @@ def _median(values) -> float:
 
 def summarise(rows: dict, label: str) -> None:
     """Median and worst nRMSE, the medians over sticking and sliding frames, pooled
-    coverage (all, sticking, sliding), negative normal forces, refusals, seconds."""
+    coverage (all, sticking, sliding), negative normal forces, refusals, seconds, and the
+    median nRMSE of the error's part no equation or sensor sees (:func:`unseen_error`)."""
     print(f"{label}: {'':21s}{'median':>8s}{'worst':>8s}{'stick med':>10s}{'slide med':>10s}"
-          f"{'coverage':>10s}{'stick':>7s}{'slide':>7s}{'neg':>5s}{'refused':>8s}{'s/trial':>8s}")
+          f"{'coverage':>10s}{'stick':>7s}{'slide':>7s}{'neg':>5s}{'refused':>8s}{'s/trial':>8s}{'unseen':>8s}")
     for name, rs in rows.items():
         ok = [r for r in rs if isinstance(r, Row)]
         e = np.array([r.nrmse for r in ok])
@@ -249,14 +286,14 @@ def summarise(rows: dict, label: str) -> None:
         print(f"  {name:28s}{np.median(e):8.3f}{e.max():8.3f}{_median([r.stick for r in ok]):10.3f}"
               f"{_median([r.slide for r in ok]):10.3f}{cov:10.3f}{_pooled(ok, 'cov_stick'):7.3f}"
               f"{_pooled(ok, 'cov_slide'):7.3f}{sum(r.neg for r in ok):5d}{len(rs) - len(ok):8d}"
-              f"{np.mean([r.secs for r in ok]):8.2f}")
+              f"{np.mean([r.secs for r in ok]):8.2f}{_median([r.unseen for r in ok]):8.3f}")
 
 
 def friction_summary(rows: dict) -> None:
     """Per run: the coefficients estimated from the data (and their largest error), the persistence of
     static friction each recording chose, and the frames whose seat contact the rule got wrong."""
     for name, method, *_ in RUNS:
-        ok = [r for r in rows[name] if isinstance(r, Row)]
+        ok = [r for r in rows.get(name, []) if isinstance(r, Row)]
         if method != "qp" or not ok:
             continue
         est = [abs(r.mu_error[j]) for r in ok for j in range(2) if r.mu_estimated[j]]
@@ -285,6 +322,13 @@ def contact_summary(sims) -> None:
           f"{min(stick, default=np.nan):.0f}..{max(stick, default=np.nan):.0f} % of the contact time")
 
 
+def _mu_given(sim):
+    """The same trial with trial.toml's prior at the true coefficients (sd 0.005): the oracle
+    that shows what mu's identifiability costs with F_aN alone."""
+    c = replace(sim.options.chair, mu_B=float(sim.mu_true[0]), mu_C=float(sim.mu_true[1]), mu_sd=0.005)
+    return replace(sim, options=replace(sim.options, chair=c, mu_offset=(0.0, 0.0)))
+
+
 def bench_physics(n: int = 16, *, seed: int = 2020, calibration: int = 12) -> dict:
     """Simulate, identify and print (module docstring); returns the rows per family and run."""
     from friction import friction_suite
@@ -307,10 +351,19 @@ def bench_physics(n: int = 16, *, seed: int = 2020, calibration: int = 12) -> di
         summarise(cal, "calibration family")
         friction_summary(cal)
     contact_summary(sims)
+    print("  -- what the misses are made of (the default estimator) --")
+    defaults = RUNS[:2]
+    print("  the true mu in trial.toml (sd 0.005):")
+    given = run_family([_mu_given(s) for s in sims], root, "mugiven", defaults)
+    print("  the engine's own static friction (no lean on a sticking contact, shear 0):")
+    free = run_family([simulate_mujoco(replace(o, shear=0.0)) for o in draw_cases(n, seed=seed)], root, "nolean",
+                      defaults)
+    summarise(given, "MuJoCo, mu given")
+    summarise(free, "MuJoCo, no lean")
     print(f"MuJoCo: {t_sim:.2f} s per trial to simulate; before issue 20's estimator (options.LEGACY) this "
           "bench gave 0.091 / 0.237 / coverage 0.903 with F_aN only, 0.023 / 0.043 / 0.932 with F_aT, calibration "
           "family 0.085 / 0.014")
-    return {"mujoco": mj, "calibration": cal}
+    return {"mujoco": mj, "calibration": cal, "mu_given": given, "no_lean": free}
 
 
 def main(argv=None):

@@ -172,3 +172,30 @@ def test_importing_seatforce_sim_does_not_import_mujoco():
     code = "import sys, seatforce, seatforce.sim; print('mujoco' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_the_benchmarks_unseen_error_is_the_part_no_equation_or_sensor_sees(thrust):
+    """benchmarks/physics.py's unseen_error: an error along each frame's null space
+    of eq. (1) and the measured forces counts whole; one the equations see counts nothing."""
+    from pathlib import Path
+    from types import SimpleNamespace
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from physics import unseen_error
+    from common import nrmse
+    M, _, x, _ = _eq1(thrust)
+    tr = thrust.truth
+    rng = np.where(np.array([np.ptp(tr[q]) for q in QUANTITIES]) >= 1.0,
+                   np.array([np.ptp(tr[q]) for q in QUANTITIES]), 1.0)
+    eye = np.eye(len(QUANTITIES))
+    free, seen = np.zeros_like(x), np.zeros_like(x)
+    g = np.random.default_rng(3)
+    for k in range(x.shape[0]):
+        A = np.vstack([M[k], eye[[0, 1]]]) * rng[None, :]         # F_aN, F_aT measured
+        _, sv, Vt = np.linalg.svd(A)
+        r = int(np.sum(sv > 1e-9 * sv[0]))
+        free[k] = rng * (Vt[r:].T @ g.normal(size=Vt.shape[0] - r)) * 0.05
+        seen[k] = rng * (Vt[:r].T @ g.normal(size=r)) * 0.05
+    on = np.ones(x.shape[0], bool)
+    for delta, expect in ((free, nrmse(x + free, tr, tr["time"], tr["time"])[0]), (seen, 0.0)):
+        ident = SimpleNamespace(time=tr["time"], x=x + delta, seat_on=on)
+        assert unseen_error(ident, thrust) == pytest.approx(expect, abs=1e-9)
