@@ -1,7 +1,8 @@
 """The independent physics bench (issue 20): seated trials simulated by MuJoCo
 (:func:`seatforce.sim.simulate_mujoco`: compliant contacts, elliptic friction
 cones, true static friction), identified with the default estimator with
-F_aN only and with F_aT too, and with the paper's method; beside the project's
+F_aN only, with F_aT too, with the paper's method, and with a seat-back load
+cell too (F_aN+F_aT+F_CN: what one more sensor sees); beside the project's
 own calibration family (the friction benchmark's trials from
 :func:`seatforce.sim.simulate`, true mu drawn from the declared prior).
 
@@ -59,8 +60,11 @@ from seatforce import identify  # noqa: E402
 from seatforce.sim import ContactParams, EngineOptions, SimOptions, simulate, simulate_mujoco, write_trial  # noqa: E402
 
 KINDS = ("thrust", "push", "rocking", "liftoff")
-RUNS = (("default, F_aN", "qp", "kalman", False), ("default, F_aN+F_aT", "qp", "kalman", True),
-        ("paper: exact+poly4", "exact", "poly4", False))
+RUNS = (("default, F_aN", "qp", "kalman", ()), ("default, F_aN+F_aT", "qp", "kalman", ("F_aT",)),
+        ("paper: exact+poly4", "exact", "poly4", ()),
+        ("default, F_aN+F_aT+F_CN", "qp", "kalman", ("F_aT", "F_CN")))
+"""(name, method, smoother, the measured quantities beside F_aN) of each identification; the last
+one, with a seat-back load cell too, shows what one more sensor sees."""
 
 
 def _chair_for(body, rng):
@@ -99,8 +103,8 @@ def _contact(rng) -> ContactParams:
 
 
 def draw_cases(n: int, *, seed: int = 2020) -> list[EngineOptions]:
-    """n MuJoCo trials drawn over the module docstring's ranges, F_aT measured
-    too (the F_aN-only runs drop it)."""
+    """n MuJoCo trials drawn over the module docstring's ranges, F_aT and F_CN
+    measured too (each run keeps what it measures: :func:`measuring`)."""
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):
@@ -116,7 +120,7 @@ def draw_cases(n: int, *, seed: int = 2020) -> list[EngineOptions]:
         kp = rng.uniform(500, 1200)
         so = SimOptions(kind=kind, seed=seed + i, body=body, chair=chair, rest_theta1_deg=round(rest, 3),
                         amplitude_deg=round(amp, 2), mu_offset=(float(mu[0] - 0.3), float(mu[1] - 0.3)),
-                        markers=bool(rng.random() < 1 / 3), measure=("F_aT",), name=f"physics{i:02d}_{kind}")
+                        markers=bool(rng.random() < 1 / 3), measure=("F_aT", "F_CN"), name=f"physics{i:02d}_{kind}")
         out.append(EngineOptions(sim=so, contact=_contact(rng), kp=(kp, kp), kd=(kp / 20, kp / 20),
                                  shear=float(rng.uniform(0.0, 0.9))))
     return out
@@ -240,9 +244,16 @@ def identify_row(sim, d: Path, method: str, smoother: str) -> Row | str:
                int(np.sum(ident.seat_on != on)), unseen_error(ident, sim))
 
 
+def measuring(sim, extras=()):
+    """The same trial with F_aN and only the extra quantities ``extras`` measured (each has a
+    noise stream of its own: the others are unchanged)."""
+    extras = tuple(extras)
+    return replace(sim, extra={q: sim.extra[q] for q in extras}, options=replace(sim.options, measure=extras))
+
+
 def _without_aT(sim):
-    """The same trial with F_aN only (F_aT's noise has a stream of its own: F_aN is unchanged)."""
-    return replace(sim, extra={}, options=replace(sim.options, measure=()))
+    """The same trial with F_aN only."""
+    return measuring(sim)
 
 
 def run_family(sims, root: Path, label: str, runs=RUNS) -> dict:
@@ -250,9 +261,9 @@ def run_family(sims, root: Path, label: str, runs=RUNS) -> dict:
     rows = {name: [] for name, *_ in runs}
     for i, sim in enumerate(sims):
         cells = []
-        for name, method, smoother, with_aT in runs:
-            s = sim if with_aT else _without_aT(sim)
-            r = identify_row(s, root / f"{label}{i:02d}_{method}_{int(with_aT)}", method, smoother)
+        for j, (name, method, smoother, extras) in enumerate(runs):
+            s = measuring(sim, [q for q in extras if q in sim.extra])
+            r = identify_row(s, root / f"{label}{i:02d}_{j}", method, smoother)
             rows[name].append(r)
             cells.append(r if isinstance(r, str) else f"{r.nrmse:.3f} ({r.stick:.3f}/{r.slide:.3f})")
         print(f"  {sim.options.name:22s} mu {sim.mu_true[0]:.2f}/{sim.mu_true[1]:.2f}  " +
@@ -344,7 +355,8 @@ def bench_physics(n: int = 16, *, seed: int = 2020, calibration: int = 12) -> di
     cal = {}
     if calibration > 0:
         print("  -- calibration family --")
-        cal = run_family([simulate(replace(o, measure=("F_aT",))) for o in friction_suite(calibration)], root, "cal")
+        cal = run_family([simulate(replace(o, measure=("F_aT", "F_CN"))) for o in friction_suite(calibration)],
+                         root, "cal")
     summarise(mj, "MuJoCo")
     friction_summary(mj)
     if cal:
