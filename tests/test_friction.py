@@ -250,12 +250,10 @@ def test_any_corrupted_sensor_field_is_refused_cleanly_or_read(good, tmp_path_fa
 
 
 def _shear_dbc(tmp_path):
-    from seatforce.readers.forceplate import default_dbc
+    from seatforce.sim.raw import shear_dbc_text
 
-    text = default_dbc().read_text().replace('SG_ Reserved : 48|16@1+ (1,0) [0|65535] "" Host',
-                                             'SG_ ShearStrain : 48|16@1- (1,0) [-32768|32767] "counts" Host')
     p = tmp_path / "shear.dbc"
-    p.write_text(text)
+    p.write_text(shear_dbc_text())
     return p
 
 

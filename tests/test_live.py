@@ -635,3 +635,30 @@ def test_seat_contact_auto_live(tmp_path):
     assert ok.mean() > 0.9
     assert np.mean(cols["F_BN"][off & ok] == 0) > 0.9          # no seat force while lifted
     assert _nrmse(cols, truth) < 0.2
+
+
+def test_live_fuses_the_forces_the_bus_maps_beside_F_aN(tmp_path):
+    """[forceplate] signals (here the footrest's shear, F_aT, on the same frames) reach live's
+    windows as they reach identify's: live equals the same core offline byte for byte, and with
+    the shear the rows are closer to the truth than the same session without it."""
+    from dataclasses import replace
+    d = tmp_path / "shear"
+    write_raw_trial(SimOptions(kind="thrust", seed=12, duration=2.4), RawOptions(seed=5, shear_gain=0.02), d)
+    st, _, said = _session(d, tmp_path)
+    assert said[0] == "ready" and st.skipped == 0
+    cfg = load_config(d / "trial.toml")
+    assert [m.quantity for m in cfg.forceplate.signals] == ["F_aT"]
+    res, fps, _ = track_video(d / "video.avi", cfg)
+    xy = np.stack([res.xy[m] for m in MARKERS], 1)
+    truth = _read(d / "truth.csv")
+    errs = {}
+    for name, c in (("with", cfg), ("without", replace(cfg, forceplate=replace(cfg.forceplate, signals=())))):
+        w = ForcesRowWriter(tmp_path / f"{name}.csv", extra=("latency_s", "delay_s"))
+        offline_rows(c, fps, xy, res.k_led, read_plate(d / "forceplate.log", c.forceplate, trial_dir=d), w)
+        w.close()
+        cols = _read(tmp_path / f"{name}.csv")
+        errs[name] = _nrmse(cols, truth)
+        errs[name + " F_aT"] = float(np.sqrt(np.nanmean((cols["F_aT"] - truth["F_aT"]) ** 2)))
+    assert _lines_without_latency(tmp_path / "live.csv") == _lines_without_latency(tmp_path / "with.csv")
+    assert errs["with"] < 0.8 * errs["without"], errs
+    assert errs["with F_aT"] < 0.5 * errs["without F_aT"], errs

@@ -148,7 +148,8 @@ class WindowEstimator:
     on the first full window, then kept; warm-started from the previous
     window), its seat-contact rule, its force noise (resolved once, on the
     first window with enough samples), the session's friction (decided once:
-    with F_aN alone, trial.toml's prior) and its forces (the QP's structure
+    trial.toml's prior, whatever is measured: a live window is too short to
+    estimate it) and its forces (the QP's structure
     reused per size and contact pattern).
     """
 
@@ -159,8 +160,9 @@ class WindowEstimator:
         self.T = 1.0 / self.fps
         self.opts = opts
         self.estimator = Estimator.for_config(cfg, bands=opts.bands)
-        self._noise_open = self.estimator.problem.noise_of("F_aN").sd is None
-        self.friction = self.estimator.friction(None, measured=("F_aN",), seat_any=True)
+        self.measured = ("F_aN",) + tuple(m.quantity for m in getattr(cfg.forceplate, "signals", ()))
+        self._noise_open = any(self.estimator.problem.noise_of(q).sd is None for q in self.measured)
+        self.friction = self.estimator.friction(None, measured=self.measured, seat_any=True)
         self.closed = cfg.seat_contact == "on"
         self.q_c = None
         self._prev = None
@@ -190,12 +192,17 @@ class WindowEstimator:
         return est
 
     def _measured(self, t_rows, plate: PlateDecoder):
-        ts, F, f_arr = plate.span(t_rows[0] - 0.5 * self.T, t_rows[-1] + 0.5 * self.T)
-        samples = ForceSamples("F_aN", ts, F)
-        if self._noise_open and samples.valid > MIN_SAMPLES_FOR_NOISE:
-            self.estimator = self.estimator.with_noise_from([samples])
+        """The window's measured forces binned per row: F_aN and every quantity
+        ``[forceplate] signals`` maps (the same frames carry them), and the
+        newest arrival among their samples."""
+        t0, t1 = t_rows[0] - 0.5 * self.T, t_rows[-1] + 0.5 * self.T
+        ts, F, f_arr = plate.span(t0, t1)
+        samples = [ForceSamples("F_aN", ts, F)] + [ForceSamples(q, ts, v)
+                                                   for q, v in plate.span_mapped(t0, t1).items()]
+        if self._noise_open and samples[0].valid > MIN_SAMPLES_FOR_NOISE:
+            self.estimator = self.estimator.with_noise_from(samples)
             self._noise_open = False
-        return self.estimator.measure(t_rows, [samples]), f_arr
+        return self.estimator.measure(t_rows, samples), f_arr
 
     def _qp(self, seat_on):
         from ..estimation.qp import ForceQP

@@ -289,6 +289,14 @@ class PlateDecoder:
         return (np.arange(k0, k1) / r, self._force(self._raw[k0:k1].copy(), self._status[k0:k1]),
                 float(arr.max()))
 
+    def span_mapped(self, t0: float, t1: float) -> dict[str, np.ndarray]:
+        """The quantities ``[forceplate] signals`` maps, over the slots of
+        :meth:`span` (t0..t1): each (m,) in N, NaN = lost or invalid."""
+        r = self.fp.rate_hz
+        k0 = max(int(np.ceil(t0 * r - 1e-9)), 0)
+        k1 = max(min(self._slot_of(t1) + 1, self.slots), k0)
+        return _mapped(self.fp, {nm: a[k0:k1] for nm, a in self._extra.items()}, self._status[k0:k1])
+
     def samples(self) -> ForcePlateSamples:
         """Everything decoded so far, one value per slot."""
         n = self.slots
@@ -336,9 +344,14 @@ def signal_names(fp: ForcePlate, msg) -> tuple[str, ...]:
 def mapped_quantities(plate: ForcePlateSamples, fp: ForcePlate) -> dict[str, np.ndarray]:
     """Each mapped quantity per sample slot: gain_N_per_count * (signal - offset_counts),
     NaN where the sample is lost or invalid (Status != 0), as for F_aN."""
+    return _mapped(fp, plate.signals, plate.status)
+
+
+def _mapped(fp: ForcePlate, signals: dict, status) -> dict[str, np.ndarray]:
+    """gain * (signal - offset) per mapped quantity, NaN where Status != 0 (or the slot is lost)."""
     out = {}
     for m in fp.signals:
-        v = m.gain_N_per_count * (plate.signals[m.signal] - m.offset_counts)
-        v[plate.status != 0] = np.nan
+        v = m.gain_N_per_count * (np.asarray(signals[m.signal], float) - m.offset_counts)
+        v[np.asarray(status) != 0] = np.nan
         out[m.quantity] = v
     return out

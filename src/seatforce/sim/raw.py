@@ -39,7 +39,10 @@ class RawOptions:
     writer; 90 with texture 12 and pixel_noise 4 gives 65-80 KB frames at
     640 x 480, as a USB camera's).
     CAN: rate_hz, gain, offset, drop (sample slots lost), bad (Status 1),
-    counter_start, jitter_s, force_noise_counts."""
+    counter_start, jitter_s, force_noise_counts; shear_gain: > 0 also logs
+    the footrest's tangential force F_aT in each frame's last two bytes (the
+    DBC's Reserved, as the signed 16-bit ``ShearStrain`` of ``shear.dbc``,
+    written beside, mapped by ``[forceplate] signals``) at this N per count."""
 
     fps: float = 30.0
     k_led: int = 9
@@ -58,6 +61,7 @@ class RawOptions:
     bad: tuple = (1800,)
     counter_start: int = 0
     jitter_s: float = 3e-4
+    shear_gain: float = 0.0
     seed: int = 0
 
 
@@ -184,11 +188,27 @@ def render(opts: SimOptions, raw: RawOptions, path, *, progress=None) -> RawTrut
     return RawTruth(t, uv_c, pts_c, visible, np.zeros(0), np.zeros(0, bool))
 
 
-def write_can_log(path, t_force, F_true, raw: RawOptions):
+SHEAR_SIGNAL = 'SG_ ShearStrain : 48|16@1- (1,0) [-32768|32767] "counts" Host'
+
+
+def shear_dbc_text() -> str:
+    """The shipped FootrestForce DBC with its Reserved bytes as the signed
+    16-bit ``ShearStrain`` (the footrest's tangential strain)."""
+    from ..readers.forceplate import default_dbc
+    return default_dbc().read_text().replace('SG_ Reserved : 48|16@1+ (1,0) [0|65535] "" Host', SHEAR_SIGNAL)
+
+
+def write_can_log(path, t_force, F_true, raw: RawOptions, F_aT=None):
     """candump -L log of FootrestForce frames (id 0x120): counter, RawStrain
-    (signed 24 bit), Status; lost slots left out, bad slots with Status 1."""
+    (signed 24 bit), Status, and with ``F_aT`` (N per slot) the signed 16-bit
+    ShearStrain F_aT / shear_gain (its own noise stream); lost slots left
+    out, bad slots with Status 1."""
     rng = np.random.default_rng(raw.seed + 2)
     counts = np.round(F_true / raw.gain + raw.offset + rng.normal(0, 2.0, F_true.size)).astype(np.int64)
+    shear = np.zeros(F_true.size, np.int64)
+    if F_aT is not None:
+        noise = np.random.default_rng(raw.seed + 3).normal(0, 2.0, F_true.size)
+        shear = np.clip(np.round(np.asarray(F_aT) / raw.shear_gain + noise), -32768, 32767).astype(np.int64)
     lines = []
     valid = np.ones(F_true.size, bool)
     drop = set(raw.drop); bad = set(raw.bad)
@@ -202,7 +222,8 @@ def write_can_log(path, t_force, F_true, raw: RawOptions):
             valid[k] = False
         ctr = (raw.counter_start + k) % 65536
         rs = int(counts[k]) & 0xFFFFFF
-        data = bytes([ctr & 0xFF, ctr >> 8, rs & 0xFF, (rs >> 8) & 0xFF, (rs >> 16) & 0xFF, status, 0, 0])
+        sh = int(shear[k]) & 0xFFFF
+        data = bytes([ctr & 0xFF, ctr >> 8, rs & 0xFF, (rs >> 8) & 0xFF, (rs >> 16) & 0xFF, status, sh & 0xFF, sh >> 8])
         ts = t0 + t_force[k] + abs(rng.normal(0, raw.jitter_s))
         lines.append(f"({ts:.6f}) can0 120#{data.hex().upper()}")
     Path(path).write_text("\n".join(lines) + "\n")
@@ -220,13 +241,19 @@ def write_raw_trial(opts: SimOptions, raw: RawOptions, directory, *, video_name:
     nf = int(round(T * raw.rate_hz))
     tf = np.arange(nf) / raw.rate_hz
     _, _, xf, _ = _points(opts, tf)
-    counts, valid = write_can_log(d / "forceplate.log", tf, xf[:, 0], raw)
+    counts, valid = write_can_log(d / "forceplate.log", tf, xf[:, 0], raw,
+                                  F_aT=xf[:, 1] if raw.shear_gain > 0 else None)
     from .simulate import SimTrial
     sim = SimTrial(replace(opts, fps=raw.fps), np.zeros(0), np.zeros((0, 3)), {}, tf, np.zeros(0), {})
     toml = trial_toml(sim).replace("[noise]", "[noise]")
     mk = "\n".join(f"{m} = {{ hsv_lo = {list(lo)}, hsv_hi = {list(hi)} }}" for m, (lo, hi) in MARKER_RANGES.items())
+    shear = ""
+    if raw.shear_gain > 0:
+        (d / "shear.dbc").write_text(shear_dbc_text())
+        shear = (f'dbc = "shear.dbc"\nsignals = {{ F_aT = {{ signal = "ShearStrain", gain_N_per_count = '
+                 f'{raw.shear_gain!r}, offset_counts = 0 }} }}\n')
     toml += (f"\n[forceplate]\nrate_hz = {raw.rate_hz!r}\ngain_N_per_count = {raw.gain!r}\n"
-             f"offset_counts = {raw.offset}\n\n[camera]\nhomography = {[list(r) for r in HOMOGRAPHY]}\n"
+             f"offset_counts = {raw.offset}\n{shear}\n[camera]\nhomography = {[list(r) for r in HOMOGRAPHY]}\n"
              f"led_roi = {list(LED_ROI)}\n\n[markers]\n{mk}\n")
     if video_name:
         toml += f'\n[data]\nvideo = "{video_name}"\n'
