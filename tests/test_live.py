@@ -644,8 +644,11 @@ def test_live_fuses_the_forces_the_bus_maps_beside_F_aN(tmp_path):
     from dataclasses import replace
     d = tmp_path / "shear"
     write_raw_trial(SimOptions(kind="thrust", seed=12, duration=2.4), RawOptions(seed=5, shear_gain=0.02), d)
-    st, _, said = _session(d, tmp_path)
+    st, sess, said = _session(d, tmp_path)
     assert said[0] == "ready" and st.skipped == 0
+    from seatforce.live.session import summary_lines
+    assert any(ln.startswith("measured: F_aN, F_aT; friction: mu_B 0.3, mu_C 0.3 (trial.toml's")
+               for ln in summary_lines(sess)), summary_lines(sess)
     cfg = load_config(d / "trial.toml")
     assert [m.quantity for m in cfg.forceplate.signals] == ["F_aT"]
     res, fps, _ = track_video(d / "video.avi", cfg)

@@ -327,6 +327,11 @@ def summary_lines(sess: LiveSession) -> list[str]:
                    + (f", duplicates {p.duplicates}" if p.duplicates else "")
                    + (f"; {st.force_timeouts} blocks estimated without waiting longer for the force"
                       if st.force_timeouts else ""))
+    if sess.core is not None:
+        we = sess.core.estimator
+        f = we.friction
+        out.append(f"measured: {', '.join(we.measured)}; friction: mu_B {f.mu_B:.3g}, mu_C {f.mu_C:.3g} "
+                   "(trial.toml's; a window is too short to estimate them)")
     out += _thrust_lines(st.events)
     if sess.seat is not None:
         ps = sess.seat.stats
