@@ -153,7 +153,7 @@ class FakeBus:
 
 
 def _session(d, tmp_path, *, cost=0.0, opts=LiveOptions(), stalls=None, gaps=None, extra=(), name="live.csv",
-             bus_delay=0.002, seat_bus=None):
+             bus_delay=0.002, seat_bus=None, record=None):
     cfg = load_config(d / "trial.toml")
     clock = FakeClock()
     cam = FakeCamera(d / "video.avi", cfg, clock, stalls=stalls)
@@ -161,7 +161,7 @@ def _session(d, tmp_path, *, cost=0.0, opts=LiveOptions(), stalls=None, gaps=Non
     bus = FakeBus(d / "forceplate.log", clock, k_led / cam.fps + bus_delay, gaps=gaps, extra=extra)
     said = []
     sess = LiveSession(cfg, d / "trial.toml", cam, bus, tmp_path / name, opts=opts, say=said.append, clock=clock,
-                       seat_bus=seat_bus)
+                       seat_bus=seat_bus, record_dir=record)
     if cost:   # each window costs this much time on the test's clock: a slow machine
         import seatforce.live.core as core
         real = core.WindowEstimator.estimate
@@ -644,8 +644,10 @@ def test_live_fuses_the_forces_the_bus_maps_beside_F_aN(tmp_path):
     from dataclasses import replace
     d = tmp_path / "shear"
     write_raw_trial(SimOptions(kind="thrust", seed=12, duration=2.4), RawOptions(seed=5, shear_gain=0.02), d)
-    st, sess, said = _session(d, tmp_path)
+    st, sess, said = _session(d, tmp_path, record=tmp_path / "rec")
     assert said[0] == "ready" and st.skipped == 0
+    # the recording carries the DBC its trial.toml names (the fake bus records no log: the real one does)
+    assert (tmp_path / "rec" / "shear.dbc").read_bytes() == (d / "shear.dbc").read_bytes()
     from seatforce.live.session import summary_lines
     assert any(ln.startswith("measured: F_aN, F_aT; friction: mu_B 0.3, mu_C 0.3 (trial.toml's")
                for ln in summary_lines(sess)), summary_lines(sess)

@@ -175,10 +175,28 @@ class LiveSession:
                 self.page = None
             raise
 
+    def _record_dbc(self) -> None:
+        """A DBC that trial.toml names relative to itself is copied to the same place in the
+        recording, so that the recording reads as the session did; one outside the trial's
+        folder ("../") is said, not copied."""
+        fp = self.cfg.forceplate
+        if fp is None or not fp.dbc or Path(fp.dbc).is_absolute():
+            return
+        rel = Path(fp.dbc)
+        if ".." in rel.parts:
+            self.say(f"warning: the recording's trial.toml names dbc = {fp.dbc!r} outside its folder: copy it "
+                     "there before reading the recording")
+            return
+        from ..readers.forceplate import dbc_path
+        dst = self.record_dir / rel
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(dbc_path(fp, Path(self.config_path).parent), dst)
+
     def _open_sources(self):
         if self.record_dir is not None:
             self.record_dir.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(self.config_path, self.record_dir / "trial.toml")
+            self._record_dbc()
         if hasattr(self._camera_arg, "get") and hasattr(self._camera_arg, "close"):
             frames = self._camera_arg
         else:
