@@ -274,6 +274,10 @@ CASES = {
                                                ("--record", "overwrite")),
     "live --record a file": (lambda c: _live(c, c.tmp / "l.csv", "--record", c.raw / "trial.toml"),
                              ("not a directory",)),
+    "live --record an earlier recording": (lambda c: ((c.tmp / "rec0").mkdir(exist_ok=True),
+                                                      (c.tmp / "rec0" / "video.avi").write_bytes(b"kept"),
+                                                      _live(c, c.tmp / "l.csv", "--record", c.tmp / "rec0"))[-1],
+                                           ("--record", "already holds video.avi")),
     "live --camera a directory": (lambda c: _live(c, c.tmp / "l.csv", camera=c.tmp), ("directory",)),
     "live --plot f.xyz": (lambda c: _live(c, c.tmp / "l.csv", "--plot", c.tmp / "l.xyz"), (".xyz",)),
     # inputs that exist but are not files

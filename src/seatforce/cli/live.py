@@ -27,6 +27,13 @@ def _check(args, cfg) -> None:
         for p in (args.config, camera_file, args.output, args.plot, args.report, dbc):
             if p and rec.exists() and Path(p).resolve().parent == rec.resolve():
                 raise TrialError(f"--record {args.record}", f"holds {p}, which the recording would overwrite")
+        kept = [rec / n for n in ("trial.toml", "video.avi", "forceplate.log")]
+        if cfg.forceplate is not None and cfg.forceplate.dbc and not Path(cfg.forceplate.dbc).is_absolute():
+            kept.append(rec / cfg.forceplate.dbc)
+        old = [p.name for p in kept if p.exists()]
+        if old:
+            raise TrialError(f"--record {args.record}", f"already holds {', '.join(old)} (an earlier recording?): "
+                             "the session would overwrite it; name a new folder")
     if (args.publish_interface is None) != (args.publish_channel is None):
         raise TrialError("--publish-interface/--publish-channel", "give both (the seat bus's interface and channel)")
 
