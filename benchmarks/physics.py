@@ -197,7 +197,8 @@ def unseen_error(ident, sim) -> float:
     contact off): the error no equation and no sensor of the trial sees, which
     only the priors (the friction law, its persistence, mu's prior) decide.  In
     range-normalised coordinates, the projection of each frame's error on that
-    null space."""
+    null space, over the rows with an estimate (nRMSE counts a row without one
+    as an error of the whole range; none of the bench's trials has one)."""
     tr = sim.truth
     idx = np.searchsorted(tr["time"], ident.time - 1e-9)
     ang = [np.stack([tr[f"{d}theta{j}"][idx] for j in (1, 2, 3)], 1) for d in ("", "d", "dd")]
@@ -208,11 +209,14 @@ def unseen_error(ident, sim) -> float:
     use = rng >= 1.0
     scale = np.where(use, rng, 1.0)
     measured = [IDX["F_aN"]] + [IDX[q] for q in sim.extra]
-    E = np.where(np.isfinite(ident.x), ident.x - X, 0.0) / scale
+    rows = np.isfinite(ident.x).all(1)
+    E = (ident.x - X)[rows] / scale
+    M = M[rows]
+    seat_on = np.asarray(ident.seat_on, bool)[rows]
     eye = np.eye(len(QUANTITIES))
     part = np.zeros_like(E)
     for k in range(E.shape[0]):
-        pinned = measured + ([] if ident.seat_on[k] else [IDX["F_BN"], IDX["F_BT"]])
+        pinned = measured + ([] if seat_on[k] else [IDX["F_BN"], IDX["F_BT"]])
         _, sv, Vt = np.linalg.svd(np.vstack([M[k], eye[pinned]]) * scale[None, :])
         N = Vt[int(np.sum(sv > 1e-9 * sv[0])):]
         part[k] = N.T @ (N @ E[k])

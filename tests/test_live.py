@@ -649,8 +649,11 @@ def test_live_fuses_the_forces_the_bus_maps_beside_F_aN(tmp_path):
     # the recording carries the DBC its trial.toml names (the fake bus records no log: the real one does)
     assert (tmp_path / "rec" / "shear.dbc").read_bytes() == (d / "shear.dbc").read_bytes()
     from seatforce.live.session import summary_lines
-    assert any(ln.startswith("measured: F_aN, F_aT; friction: mu_B 0.3, mu_C 0.3 (trial.toml's")
+    assert any(ln.startswith("forces fused: F_aN, F_aT (as trial.toml maps them); friction: mu_B 0.3, mu_C 0.3")
                for ln in summary_lines(sess)), summary_lines(sess)
+    from seatforce.live.session import live_report
+    rep = live_report(sess, config=str(d / "trial.toml"))
+    assert rep.fused == ("F_aN", "F_aT") and rep.friction["mu_B"] == 0.3 and rep.friction["sd_B"] == 0.1
     cfg = load_config(d / "trial.toml")
     assert [m.quantity for m in cfg.forceplate.signals] == ["F_aT"]
     res, fps, _ = track_video(d / "video.avi", cfg)

@@ -136,7 +136,9 @@ class LiveReport:
     write, publish, page) its cost's percentiles; thrusts : the extensor
     thrusts found (docs/events.md; an open one at the end as incomplete);
     seat_bus : the seat frames sent (frames per message, clipped, send
-    errors) or None; cadence : what the OS granted the processes.
+    errors) or None; cadence : what the OS granted the processes; fused : the
+    forces each window fuses (F_aN and what ``[forceplate] signals`` maps);
+    friction : the coefficients the windows used (mu_B, mu_C, their sd, source).
     """
 
     config: str
@@ -158,6 +160,8 @@ class LiveReport:
     thrusts: tuple = ()
     seat_bus: dict | None = None
     cadence: str = ""
+    fused: tuple = ()
+    friction: dict | None = None
 
 
 def percentiles(values) -> dict:

@@ -314,11 +314,17 @@ def live_report(sess: LiveSession, *, config: str, recording: str | None = None)
         ps = sess.seat.stats
         seat = {"rows": ps.rows, "frames": ps.frames, "clipped": ps.clipped, "bands_missing": ps.bands_missing,
                 "send_errors": ps.send_errors}
+    fused, friction = (), None
+    if sess.core is not None:
+        we = sess.core.estimator
+        fused = we.measured
+        friction = {"mu_B": we.friction.mu_B, "mu_C": we.friction.mu_C, "sd_B": we.friction.sd_B,
+                    "sd_C": we.friction.sd_C, "source": "trial.toml (a window is too short to estimate them)"}
     return LiveReport(str(config), str(sess.out_path), st.frames, st.rows, st.skipped, st.unsolved,
                       percentiles(st.latencies), percentiles(st.window_s), plate, st.force_timeouts,
                       None if recording is None else str(recording), st.camera_error, st.bus_error, __version__,
                       percentiles(st.delays), {k: percentiles(v) for k, v in st.stages.items()}, tuple(st.events),
-                      seat, sess.cadence)
+                      seat, sess.cadence, fused, friction)
 
 
 def _ms(d: dict) -> str:
@@ -348,8 +354,8 @@ def summary_lines(sess: LiveSession) -> list[str]:
     if sess.core is not None:
         we = sess.core.estimator
         f = we.friction
-        out.append(f"measured: {', '.join(we.measured)}; friction: mu_B {f.mu_B:.3g}, mu_C {f.mu_C:.3g} "
-                   "(trial.toml's; a window is too short to estimate them)")
+        out.append(f"forces fused: {', '.join(we.measured)} (as trial.toml maps them); friction: mu_B "
+                   f"{f.mu_B:.3g}, mu_C {f.mu_C:.3g} (trial.toml's; a window is too short to estimate them)")
     out += _thrust_lines(st.events)
     if sess.seat is not None:
         ps = sess.seat.stats

@@ -84,6 +84,8 @@ def load_dbc(fp: ForcePlate | None, trial_dir=None):
     if missing:
         raise TrialError(path, f"message {MESSAGE} has no signal {', '.join(missing)} "
                          f"(it needs {', '.join(SIGNALS)})")
+    if fp is not None:
+        signal_names(fp, msg, source=path)   # the mapping checked with the DBC, before anything is opened
     return msg
 
 
@@ -291,7 +293,8 @@ class PlateDecoder:
 
     def span_mapped(self, t0: float, t1: float) -> dict[str, np.ndarray]:
         """The quantities ``[forceplate] signals`` maps, over the slots of
-        :meth:`span` (t0..t1): each (m,) in N, NaN = lost or invalid."""
+        :meth:`span` (t0..t1): each (m,) in its unit (N, N m for a torque), NaN =
+        lost or invalid."""
         r = self.fp.rate_hz
         k0 = max(int(np.ceil(t0 * r - 1e-9)), 0)
         k1 = max(min(self._slot_of(t1) + 1, self.slots), k0)
@@ -331,13 +334,15 @@ def decode_forceplate(path, fp: ForcePlate, *, trial_dir=None) -> ForcePlateSamp
     return read_plate(path, fp, trial_dir=trial_dir).samples()
 
 
-def signal_names(fp: ForcePlate, msg) -> tuple[str, ...]:
-    """The DBC signals [forceplate] signals maps to quantities; each must exist in the message."""
+def signal_names(fp: ForcePlate, msg, *, source=None) -> tuple[str, ...]:
+    """The DBC signals [forceplate] signals maps to quantities; each must exist in the
+    message (``source``: the DBC file, named in the refusal)."""
     have = {s.name for s in msg.signals}
+    of = f" of {source}" if source is not None else ""
     for m in fp.signals:
         if m.signal not in have:
             raise TrialError(f"[forceplate] signals.{m.quantity}",
-                             f"no signal {m.signal!r} in message {MESSAGE} (has {', '.join(sorted(have))})")
+                             f"no signal {m.signal!r} in message {MESSAGE}{of} (has {', '.join(sorted(have))})")
     return tuple(dict.fromkeys(m.signal for m in fp.signals))
 
 

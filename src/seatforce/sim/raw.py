@@ -195,7 +195,11 @@ def shear_dbc_text() -> str:
     """The shipped FootrestForce DBC with its Reserved bytes as the signed
     16-bit ``ShearStrain`` (the footrest's tangential strain)."""
     from ..readers.forceplate import default_dbc
-    return default_dbc().read_text().replace('SG_ Reserved : 48|16@1+ (1,0) [0|65535] "" Host', SHEAR_SIGNAL)
+    reserved = 'SG_ Reserved : 48|16@1+ (1,0) [0|65535] "" Host'
+    text = default_dbc().read_text()
+    if reserved not in text:
+        raise RuntimeError("the shipped forceplate.dbc has no Reserved bytes to carry ShearStrain")
+    return text.replace(reserved, SHEAR_SIGNAL)
 
 
 def write_can_log(path, t_force, F_true, raw: RawOptions, F_aT=None):
@@ -207,8 +211,14 @@ def write_can_log(path, t_force, F_true, raw: RawOptions, F_aT=None):
     counts = np.round(F_true / raw.gain + raw.offset + rng.normal(0, 2.0, F_true.size)).astype(np.int64)
     shear = np.zeros(F_true.size, np.int64)
     if F_aT is not None:
+        if not raw.shear_gain > 0:
+            raise ValueError(f"shear_gain must be > 0 N per count to log F_aT, not {raw.shear_gain!r}")
         noise = np.random.default_rng(raw.seed + 3).normal(0, 2.0, F_true.size)
-        shear = np.clip(np.round(np.asarray(F_aT) / raw.shear_gain + noise), -32768, 32767).astype(np.int64)
+        shear = np.round(np.asarray(F_aT) / raw.shear_gain + noise)
+        if np.abs(shear).max() > 32767:
+            raise ValueError(f"shear_gain {raw.shear_gain!r} N per count: F_aT up to {np.abs(F_aT).max():.0f} N "
+                             "does not fit ShearStrain's 16 bits")
+        shear = shear.astype(np.int64)
     lines = []
     valid = np.ones(F_true.size, bool)
     drop = set(raw.drop); bad = set(raw.bad)
@@ -241,6 +251,8 @@ def write_raw_trial(opts: SimOptions, raw: RawOptions, directory, *, video_name:
     nf = int(round(T * raw.rate_hz))
     tf = np.arange(nf) / raw.rate_hz
     _, _, xf, _ = _points(opts, tf)
+    if not raw.shear_gain >= 0:
+        raise ValueError(f"shear_gain must be >= 0 N per count (0: no shear logged), not {raw.shear_gain!r}")
     counts, valid = write_can_log(d / "forceplate.log", tf, xf[:, 0], raw,
                                   F_aT=xf[:, 1] if raw.shear_gain > 0 else None)
     from .simulate import SimTrial
