@@ -207,6 +207,7 @@ class _Search:
         self.schur = opts.mu_method == "gauss-newton"
         self.steps = {False: 0, True: 0}
         self.weak: list[str] = []
+
     def identifiable(self) -> np.ndarray | None:
         """Which parameters the data's information at the prior mean supports
         (a boolean per column of P), or None with a note when none.  The

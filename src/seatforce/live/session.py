@@ -301,6 +301,10 @@ class LiveSession:
         return out
 
 
+LIVE_FRICTION = "trial.toml's; a window is too short to estimate them"
+"""Where a live session's friction coefficients come from (its summary and report say it)."""
+
+
 def live_report(sess: LiveSession, *, config: str, recording: str | None = None):
     """The session's facts as a typed report (``live --report``)."""
     from .._version import __version__
@@ -319,7 +323,7 @@ def live_report(sess: LiveSession, *, config: str, recording: str | None = None)
         we = sess.core.estimator
         fused = we.measured
         friction = {"mu_B": we.friction.mu_B, "mu_C": we.friction.mu_C, "sd_B": we.friction.sd_B,
-                    "sd_C": we.friction.sd_C, "source": "trial.toml (a window is too short to estimate them)"}
+                    "sd_C": we.friction.sd_C, "source": LIVE_FRICTION}
     return LiveReport(str(config), str(sess.out_path), st.frames, st.rows, st.skipped, st.unsolved,
                       percentiles(st.latencies), percentiles(st.window_s), plate, st.force_timeouts,
                       None if recording is None else str(recording), st.camera_error, st.bus_error, __version__,
@@ -355,7 +359,7 @@ def summary_lines(sess: LiveSession) -> list[str]:
         we = sess.core.estimator
         f = we.friction
         out.append(f"forces fused: {', '.join(we.measured)} (as trial.toml maps them); friction: mu_B "
-                   f"{f.mu_B:.3g}, mu_C {f.mu_C:.3g} (trial.toml's; a window is too short to estimate them)")
+                   f"{f.mu_B:.3g}, mu_C {f.mu_C:.3g} ({LIVE_FRICTION})")
     out += _thrust_lines(st.events)
     if sess.seat is not None:
         ps = sess.seat.stats

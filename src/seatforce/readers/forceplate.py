@@ -279,25 +279,26 @@ class PlateDecoder:
         F[status != 0] = np.nan
         return F
 
+    def _slots(self, t0: float, t1: float) -> tuple[int, int]:
+        """The existing slots k0 <= k < k1 with t0 <= k / rate <= t1 (k1 >= k0)."""
+        k0 = max(int(np.ceil(t0 * self.fp.rate_hz - 1e-9)), 0)
+        return k0, max(min(self._slot_of(t1) + 1, self.slots), k0)
+
     def span(self, t0: float, t1: float):
         """Slots with t0 <= t <= t1: (t (m,), F_aN (m,) N, NaN = lost or
         invalid, newest arrival among the received ones or -inf)."""
-        r = self.fp.rate_hz
-        k0 = max(int(np.ceil(t0 * r - 1e-9)), 0)
-        k1 = min(self._slot_of(t1) + 1, self.slots)
-        if k1 <= k0:
+        k0, k1 = self._slots(t0, t1)
+        if k1 == k0:
             return np.empty(0), np.empty(0), -np.inf
         arr = self._arrival[k0:k1]
-        return (np.arange(k0, k1) / r, self._force(self._raw[k0:k1].copy(), self._status[k0:k1]),
+        return (np.arange(k0, k1) / self.fp.rate_hz, self._force(self._raw[k0:k1].copy(), self._status[k0:k1]),
                 float(arr.max()))
 
     def span_mapped(self, t0: float, t1: float) -> dict[str, np.ndarray]:
         """The quantities ``[forceplate] signals`` maps, over the slots of
         :meth:`span` (t0..t1): each (m,) in its unit (N, N m for a torque), NaN =
         lost or invalid."""
-        r = self.fp.rate_hz
-        k0 = max(int(np.ceil(t0 * r - 1e-9)), 0)
-        k1 = max(min(self._slot_of(t1) + 1, self.slots), k0)
+        k0, k1 = self._slots(t0, t1)
         return _mapped(self.fp, {nm: a[k0:k1] for nm, a in self._extra.items()}, self._status[k0:k1])
 
     def samples(self) -> ForcePlateSamples:

@@ -242,6 +242,8 @@ def write_can_log(path, t_force, F_true, raw: RawOptions, F_aT=None):
 
 def write_raw_trial(opts: SimOptions, raw: RawOptions, directory, *, video_name: str | None = None):
     """A trial directory holding only trial.toml, the video and forceplate.log (plus truth files)."""
+    if not raw.shear_gain >= 0:
+        raise ValueError(f"shear_gain must be >= 0 N per count (0: no shear logged), not {raw.shear_gain!r}")
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     ext = ".avi" if raw.codec == "MJPG" else ".mp4"
@@ -251,8 +253,6 @@ def write_raw_trial(opts: SimOptions, raw: RawOptions, directory, *, video_name:
     nf = int(round(T * raw.rate_hz))
     tf = np.arange(nf) / raw.rate_hz
     _, _, xf, _ = _points(opts, tf)
-    if not raw.shear_gain >= 0:
-        raise ValueError(f"shear_gain must be >= 0 N per count (0: no shear logged), not {raw.shear_gain!r}")
     counts, valid = write_can_log(d / "forceplate.log", tf, xf[:, 0], raw,
                                   F_aT=xf[:, 1] if raw.shear_gain > 0 else None)
     from .simulate import SimTrial
